@@ -1,0 +1,1 @@
+"""PyBullet simulation of LittleDog: torque-controlled joints, foot forces, IMU, terrain."""

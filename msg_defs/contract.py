@@ -1,0 +1,91 @@
+"""The wire contract of the ldog stack, defined once and imported by every node.
+
+Order: pinocchio builds sibling branches of the URDF tree in name order, so with a
+free-flyer root the legs come as lf, lh, rf, rh, each hip_roll, hip_pitch, knee.
+That order is used everywhere: joint vectors, feet, stance flags, forces.
+``test/test_model.py`` asserts that it matches the model built from the URDF.
+
+Frame naming (used in every module): ``W`` world (REP-103: x forward, y left, z up),
+``B`` the body (base) frame, ``F`` a foot frame. ``p_W_foot`` is a foot position in W;
+``X_WB`` the pose of B in W; ``v_B`` a velocity expressed in B. SI units throughout.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+LEGS: tuple[str, ...] = ("lf", "lh", "rf", "rh")
+"""Legs in contract order (left/right, front/hind)."""
+
+JOINTS_PER_LEG: tuple[str, ...] = ("hip_roll", "hip_pitch", "knee")
+JOINT_NAMES: tuple[str, ...] = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS_PER_LEG)
+"""The 12 actuated joints in contract (pinocchio) order."""
+
+FOOT_FRAMES: tuple[str, ...] = tuple(f"{leg}_foot" for leg in LEGS)
+BASE_LINK = "body"
+WORLD_FRAME = "world"
+NUM_JOINTS = len(JOINT_NAMES)
+NQ = 7 + NUM_JOINTS
+NV = 6 + NUM_JOINTS
+
+SWING_ORDER: tuple[str, ...] = ("lh", "lf", "rh", "rf")
+"""Steady-state crawl order (paper Sec. IV): on each side hind then front."""
+
+
+@dataclass(frozen=True)
+class Topics:
+    """Topic names (absolute, so a namespace is applied by remapping)."""
+
+    clock: str = "/clock"
+    joint_states: str = "/ldog/joint_states"
+    foot_forces: str = "/ldog/foot_forces"
+    imu: str = "/ldog/imu"
+    base_pose: str = "/ldog/base_pose"
+    robot_state: str = "/ldog/robot_state"
+    sim_status: str = "/ldog/sim_status"
+    torque_command: str = "/ldog/torque_command"
+    controller_diagnostics: str = "/ldog/controller_diagnostics"
+    plan: str = "/ldog/plan"
+    plan_markers: str = "/ldog/plan_markers"
+    goal: str = "/ldog/goal"
+    height_map: str = "/ldog/height_map"
+    diagnostics: str = "/diagnostics"
+
+
+TOPICS = Topics()
+
+SENSOR_QOS_DEPTH = 10
+"""History depth of the per-tick streams (state, command, diagnostics)."""
+LATCHED_QOS_DEPTH = 1
+"""Depth of latched topics (plan, markers, height map): the last one is what counts."""
+
+
+def sensor_qos():
+    """QoS of the per-tick streams: reliable, volatile, keep-last."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=SENSOR_QOS_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def latched_qos():
+    """QoS of the plan, markers and height map: reliable, transient-local."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=LATCHED_QOS_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+def clock_qos():
+    """QoS of /clock as rclpy's time source expects it."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=SENSOR_QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)

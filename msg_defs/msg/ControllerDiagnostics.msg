@@ -1,0 +1,22 @@
+# Why each torque was sent: the terms of eq. (6) and (9) for one tick.
+std_msgs/Header header
+uint64 tick
+string variant
+# ok | no_state | tilt | bad_state | bad_plan : the controller's safety state.
+string safety_state
+string safety_reason
+string[] joint_names
+float64[] tau_total
+float64[] tau_feedforward
+float64[] tau_feedback_p
+float64[] tau_feedback_d
+float64[] tau_force
+float64[] q_desired
+float64[] q_error
+float64[] v_error
+bool[] stance
+geometry_msgs/Vector3[] contact_forces_predicted
+geometry_msgs/Vector3[] contact_forces_measured
+# False when the assumptions of the QR inverse dynamics are violated (rank-deficient J_c).
+bool id_assumptions_ok
+float64 plan_time

@@ -1,0 +1,64 @@
+"""Where the URDF and config files are, in a source checkout or a colcon install."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from msg_defs.errors import ConfigError
+
+PACKAGE = "ldog"
+
+
+def package_root() -> Path:
+    """The folder that holds ``urdf/`` and ``config/``.
+
+    A source checkout (editable install) is preferred, so edits to config apply at
+    once; otherwise the ament share folder of a colcon install.
+    """
+    source = Path(__file__).resolve().parent.parent
+    if (source / "urdf").is_dir() and (source / "config").is_dir():
+        return source
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory(PACKAGE))
+    except Exception as exc:  # noqa: BLE001 - any failure means: not installed
+        raise ConfigError(f"cannot find the {PACKAGE} resources (urdf/, config/): {exc}") from exc
+
+
+def urdf_path() -> Path:
+    return package_root() / "urdf" / "littledog.urdf"
+
+
+def config_path(name: str) -> Path:
+    """Path of ``config/<name>`` (``name`` with or without ``.yaml``)."""
+    file = name if name.endswith(".yaml") else f"{name}.yaml"
+    return package_root() / "config" / file
+
+
+def load_yaml(path: Path | str) -> dict:
+    """Read a YAML mapping; a missing or malformed file raises ConfigError."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file {path} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"config file {path} must hold a mapping, not {type(data).__name__}")
+    return data
+
+
+def node_parameters(file: str, node: str) -> dict:
+    """The ``<node>: ros__parameters:`` mapping of ``config/<file>.yaml``."""
+    data = load_yaml(config_path(file))
+    try:
+        params = data[node]["ros__parameters"]
+    except (KeyError, TypeError) as exc:
+        raise ConfigError(f"config/{file}.yaml has no '{node}: ros__parameters:' section") from exc
+    if not isinstance(params, dict):
+        raise ConfigError(f"config/{file}.yaml: {node}.ros__parameters must be a mapping")
+    return params
