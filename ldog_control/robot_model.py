@@ -16,7 +16,7 @@ import pinocchio as pin
 
 from msg_defs import contract
 from msg_defs.errors import ModelError
-from msg_defs.resources import load_yaml, config_path, urdf_path
+from msg_defs.resources import config_path, load_yaml, urdf_path
 
 
 @dataclass(frozen=True)

@@ -62,7 +62,7 @@ LATCHED_QOS_DEPTH = 1
 
 def sensor_qos():
     """QoS of the per-tick streams: reliable, volatile, keep-last."""
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
@@ -74,7 +74,7 @@ def sensor_qos():
 
 def latched_qos():
     """QoS of the plan, markers and height map: reliable, transient-local."""
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, DurabilityPolicy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,

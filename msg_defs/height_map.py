@@ -64,7 +64,7 @@ class HeightMap:
 
     def cell_index(self, x: float, y: float) -> tuple[int, int]:
         """Nearest grid cell of (x, y)."""
-        return (int(round((x - self.x0) / self.resolution)), int(round((y - self.y0) / self.resolution)))
+        return (round((x - self.x0) / self.resolution), round((y - self.y0) / self.resolution))
 
     def to_dict(self) -> dict:
         return {"x0": self.x0, "y0": self.y0, "resolution": self.resolution,

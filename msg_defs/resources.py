@@ -24,7 +24,7 @@ def package_root() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         return Path(get_package_share_directory(PACKAGE))
-    except Exception as exc:  # noqa: BLE001 - any failure means: not installed
+    except Exception as exc:
         raise ConfigError(f"cannot find the {PACKAGE} resources (urdf/, config/): {exc}") from exc
 
 

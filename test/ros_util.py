@@ -35,7 +35,7 @@ def ros_env(domain_id: int) -> dict[str, str]:
 def start(argv: list[str], domain_id: int, log_dir: Path, name: str) -> subprocess.Popen:
     """Start a node process (an entry point of the venv) with its output in ``log_dir/name.log``."""
     log_dir.mkdir(parents=True, exist_ok=True)
-    log = open(log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
+    log = open(log_dir / f"{name}.log", "w")
     exe = argv[0] if os.path.isabs(argv[0]) else str(VENV_BIN / argv[0])
     proc = subprocess.Popen([exe, *argv[1:]], env=ros_env(domain_id), stdout=log, stderr=subprocess.STDOUT,
                             start_new_session=True)

@@ -1,0 +1,30 @@
+# Defaults of the ldog_sim node (all are SimConfig fields, validated there).
+ldog_sim:
+  ros__parameters:
+    course: flat
+    mode: lockstep            # lockstep | realtime
+    seed: 0
+    control_period: 0.002     # s, 500 Hz control
+    physics_period: 0.001     # s, 1 kHz physics
+    gui: false
+    urdf: ""                  # empty: the package's urdf/littledog.urdf
+    start_x: 0.0
+    start_y: 0.0
+    obstacle_height: 0.0      # m; 0 = no unperceived obstacle (paper: 0.01 ... 0.07)
+    obstacle_x: 0.45
+    obstacle_y: 0.06
+    foot_friction: 0.8
+    joint_damping: 0.0        # N m s / rad
+    joint_friction: 0.0       # N m
+    contact_threshold: 0.5    # N, normal force above which a foot is in contact
+    noise_joint_angle: 0.0    # rad (standard deviation)
+    noise_joint_velocity: 0.0 # rad/s
+    noise_foot_force: 0.0     # N
+    noise_gyro: 0.0           # rad/s
+    noise_accel: 0.0          # m/s^2
+    noise_mocap_position: 0.0 # m
+    latency_ticks: 0          # sensor latency in control ticks
+    fall_height: 0.06         # m, body this close to the terrain = fallen
+    fall_tilt: 1.0            # rad, body tilt beyond this = fallen
+    command_timeout: 1.0      # s (wall clock), lockstep wait before holding the last command
+    map_resolution: 0.01      # m, perceived height map export

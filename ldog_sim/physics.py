@@ -1,0 +1,286 @@
+"""PyBullet simulation of LittleDog: the simulator core (no ROS).
+
+``LittleDogSim(config)`` owns one explicit PyBullet client. ``reset()`` places the
+robot in its nominal posture on the course; ``step(tau)`` applies the 12 joint torques
+(contract order, clamped to the URDF effort limits) for one control period
+(``control_period / physics_period`` physics steps with the default motors disabled)
+and returns the measured ``SimState``. States use pinocchio conventions, converted by
+``conversions.py`` only. Foot forces are the force of the ground on each foot in W,
+averaged over the physics steps of the tick. Noise and latency are seeded and off
+by default, so a run is reproducible from its config.
+"""
+
+from __future__ import annotations
+
+import collections
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pybullet as pb
+
+from ldog_control.robot_model import RobotModel, load_robot
+from ldog_sim.conversions import BulletBaseState, bullet_to_pin, pin_to_bullet, quat_to_matrix
+from ldog_sim.sim_config import SimConfig
+from ldog_sim.terrain import Box, Course, Field, Log, load_course, obstacle
+from msg_defs import contract
+from msg_defs.height_map import HeightMap
+from msg_defs.resources import urdf_path
+
+GRAVITY = 9.81
+TERRAIN_COLOR = (0.55, 0.5, 0.45, 1.0)
+OBSTACLE_COLOR = (0.85, 0.2, 0.2, 1.0)
+FLOOR_HALF_THICKNESS = 0.05
+RESET_CLEARANCE = 0.0005
+"""Gap between the feet and the terrain at reset (m), so nothing starts interpenetrating."""
+
+
+@dataclass(frozen=True)
+class SimState:
+    """What the robot's sensors report after a tick (``truth_*``: noise-free, no latency)."""
+
+    tick: int
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    tau_measured: np.ndarray
+    foot_forces: np.ndarray
+    contact: np.ndarray
+    imu_quat: np.ndarray
+    imu_gyro: np.ndarray
+    imu_accel: np.ndarray
+    mocap_position: np.ndarray
+    mocap_quat: np.ndarray
+    truth_q: np.ndarray
+    truth_v: np.ndarray
+    fallen: bool
+
+
+class LittleDogSim:
+    """The simulated robot and its course; see the module docstring."""
+
+    def __init__(self, config: SimConfig | None = None, robot: RobotModel | None = None) -> None:
+        self.config = config or SimConfig()
+        self.robot = robot or load_robot(self.config.urdf or None)
+        obstacles = ()
+        if self.config.obstacle_height > 0:
+            obstacles = (obstacle(self.config.obstacle_x, self.config.obstacle_y, self.config.obstacle_height),)
+        self.course: Course = load_course(self.config.course, obstacles)
+        self.client = pb.connect(pb.GUI if self.config.gui else pb.DIRECT)
+        self._rng = np.random.default_rng(self.config.seed)
+        self._build_world()
+        self._tick = 0
+        self._tau = np.zeros(contract.NUM_JOINTS)
+        self._history: collections.deque[SimState] = collections.deque(maxlen=self.config.latency_ticks + 1)
+        self._last_v_W = np.zeros(3)
+
+    # -- world -------------------------------------------------------------------------
+    def _pb(self, fn, *args, **kwargs):
+        return fn(*args, physicsClientId=self.client, **kwargs)
+
+    def _build_world(self) -> None:
+        c = self.config
+        self._pb(pb.resetSimulation)
+        self._pb(pb.setGravity, 0.0, 0.0, -GRAVITY)
+        self._pb(pb.setTimeStep, c.physics_period)
+        self._pb(pb.setPhysicsEngineParameter, deterministicOverlappingPairs=1)
+        self.terrain_bodies: list[int] = []
+        self.obstacle_bodies: list[int] = []
+        x_min, x_max, y_min, y_max = self.course.extent
+        floor = Box((x_min + x_max) / 2, (y_min + y_max) / 2, 4 * (x_max - x_min), 4 * (y_max - y_min),
+                    self.course.floor, self.course.floor - 2 * FLOOR_HALF_THICKNESS)
+        for prim in (floor, *self.course.primitives):
+            self.terrain_bodies.append(self._add_primitive(prim, TERRAIN_COLOR))
+        for ob in self.course.obstacles:
+            base = float(self.course.height(ob.x, ob.y))
+            box = Box(ob.x, ob.y, ob.sx, ob.sy, base + ob.height, self.course.floor)
+            self.obstacle_bodies.append(self._add_primitive(box, OBSTACLE_COLOR))
+        for body in self.terrain_bodies + self.obstacle_bodies:
+            self._pb(pb.changeDynamics, body, -1, lateralFriction=c.foot_friction, restitution=0.0)
+        self._load_robot()
+
+    def _add_primitive(self, prim, color) -> int:
+        if isinstance(prim, Box):
+            half = [prim.sx / 2, prim.sy / 2, (prim.top - prim.bottom) / 2]
+            col = self._pb(pb.createCollisionShape, pb.GEOM_BOX, halfExtents=half)
+            vis = self._pb(pb.createVisualShape, pb.GEOM_BOX, halfExtents=half, rgbaColor=color)
+            pos = [prim.x, prim.y, (prim.top + prim.bottom) / 2]
+            orn = [0, 0, 0, 1]
+        elif isinstance(prim, Log):
+            length = 2 * prim.y_half_span
+            col = self._pb(pb.createCollisionShape, pb.GEOM_CYLINDER, radius=prim.radius, height=length)
+            vis = self._pb(pb.createVisualShape, pb.GEOM_CYLINDER, radius=prim.radius, length=length,
+                           rgbaColor=color)
+            pos = [prim.x, 0.0, prim.z_axis]
+            orn = pb.getQuaternionFromEuler([np.pi / 2, 0.0, 0.0])
+        elif isinstance(prim, Field):
+            g: HeightMap = prim.grid
+            nx, ny = g.shape
+            data = g.heights.T.reshape(-1)  # index i + j * nx: x fastest
+            col = self._pb(pb.createCollisionShape, pb.GEOM_HEIGHTFIELD,
+                           meshScale=[g.resolution, g.resolution, 1.0], heightfieldData=data.tolist(),
+                           numHeightfieldRows=nx, numHeightfieldColumns=ny)
+            vis = -1
+            # PyBullet centres a height field on its x-y extent and on the middle of its height range.
+            pos = [(g.x0 + g.x_max) / 2, (g.y0 + g.y_max) / 2, (float(data.min()) + float(data.max())) / 2]
+            orn = [0, 0, 0, 1]
+        else:  # pragma: no cover - the course loader only makes these three
+            raise TypeError(f"unknown primitive {prim!r}")
+        body = self._pb(pb.createMultiBody, baseMass=0.0, baseCollisionShapeIndex=col,
+                        baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=orn)
+        if isinstance(prim, Field):
+            self._pb(pb.changeVisualShape, body, -1, rgbaColor=color)
+        return body
+
+    def _load_robot(self) -> None:
+        c = self.config
+        path = c.urdf or str(urdf_path())
+        self.body = self._pb(pb.loadURDF, path, basePosition=[0, 0, 1], flags=pb.URDF_USE_INERTIA_FROM_FILE)
+        by_name = {}
+        for j in range(self._pb(pb.getNumJoints, self.body)):
+            info = self._pb(pb.getJointInfo, self.body, j)
+            by_name[info[1].decode()] = j
+            by_name[info[12].decode()] = j  # child link name -> link index
+        self.joint_ids = [by_name[n] for n in contract.JOINT_NAMES]
+        self.foot_links = [by_name[f] for f in contract.FOOT_FRAMES]
+        self.r_B_com = np.asarray(self._pb(pb.getDynamicsInfo, self.body, -1)[3])
+        self.effort_limit = self.robot.effort_limit.copy()
+        for link in [-1, *range(self._pb(pb.getNumJoints, self.body))]:
+            self._pb(pb.changeDynamics, self.body, link, linearDamping=0.0, angularDamping=0.0,
+                     jointDamping=c.joint_damping)
+        for link in self.foot_links:
+            self._pb(pb.changeDynamics, self.body, link, lateralFriction=c.foot_friction, restitution=0.0)
+        # Torque control: the default velocity motors must be switched off (force 0);
+        # joint friction is modelled as such a motor holding zero velocity.
+        self._pb(pb.setJointMotorControlArray, self.body, self.joint_ids, pb.VELOCITY_CONTROL,
+                 targetVelocities=[0.0] * contract.NUM_JOINTS, forces=[c.joint_friction] * contract.NUM_JOINTS)
+
+    # -- state ---------------------------------------------------------------------------
+    def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Put the robot in configuration q with velocity v (pinocchio conventions)."""
+        base, jq, jv = pin_to_bullet(q, v, self.r_B_com)
+        self._pb(pb.resetBasePositionAndOrientation, self.body, base.p_W_com.tolist(), base.quat_WB.tolist())
+        self._pb(pb.resetBaseVelocity, self.body, base.v_W_com.tolist(), base.omega_W.tolist())
+        for jid, a, w in zip(self.joint_ids, jq, jv, strict=True):
+            self._pb(pb.resetJointState, self.body, jid, float(a), float(w))
+        self._last_v_W = base.v_W_com.copy()
+
+    def true_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free (q, v) in pinocchio conventions."""
+        pos, quat = self._pb(pb.getBasePositionAndOrientation, self.body)
+        lin, ang = self._pb(pb.getBaseVelocity, self.body)
+        js = self._pb(pb.getJointStates, self.body, self.joint_ids)
+        base = BulletBaseState(np.asarray(pos), np.asarray(quat), np.asarray(lin), np.asarray(ang))
+        return bullet_to_pin(base, np.array([s[0] for s in js]), np.array([s[1] for s in js]), self.r_B_com)
+
+    def standing_configuration(self, x: float | None = None, y: float | None = None) -> np.ndarray:
+        """The nominal posture with the lowest foot just above the terrain at (x, y)."""
+        import pinocchio as pin
+
+        q = self.robot.q_nominal.copy()
+        q[0] = self.config.start_x if x is None else x
+        q[1] = self.config.start_y if y is None else y
+        q[2] = 0.0
+        data = self.robot.data()
+        pin.framesForwardKinematics(self.robot.model, data, q)
+        lift = max(float(self.course.height(*data.oMf[f].translation[:2])) - (data.oMf[f].translation[2]
+                   - self.robot.foot_radius) for f in self.robot.foot_frames)
+        q[2] = lift + RESET_CLEARANCE
+        return q
+
+    def reset(self, q: np.ndarray | None = None) -> SimState:
+        """Start a run: robot at ``q`` (default: nominal standing) at rest, tick 0."""
+        q0 = self.standing_configuration() if q is None else np.asarray(q, dtype=float)
+        self.set_state(q0, np.zeros(contract.NV))
+        self._tick = 0
+        self._tau = np.zeros(contract.NUM_JOINTS)
+        self._history.clear()
+        self._rng = np.random.default_rng(self.config.seed)
+        state = self._measure(np.zeros((4, 3)), np.zeros(3))
+        self._history.append(state)
+        return state
+
+    def step(self, tau: np.ndarray) -> SimState:
+        """Apply joint torques (contract order) for one control period; the new measured state."""
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (contract.NUM_JOINTS,) or not np.all(np.isfinite(tau)):
+            raise ValueError(f"tau must be {contract.NUM_JOINTS} finite torques, got {tau!r}")
+        self._tau = np.clip(tau, -self.effort_limit, self.effort_limit)
+        forces = np.zeros((4, 3))
+        v_before = np.asarray(self._pb(pb.getBaseVelocity, self.body)[0])
+        for _ in range(self.config.substeps):
+            self._pb(pb.setJointMotorControlArray, self.body, self.joint_ids, pb.TORQUE_CONTROL,
+                     forces=self._tau.tolist())
+            self._pb(pb.stepSimulation)
+            forces += self._foot_forces()
+        forces /= self.config.substeps
+        v_after = np.asarray(self._pb(pb.getBaseVelocity, self.body)[0])
+        self._tick += 1
+        accel_W = (v_after - v_before) / self.config.control_period
+        state = self._measure(forces, accel_W)
+        self._history.append(state)
+        return self._history[0]
+
+    def apply_push(self, force_W: np.ndarray) -> None:
+        """Apply an external force (N, world frame) at the body origin for the next physics step."""
+        pos = self._pb(pb.getBasePositionAndOrientation, self.body)[0]
+        self._pb(pb.applyExternalForce, self.body, -1, list(map(float, force_W)), list(pos), pb.WORLD_FRAME)
+
+    def _foot_forces(self) -> np.ndarray:
+        """Force of the ground (and obstacles) on each foot, W frame, this physics step."""
+        out = np.zeros((4, 3))
+        for i, link in enumerate(self.foot_links):
+            for cp in self._pb(pb.getContactPoints, bodyA=self.body, linkIndexA=link):
+                # contactNormalOnB points from B (ground) towards A (the foot), so the normal
+                # force on the foot is +n; the lateral friction forces are reported as acting
+                # on B, so on the foot they count negatively (test_sim_core checks this with a
+                # steady push: the feet's horizontal forces sum to minus the push).
+                out[i] += cp[9] * np.asarray(cp[7]) - cp[10] * np.asarray(cp[11]) - cp[12] * np.asarray(cp[13])
+        return out
+
+    def _measure(self, forces: np.ndarray, accel_W: np.ndarray) -> SimState:
+        c, rng = self.config, self._rng
+        q, v = self.true_state()
+        R_WB = quat_to_matrix(q[3:7])
+        n = contract.NUM_JOINTS
+        qm, vm = q.copy(), v.copy()
+        if c.noise_joint_angle:
+            qm[7:] += rng.normal(0.0, c.noise_joint_angle, n)
+        if c.noise_joint_velocity:
+            vm[6:] += rng.normal(0.0, c.noise_joint_velocity, n)
+        fm = forces + (rng.normal(0.0, c.noise_foot_force, (4, 3)) if c.noise_foot_force else 0.0)
+        gyro = v[3:6] + (rng.normal(0.0, c.noise_gyro, 3) if c.noise_gyro else 0.0)
+        accel = R_WB.T @ (accel_W + np.array([0.0, 0.0, GRAVITY]))
+        if c.noise_accel:
+            accel = accel + rng.normal(0.0, c.noise_accel, 3)
+        mocap = q[0:3] + (rng.normal(0.0, c.noise_mocap_position, 3) if c.noise_mocap_position else 0.0)
+        qm[0:3] = mocap
+        return SimState(
+            tick=self._tick, t=self._tick * c.control_period, q=qm, v=vm, tau_measured=self._tau.copy(),
+            foot_forces=fm, contact=np.linalg.norm(forces, axis=1) > c.contact_threshold,
+            imu_quat=q[3:7].copy(), imu_gyro=gyro, imu_accel=accel, mocap_position=mocap,
+            mocap_quat=q[3:7].copy(), truth_q=q, truth_v=v, fallen=self._fallen(q, R_WB),
+        )
+
+    def _fallen(self, q: np.ndarray, R_WB: np.ndarray) -> bool:
+        clearance = q[2] - float(self.course.height(q[0], q[1], perceived=False))
+        tilt = float(np.arccos(np.clip(R_WB[2, 2], -1.0, 1.0)))
+        return bool(clearance < self.config.fall_height or tilt > self.config.fall_tilt)
+
+    # -- exports -------------------------------------------------------------------------
+    def perceived_height_map(self, resolution: float | None = None) -> HeightMap:
+        """The map handed to the planner: the course without unperceived obstacles."""
+        return self.course.height_map(resolution or self.config.map_resolution)
+
+    def with_config(self, **changes) -> SimConfig:
+        return replace(self.config, **changes)
+
+    def close(self) -> None:
+        if self.client >= 0 and pb.isConnected(physicsClientId=self.client):
+            pb.disconnect(physicsClientId=self.client)
+        self.client = -1
+
+    def __enter__(self) -> LittleDogSim:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,1 @@
+"""Tools of the ldog stack: bag recording and replay, scripted runs, reports."""

@@ -1,0 +1,97 @@
+"""The simulator core: standing, force sensing, limits, determinism, noise and latency."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ldog_sim.physics import GRAVITY, LittleDogSim
+from ldog_sim.sim_config import SimConfig
+from msg_defs.errors import ConfigError
+
+# A PD hold of the nominal posture (N m/rad, N m s/rad). The D gain must stay below
+# about 2 I/dt for the lightest joint (shank about the knee, I ~ 8e-5 kg m^2, dt = 2 ms),
+# or the sampled loop goes unstable while a foot is unloaded.
+KP_HOLD, KD_HOLD = 8.0, 0.05
+STAND_SECONDS = 5.0
+WEIGHT_TOL = 0.02
+
+
+def _hold(sim: LittleDogSim, seconds: float, push=None):
+    state = sim.reset()
+    q_nom = sim.robot.q_nominal[7:]
+    states = []
+    for _ in range(round(seconds / sim.config.control_period)):
+        if push is not None:
+            sim.apply_push(push)
+        state = sim.step(-KP_HOLD * (state.q[7:] - q_nom) - KD_HOLD * state.v[6:])
+        states.append(state)
+    return states
+
+
+def test_stands_five_seconds_and_feet_carry_the_weight():
+    with LittleDogSim() as sim:
+        states = _hold(sim, STAND_SECONDS)
+        weight = sim.robot.total_mass * GRAVITY
+    assert not any(s.fallen for s in states)
+    last = states[-250:]
+    fz = np.mean([s.foot_forces[:, 2].sum() for s in last])
+    assert fz == pytest.approx(weight, rel=WEIGHT_TOL)
+    assert all(s.contact.all() for s in last)
+    assert states[-1].q[2] > 0.14
+    np.testing.assert_allclose(states[-1].imu_accel, [0, 0, GRAVITY], atol=0.05)
+
+
+def test_friction_forces_balance_a_steady_push():
+    """Newton: at rest, the feet's forces sum to minus (push + gravity)."""
+    push = np.array([1.0, -0.7, 0.0])
+    with LittleDogSim() as sim:
+        # apply_push acts for one physics step, so with 2 substeps the mean push is half of it
+        states = _hold(sim, 3.0, push=push)
+        weight = sim.robot.total_mass * GRAVITY
+    mean_push = push / sim.config.substeps
+    total = np.mean([s.foot_forces.sum(axis=0) for s in states[-100:]], axis=0)
+    np.testing.assert_allclose(total, -mean_push + [0, 0, weight], atol=0.02)
+
+
+def test_torques_are_clamped_to_the_effort_limits():
+    with LittleDogSim() as sim:
+        sim.reset()
+        s = sim.step(np.full(12, 100.0))
+        np.testing.assert_allclose(s.tau_measured, sim.effort_limit)
+        with pytest.raises(ValueError, match="12 finite torques"):
+            sim.step(np.full(12, np.nan))
+
+
+def _trajectory(cfg: SimConfig, ticks: int = 200) -> np.ndarray:
+    with LittleDogSim(cfg) as sim:
+        return np.array([np.concatenate([s.q, s.v, s.foot_forces.ravel()]) for s in _hold(sim, ticks * 0.002)])
+
+
+def test_runs_are_reproducible_from_config_and_seed():
+    noisy = SimConfig(seed=3, noise_joint_angle=0.002, noise_foot_force=0.3, noise_mocap_position=0.001)
+    a, b = _trajectory(noisy), _trajectory(noisy)
+    np.testing.assert_array_equal(a, b)
+    c = _trajectory(SimConfig(seed=4, noise_joint_angle=0.002, noise_foot_force=0.3, noise_mocap_position=0.001))
+    assert np.abs(a - c).max() > 1e-4
+
+
+def test_latency_delays_readings_by_whole_ticks():
+    with LittleDogSim(SimConfig(latency_ticks=3)) as sim:
+        sim.reset()
+        ticks = [sim.step(np.zeros(12)).tick for _ in range(6)]
+    assert ticks == [0, 0, 0, 1, 2, 3]
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"course": "moon"}, "choose one of"),
+    ({"control_period": -0.002}, "out of range"),
+    ({"control_period": 0.0025}, "whole multiple"),
+    ({"seed": -1}, "non-negative"),
+    ({"obstacle_height": 0.5}, "out of range"),
+    ({"warp": 1}, "unknown simulator parameters"),
+    ({"seed": "x"}, "must be of type int"),
+])
+def test_bad_parameters_name_the_value(params, match):
+    with pytest.raises(ConfigError, match=match):
+        SimConfig.from_params(params)
