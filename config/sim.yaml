@@ -28,3 +28,5 @@ ldog_sim:
     fall_tilt: 1.0            # rad, body tilt beyond this = fallen
     command_timeout: 1.0      # s (wall clock), lockstep wait before holding the last command
     map_resolution: 0.01      # m, perceived height map export
+    duration: 0.0             # s of sim time, 0 = until stopped
+    wait_for_controller: true # hold tick 0 until the first command arrives

@@ -10,6 +10,36 @@ from msg_defs.errors import ConfigError, check_choice, check_range
 MODES = ("lockstep", "realtime")
 MAX_LATENCY_TICKS = 50
 PERIOD_RATIO_TOLERANCE = 1e-9
+MAX_SEED = 2**31 - 1
+
+# name: (low, high, low bound open). Used by SimConfig and by the node's parameter ranges.
+RANGES: dict[str, tuple[float, float, bool]] = {
+    "seed": (0, MAX_SEED, False),
+    "control_period": (0.0, 0.1, True),
+    "physics_period": (0.0, 0.01, True),
+    "obstacle_height": (0.0, 0.10, False),
+    "obstacle_x": (-10.0, 10.0, False),
+    "obstacle_y": (-10.0, 10.0, False),
+    "start_x": (-10.0, 10.0, False),
+    "start_y": (-10.0, 10.0, False),
+    "foot_friction": (0.0, 5.0, False),
+    "joint_damping": (0.0, 1.0, False),
+    "joint_friction": (0.0, 1.0, False),
+    "contact_threshold": (0.0, 100.0, False),
+    "noise_joint_angle": (0.0, 1.0, False),
+    "noise_joint_velocity": (0.0, 10.0, False),
+    "noise_foot_force": (0.0, 10.0, False),
+    "noise_gyro": (0.0, 10.0, False),
+    "noise_accel": (0.0, 10.0, False),
+    "noise_mocap_position": (0.0, 1.0, False),
+    "latency_ticks": (0, MAX_LATENCY_TICKS, False),
+    "fall_height": (0.0, 1.0, False),
+    "fall_tilt": (0.0, math.pi, True),
+    "command_timeout": (0.0, 60.0, True),
+    "map_resolution": (0.0, 0.2, True),
+    "duration": (0.0, 1e6, False),
+}
+INTEGER_FIELDS = ("seed", "latency_ticks")
 
 
 @dataclass(frozen=True)
@@ -18,7 +48,8 @@ class SimConfig:
 
     Periods in seconds; noise values are standard deviations (rad, rad/s, N, m, rad);
     ``latency_ticks`` delays every sensor reading by that many control ticks.
-    An ``obstacle_height`` of 0 means no unperceived obstacle.
+    An ``obstacle_height`` of 0 means no unperceived obstacle; a ``duration`` of 0 runs
+    until stopped; ``wait_for_controller`` holds tick 0 until the first command arrives.
     """
 
     course: str = "flat"
@@ -48,34 +79,29 @@ class SimConfig:
     fall_tilt: float = 1.0
     command_timeout: float = 1.0
     map_resolution: float = 0.01
+    duration: float = 0.0
+    wait_for_controller: bool = True
 
     def __post_init__(self) -> None:
         from ldog_sim.terrain import course_names
 
         check_choice("course", self.course, course_names())
         check_choice("mode", self.mode, MODES)
-        check_range("control_period", self.control_period, 0.0, 0.1, low_open=True)
-        check_range("physics_period", self.physics_period, 0.0, 0.01, low_open=True)
+        for name, (low, high, low_open) in RANGES.items():
+            value = getattr(self, name)
+            if isinstance(value, int) and not isinstance(value, bool) and name in INTEGER_FIELDS:
+                if not low <= value <= high:
+                    raise ConfigError(f"{name}={value!r} is out of range [{low}, {high}]")
+            else:
+                check_range(name, value, low, high, low_open=low_open)
         ratio = self.control_period / self.physics_period
         if abs(ratio - round(ratio)) > PERIOD_RATIO_TOLERANCE * ratio or round(ratio) < 1:
             raise ConfigError(f"control_period={self.control_period} must be a whole multiple of "
                               f"physics_period={self.physics_period}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError(f"seed={self.seed!r} must be a non-negative integer")
-        check_range("obstacle_height", self.obstacle_height, 0.0, 0.10)
-        check_range("foot_friction", self.foot_friction, 0.0, 5.0)
-        check_range("joint_damping", self.joint_damping, 0.0, 1.0)
-        check_range("joint_friction", self.joint_friction, 0.0, 1.0)
-        check_range("contact_threshold", self.contact_threshold, 0.0, 100.0)
-        for f in fields(self):
-            if f.name.startswith("noise_"):
-                check_range(f.name, getattr(self, f.name), 0.0, 10.0)
-        if not isinstance(self.latency_ticks, int) or not 0 <= self.latency_ticks <= MAX_LATENCY_TICKS:
-            raise ConfigError(f"latency_ticks={self.latency_ticks!r} is out of range [0, {MAX_LATENCY_TICKS}]")
-        check_range("fall_height", self.fall_height, 0.0, 1.0)
-        check_range("fall_tilt", self.fall_tilt, 0.0, math.pi, low_open=True)
-        check_range("command_timeout", self.command_timeout, 0.0, 60.0, low_open=True)
-        check_range("map_resolution", self.map_resolution, 0.0, 0.2, low_open=True)
+        for name in INTEGER_FIELDS:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"{name}={value!r} must be an integer")
 
     @property
     def substeps(self) -> int:
@@ -90,10 +116,13 @@ class SimConfig:
             raise ConfigError(f"unknown simulator parameters {unknown}; valid: {', '.join(known)}")
         kwargs = {}
         for name, value in params.items():
-            want = type(getattr(SimConfig(), name)) if name != "course" else str
+            want = type(getattr(DEFAULTS, name))
             if want is float and isinstance(value, int) and not isinstance(value, bool):
                 value = float(value)
             if not isinstance(value, want) or (want is int and isinstance(value, bool)):
                 raise ConfigError(f"simulator parameter {name}={value!r} must be of type {want.__name__}")
             kwargs[name] = value
         return SimConfig(**kwargs)
+
+
+DEFAULTS = SimConfig()

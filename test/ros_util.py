@@ -15,6 +15,7 @@ VENV_BIN = Path(sys.executable).parent
 _domain_counter = itertools.count()
 MAX_DOMAIN_ID = 101  # highest ROS_DOMAIN_ID whose ports fit the default Linux range
 GRACE_SECONDS = 5.0
+LOG_TAIL_CHARS = 3000
 
 
 def fresh_domain_id() -> int:
@@ -70,7 +71,8 @@ def wait_for(condition: Callable[[], bool], timeout: float, what: str, poll: Cal
     while not condition():
         for p in procs:
             if p.poll() is not None:
-                raise AssertionError(f"process exited ({p.returncode}) while waiting for {what}:\n{log_text(p)[-3000:]}")
+                tail = log_text(p)[-LOG_TAIL_CHARS:]
+                raise AssertionError(f"process exited ({p.returncode}) while waiting for {what}:\n{tail}")
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
         if poll is not None:

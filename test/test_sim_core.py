@@ -87,7 +87,7 @@ def test_latency_delays_readings_by_whole_ticks():
     ({"course": "moon"}, "choose one of"),
     ({"control_period": -0.002}, "out of range"),
     ({"control_period": 0.0025}, "whole multiple"),
-    ({"seed": -1}, "non-negative"),
+    ({"seed": -1}, "out of range"),
     ({"obstacle_height": 0.5}, "out of range"),
     ({"warp": 1}, "unknown simulator parameters"),
     ({"seed": "x"}, "must be of type int"),

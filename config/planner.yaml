@@ -1,0 +1,39 @@
+# Defaults of the ldog planner (ldog_planner/*, paper Sec. IV). SI units: m, s, rad.
+# Every key maps to a field of FootholdParams, CogParams or SwingParams
+# (PlannerParams.from_params rejects unknown keys).
+ldog_planner:
+  ros__parameters:
+    # --- COG planner (cog_planner.CogParams, paper Sec. IV.B steps 1-7) ---
+    v_x: 0.04               # average desired forward COG velocity (m/s)
+    m_s: 0.02               # static stability margin (m)
+    g: 0.2                  # velocity gain (s): margin m = max(0, m_s - g|v_x|), |v_y| = |v_x|(1 - g|v_x|/m_s)
+    body_height: 0.16       # body origin above the mean ground under the feet (m), as robot.yaml
+    min_swing_time: 0.35    # shortest single swing (s); the swing spline segment is stretched to 2x this
+    transfer_factor: 2.0    # start/stop segments (and baseline transfers) take factor * distance / v_x
+    min_transfer_time: 0.3  # shortest start/stop/transfer segment (s)
+    # --- footholds (footholds.FootholdParams, method 4.1) ---
+    step_length: 0.08       # nominal step length L of every foot per 4-step cycle (m)
+    search_half_length: 0.06  # candidate window around the nominal target, along the heading (m)
+    search_half_width: 0.025  # ... and sideways (m)
+    candidate_spacing: 0.005  # candidate grid spacing (m)
+    patch_radius: 0.012     # foot support patch for the roughness test (m)
+    max_slope: 0.45         # steepest admissible local slope (rad)
+    max_patch_range: 0.012  # largest height range inside the patch (m): rough cells and cracks
+    edge_height: 0.012      # a height jump above this between neighbouring cells is an edge (m)
+    min_edge_distance: 0.02 # admissible footholds are at least this far from an edge or unknown cell (m)
+    edge_preferred: 0.04    # closer than this to an edge costs w_edge per metre (m)
+    max_height_diff: 0.09   # foothold height within this of the other stance feet (m)
+    reach_min_fraction: 0.55  # hip-to-foot distance range, as fractions of the leg length
+    reach_max_fraction: 0.93
+    final_fraction: 0.5     # within this many step lengths of the goal the feet square up
+    max_steps: 400          # give up (PlanningError) after this many steps
+    w_slope: 0.02           # cost per rad of slope
+    w_roughness: 2.0        # cost per m of patch height range
+    w_edge: 1.0             # cost per m closer than edge_preferred to an edge
+    w_nominal: 40.0         # cost per m^2 of distance from the nominal target
+    w_step: 10.0            # cost per m^2 of step-length deviation from step_length
+    # --- swing (swing.SwingParams, paper Sec. IV.B "swing leg trajectory") ---
+    clearance: 0.025        # foot sphere bottom above the terrain's convex hull (m)
+    lift_fraction: 0.3      # share of the swing time for lifting (and for lowering)
+    overlap: 0.3            # share of the lift during which the foot already travels (checked, else 0)
+    profile_spacing: 0.005  # terrain profile sampling along the swing path (m)

@@ -1,0 +1,258 @@
+"""Foothold sequence from the perceived height map (paper Sec. IV.A; method §4.1).
+
+The paper assumes a feasible foothold sequence is given; we plan one. Legs swing in the
+steady crawl order LH, LF, RH, RF (``contract.SWING_ORDER``) along the straight line from
+the start to the goal (heading psi). For each step a grid of candidate cells around the
+nominal target is scored and the cheapest *admissible* cell wins.
+
+Nominal target (steady crawl): every foot steps by the step length L once per 4-step
+cycle and is placed L/2 ahead of its hip, so it ends its stance L/2 behind it. Averaged
+over the 4 stance feet the feet lie L/8 behind their hips, hence the body reference of
+step k is ``b_k = mean(foot - nominal offset) + L/8 along psi`` ([choice]; projected
+laterally onto the start-goal line). The last cycle squares the feet up around the goal.
+
+Admissible ([choice] thresholds in :class:`FootholdParams`): finite height; local slope
+below ``max_slope``; height range in a foot-sized patch below ``max_patch_range``
+(rough cells, cracks); distance to the nearest edge (height jump > ``edge_height`` or an
+unknown cell) at least ``min_edge_distance``; height within ``max_height_diff`` of the
+other stance feet; reachable from its hip (``kinematics``) at the start and at the end of
+its stance. Cost ([choice] weights): ``w_slope*slope + w_roughness*range +
+w_edge*max(0, edge_preferred - edge_distance) + w_nominal*|p - p_nom|^2 +
+w_step*(step - L)^2``. Step length adapts because the window reaches past gaps and
+edges; nothing admissible → :class:`PlanningError` saying where and why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from msg_defs import contract
+from msg_defs.errors import ConfigError, PlanningError, check_range
+from msg_defs.height_map import HeightMap
+from ldog_planner.kinematics import LegGeometry, yaw_matrix
+
+STEADY_FOOT_LAG = 1.0 / 8.0
+"""Mean lag of the 4 stance feet behind their hips, in step lengths (steady crawl)."""
+LEAD_OF_PLACEMENT = 0.5
+"""A new foot lands this many step lengths ahead of its hip."""
+
+
+@dataclass(frozen=True)
+class FootholdParams:
+    """Foothold search parameters (SI units; weights are per unit of their term)."""
+
+    step_length: float = 0.08
+    search_half_length: float = 0.06
+    search_half_width: float = 0.025
+    candidate_spacing: float = 0.005
+    patch_radius: float = 0.012
+    max_slope: float = 0.45
+    max_patch_range: float = 0.012
+    edge_height: float = 0.012
+    min_edge_distance: float = 0.02
+    edge_preferred: float = 0.04
+    max_height_diff: float = 0.09
+    reach_min_fraction: float = 0.55
+    reach_max_fraction: float = 0.93
+    final_fraction: float = 0.5
+    max_steps: int = 400
+    w_slope: float = 0.02
+    w_roughness: float = 2.0
+    w_edge: float = 1.0
+    w_nominal: float = 40.0
+    w_step: float = 10.0
+
+    def __post_init__(self) -> None:
+        check_range("step_length", self.step_length, 0.0, 0.2, low_open=True)
+        check_range("search_half_length", self.search_half_length, 0.0, 0.2)
+        check_range("search_half_width", self.search_half_width, 0.0, 0.1)
+        check_range("candidate_spacing", self.candidate_spacing, 0.0, 0.05, low_open=True)
+        check_range("patch_radius", self.patch_radius, 0.0, 0.05)
+        check_range("max_slope", self.max_slope, 0.0, 1.5, low_open=True)
+        check_range("max_patch_range", self.max_patch_range, 0.0, 0.1, low_open=True)
+        check_range("edge_height", self.edge_height, 0.0, 0.2, low_open=True)
+        check_range("min_edge_distance", self.min_edge_distance, 0.0, 0.1)
+        check_range("edge_preferred", self.edge_preferred, self.min_edge_distance, 0.2)
+        check_range("max_height_diff", self.max_height_diff, 0.0, 0.2, low_open=True)
+        check_range("reach_min_fraction", self.reach_min_fraction, 0.0, 1.0)
+        check_range("reach_max_fraction", self.reach_max_fraction, self.reach_min_fraction, 1.0, low_open=True)
+        check_range("final_fraction", self.final_fraction, 0.0, 2.0)
+        check_range("max_steps", self.max_steps, 4, 100000)
+        for name in ("w_slope", "w_roughness", "w_edge", "w_nominal", "w_step"):
+            check_range(name, getattr(self, name), 0.0)
+
+    @classmethod
+    def from_params(cls, params: dict) -> FootholdParams:
+        """Build from a ROS-parameter mapping (keys not of this class are ignored)."""
+        return cls(**{f.name: params[f.name] for f in fields(cls) if f.name in params})
+
+
+@dataclass(frozen=True)
+class FootholdPlan:
+    """``initial`` (4, 3) footholds (contract order); step i moves leg ``legs[i]`` to ``targets[i]``."""
+
+    initial: np.ndarray
+    legs: np.ndarray
+    targets: np.ndarray
+    heading: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "initial", np.asarray(self.initial, dtype=float).reshape(4, 3))
+        object.__setattr__(self, "legs", np.asarray(self.legs, dtype=int).reshape(-1))
+        object.__setattr__(self, "targets", np.asarray(self.targets, dtype=float).reshape(-1, 3))
+        if self.legs.size != self.targets.shape[0]:
+            raise ConfigError("FootholdPlan: one target per step")
+
+    def states(self) -> np.ndarray:
+        """Foothold sets after each step: (n_steps + 1, 4, 3), entry 0 the initial one."""
+        out = np.empty((self.legs.size + 1, 4, 3))
+        out[0] = self.initial
+        for i, (leg, p) in enumerate(zip(self.legs, self.targets, strict=True)):
+            out[i + 1] = out[i]
+            out[i + 1, leg] = p
+        return out
+
+
+@dataclass(frozen=True)
+class TerrainFeatures:
+    """Per-cell slope (rad), patch height range (m) and distance to the nearest edge (m)."""
+
+    slope: np.ndarray
+    patch_range: np.ndarray
+    edge_distance: np.ndarray
+
+
+def _window_reduce(h: np.ndarray, radius: int, fn) -> np.ndarray:
+    pad = np.pad(h, radius, mode="constant", constant_values=np.nan)
+    win = np.lib.stride_tricks.sliding_window_view(pad, (2 * radius + 1, 2 * radius + 1))
+    return fn(win, axis=(-2, -1))
+
+
+def terrain_features(hm: HeightMap, params: FootholdParams) -> TerrainFeatures:
+    """Feature grids of the whole map (NaN-propagating: unknown cells make neighbours bad)."""
+    h = hm.heights
+    res = hm.resolution
+    gx, gy = np.gradient(h, res)
+    slope = np.arctan(np.hypot(gx, gy))
+    k = max(1, int(round(params.patch_radius / res)))
+    patch_range = _window_reduce(h, k, np.max) - _window_reduce(h, k, np.min)
+    local = _window_reduce(h, 1, np.max) - _window_reduce(h, 1, np.min)
+    edge = ~(local <= params.edge_height)  # NaN counts as an edge
+    r = int(np.ceil(params.edge_preferred / res))
+    dist = np.full(h.shape, np.inf)
+    offsets = sorted(((di, dj) for di in range(-r, r + 1) for dj in range(-r, r + 1)), key=lambda o: o[0]**2 + o[1]**2)
+    pad = np.pad(edge, r, mode="constant", constant_values=True)
+    nx, ny = h.shape
+    for di, dj in offsets:
+        d = res * float(np.hypot(di, dj))
+        hit = pad[r + di:r + di + nx, r + dj:r + dj + ny] & ~np.isfinite(dist)
+        dist[hit] = d
+    dist[~np.isfinite(dist)] = (r + 1) * res
+    return TerrainFeatures(slope, patch_range, dist)
+
+
+def nominal_footholds(hm: HeightMap, geometry: LegGeometry, x: float, y: float, yaw: float) -> np.ndarray:
+    """Feet under the hips of a body standing at (x, y, yaw), on the map surface."""
+    feet = np.array([x, y, 0.0]) + geometry.foot_B @ yaw_matrix(yaw).T
+    z = np.asarray(hm.height(feet[:, 0], feet[:, 1]), dtype=float)
+    if not np.all(np.isfinite(z)):
+        bad = [f"{contract.LEGS[i]} ({feet[i, 0]:.3f}, {feet[i, 1]:.3f})" for i in np.flatnonzero(~np.isfinite(z))]
+        raise PlanningError(f"start pose ({x:.3f}, {y:.3f}) puts feet off the map or on unknown cells: {bad}")
+    feet[:, 2] = z + geometry.foot_radius
+    return feet
+
+
+def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, float], geometry: LegGeometry,
+                   params: FootholdParams, features: TerrainFeatures | None = None) -> FootholdPlan:
+    """Footholds from ``start_feet`` (4, 3) to the goal, whole 4-step cycles in swing order."""
+    feet = np.asarray(start_feet, dtype=float).reshape(4, 3).copy()
+    gx, gy = float(goal[0]), float(goal[1])
+    if not (hm.contains(gx, gy) and np.isfinite(hm.height(gx, gy))):
+        raise PlanningError(f"goal ({gx:.3f}, {gy:.3f}) is off the map [{hm.x0:.3f}, {hm.x_max:.3f}] x "
+                            f"[{hm.y0:.3f}, {hm.y_max:.3f}] or on an unknown cell")
+    for i, p in enumerate(feet):
+        if not hm.contains(p[0], p[1]):
+            raise PlanningError(f"start foot {contract.LEGS[i]} ({p[0]:.3f}, {p[1]:.3f}) is off the map")
+    feat = features if features is not None else terrain_features(hm, params)
+    L = params.step_length
+    start_xy = np.mean(feet[:, :2] - geometry.foot_B[:, :2], axis=0)  # heading-free: offsets are symmetric
+    delta = np.array([gx, gy]) - start_xy
+    heading = float(np.arctan2(delta[1], delta[0])) if np.linalg.norm(delta) > 0 else 0.0
+    R = yaw_matrix(heading)
+    e = R[:2, 0]
+    lateral = R[:2, 1]
+    foot_B_W = geometry.foot_B @ R.T
+    hip_B_W = geometry.hip_B @ R.T
+    du = np.arange(-params.search_half_length, params.search_half_length + 1e-12, params.candidate_spacing)
+    dw = np.arange(-params.search_half_width, params.search_half_width + 1e-12, params.candidate_spacing)
+    UU, WW = np.meshgrid(du, dw, indexing="ij")
+    offsets = UU.reshape(-1, 1) * e + WW.reshape(-1, 1) * lateral
+    legs, targets = [], []
+    final = False
+    while not final:
+        body = np.mean(feet[:, :2] - foot_B_W[:, :2], axis=0)
+        final = float((np.array([gx, gy]) - body) @ e) <= params.final_fraction * L
+        for name in contract.SWING_ORDER:
+            leg = contract.LEGS.index(name)
+            body = np.mean(feet[:, :2] - foot_B_W[:, :2], axis=0) + STEADY_FOOT_LAG * L * e
+            body = start_xy + ((body - start_xy) @ e) * e  # project onto the start-goal line
+            if final:
+                b0, b1 = body, np.array([gx, gy])
+                nominal = b1 + foot_B_W[leg, :2]
+            else:
+                b0, b1 = body, body + L * e
+                nominal = body + foot_B_W[leg, :2] + LEAD_OF_PLACEMENT * L * e
+            w_step = 0.0 if final else params.w_step  # squaring-up steps have no nominal length
+            p = _choose(hm, feat, feet, leg, nominal, nominal + offsets, b0, b1, hip_B_W, geometry, params, e,
+                        len(legs), w_step)
+            feet[leg] = p
+            legs.append(leg)
+            targets.append(p)
+        if len(legs) > params.max_steps:
+            raise PlanningError(f"goal ({gx:.3f}, {gy:.3f}) not reached within max_steps={params.max_steps} "
+                                f"steps (body at {body[0]:.3f}, {body[1]:.3f})")
+    return FootholdPlan(np.asarray(start_feet, dtype=float), np.array(legs), np.array(targets), heading)
+
+
+def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, hip_B_W, geometry, params, e, k, w_step) -> np.ndarray:
+    """Cheapest admissible candidate for one step; PlanningError with the rejection counts."""
+    z = np.asarray(hm.height(cand[:, 0], cand[:, 1]), dtype=float)
+    res = hm.resolution
+    i = np.clip(np.round((cand[:, 0] - hm.x0) / res).astype(int), 0, hm.shape[0] - 1)
+    j = np.clip(np.round((cand[:, 1] - hm.y0) / res).astype(int), 0, hm.shape[1] - 1)
+    known = np.isfinite(z)
+    slope = np.where(known, feat.slope[i, j], np.inf)
+    rng = np.where(known, feat.patch_range[i, j], np.inf)
+    edge_d = feat.edge_distance[i, j]
+    pz = z + geometry.foot_radius
+    others = np.delete(feet, leg, axis=0)
+    z_body = (np.sum(others[:, 2]) + pz) / 4.0 + geometry.foot_below_body
+    p3 = np.column_stack([cand, pz])
+    viol = np.zeros(len(cand))
+    for b in (b0, b1):
+        hip = np.column_stack([np.broadcast_to(b + hip_B_W[leg, :2], cand.shape), z_body + hip_B_W[leg, 2]])
+        viol = np.maximum(viol, geometry.reach_violation(p3, hip, params.reach_min_fraction,
+                                                         params.reach_max_fraction))
+    checks = {
+        "unknown/off-map": known,
+        "slope": np.nan_to_num(slope, nan=np.inf) <= params.max_slope,
+        "rough/crack": np.nan_to_num(rng, nan=np.inf) <= params.max_patch_range,
+        "near edge": edge_d >= params.min_edge_distance,
+        "height difference": np.abs(np.where(known, pz, np.inf) - np.mean(others[:, 2])) <= params.max_height_diff,
+        "out of reach": viol <= 0.0,
+    }
+    ok = np.logical_and.reduce(list(checks.values()))
+    if not np.any(ok):
+        counts = ", ".join(f"{name}: {int(np.sum(~mask))}" for name, mask in checks.items())
+        raise PlanningError(f"step {k} ({contract.LEGS[leg]}): no admissible foothold among {len(cand)} cells "
+                            f"around ({nominal[0]:.3f}, {nominal[1]:.3f}); rejected by {counts}")
+    step = (cand - feet[leg, :2]) @ e
+    cost = (params.w_slope * slope + params.w_roughness * rng
+            + params.w_edge * np.maximum(0.0, params.edge_preferred - edge_d)
+            + params.w_nominal * np.sum((cand - nominal) ** 2, axis=1)
+            + w_step * (step - params.step_length) ** 2)
+    cost = np.where(ok, cost, np.inf)
+    best = int(np.argmin(cost))
+    return p3[best]

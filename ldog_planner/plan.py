@@ -1,0 +1,242 @@
+"""The walk plan: footholds, swing splines and the COG spline, sampled as task targets.
+
+``make_plan`` chains the pieces of paper Sec. IV: footholds (Sec. IV.A, our own search),
+the COG path (Sec. IV.B, line-based or the polygon baseline) and the swing trajectories.
+``WalkPlan.sample(t)`` gives the :class:`TaskTarget` at time t: the body follows the COG,
+feet stay at their footholds in stance and follow their swing spline in swing. All pieces
+are quintic with continuous acceleration.
+
+[choice] Body target = COG target - R(yaw) com_B, with com_B the constant COM offset of the
+nominal posture in the body frame (the legs' motion shifts the true COM by a few mm; the
+whole-body IK may correct for it). The body keeps the walking heading (yaw = direction to
+the goal, 0 for a goal straight ahead) and stays level: roll = pitch = 0 even on slopes,
+where the terrain-following COG height absorbs the mean foot height.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from ldog_control.task_space import TaskTarget
+from msg_defs import contract
+from msg_defs.errors import ConfigError, PlanningError, check_choice
+from msg_defs.height_map import HeightMap
+from ldog_planner.cog_planner import CogParams, CogPlan, plan_cog_line
+from ldog_planner.footholds import FootholdParams, FootholdPlan, nominal_footholds, plan_footholds
+from ldog_planner.kinematics import LegGeometry, leg_geometry, yaw_matrix
+from ldog_planner.polygon_planner import plan_cog_polygon
+from ldog_planner.splines import PiecewisePolynomial
+from ldog_planner.swing import SwingParams, swing_trajectory
+
+PLANNERS: tuple[str, ...] = ("line", "polygon")
+JSON_SAMPLE_PERIOD = 0.01
+"""COG samples in plan.json are at most this far apart (s)."""
+REACH_CHECK_PERIOD = 0.05
+"""Period (s) at which the finished plan's stance feet are checked for reach."""
+REACH_CHECK_FRACTION = 1.0
+"""Fraction of the leg length a stance foot may be from its hip in the finished plan."""
+PLAN_JSON_VERSION = 1
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """All planner parameters; ``from_params`` reads the flat ``ldog_planner`` ROS mapping."""
+
+    footholds: FootholdParams = field(default_factory=FootholdParams)
+    cog: CogParams = field(default_factory=CogParams)
+    swing: SwingParams = field(default_factory=SwingParams)
+
+    @classmethod
+    def from_params(cls, params: dict) -> PlannerParams:
+        known = {f.name for c in (FootholdParams, CogParams, SwingParams) for f in fields(c)}
+        unknown = sorted(set(params) - known)
+        if unknown:
+            raise ConfigError(f"unknown planner parameter(s) {unknown}; valid: {sorted(known)}")
+        return cls(FootholdParams.from_params(params), CogParams.from_params(params),
+                   SwingParams.from_params(params))
+
+    def to_dict(self) -> dict:
+        out: dict = {}
+        for part in (self.footholds, self.cog, self.swing):
+            out.update({f.name: getattr(part, f.name) for f in fields(part)})
+        return out
+
+
+@dataclass(frozen=True)
+class Footstep:
+    """One swing of ``leg``: lift off at ``t_liftoff`` from ``start``, touch down on ``target``."""
+
+    leg: str
+    t_liftoff: float
+    t_touchdown: float
+    start: np.ndarray
+    target: np.ndarray
+    swing: PiecewisePolynomial
+
+    def __post_init__(self) -> None:
+        check_choice("leg", self.leg, contract.LEGS)
+        if not self.t_touchdown > self.t_liftoff:
+            raise ConfigError(f"footstep {self.leg}: t_touchdown {self.t_touchdown} <= t_liftoff {self.t_liftoff}")
+        object.__setattr__(self, "start", np.asarray(self.start, dtype=float).reshape(3))
+        object.__setattr__(self, "target", np.asarray(self.target, dtype=float).reshape(3))
+
+
+@dataclass(frozen=True)
+class WalkPlan:
+    """A complete crawl: ``steps`` in time order, ``cog`` (3-D) over [0, duration]."""
+
+    planner: str
+    feet: tuple[str, ...]
+    initial_footholds: np.ndarray
+    steps: list[Footstep]
+    cog: PiecewisePolynomial
+    dco: np.ndarray
+    si: np.ndarray
+    so: np.ndarray
+    params: dict
+    duration: float
+    heading: float = 0.0
+    com_offset_B: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    _legs: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if tuple(self.feet) != contract.LEGS:
+            raise ConfigError(f"plan feet {self.feet} must be the contract order {contract.LEGS}")
+        object.__setattr__(self, "initial_footholds", np.asarray(self.initial_footholds, dtype=float).reshape(4, 3))
+        object.__setattr__(self, "com_offset_B", np.asarray(self.com_offset_B, dtype=float).reshape(3))
+        for name in ("dco", "si", "so"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float).reshape(-1, 3))
+        per_leg = []
+        for leg in contract.LEGS:
+            mine = [s for s in self.steps if s.leg == leg]
+            per_leg.append((np.array([s.t_liftoff for s in mine]), mine))
+        object.__setattr__(self, "_legs", tuple(per_leg))
+
+    def footholds_at(self, t: float) -> np.ndarray:
+        """The foothold of each foot last touched down by time t (swinging feet: their start)."""
+        out = self.initial_footholds.copy()
+        for i, (t_lift, mine) in enumerate(self._legs):
+            k = int(np.searchsorted(t_lift, t, side="right")) - 1
+            if k >= 0:
+                out[i] = mine[k].target if t >= mine[k].t_touchdown else mine[k].start
+        return out
+
+    def sample(self, t: float) -> TaskTarget:
+        """Task-space target at time t (clamped to [0, duration])."""
+        t = float(np.clip(t, 0.0, self.duration))
+        R = yaw_matrix(self.heading)
+        p, v, a = (self.cog.evaluate(t, d) for d in (0, 1, 2))
+        feet = self.initial_footholds.copy()
+        v_feet = np.zeros((4, 3))
+        a_feet = np.zeros((4, 3))
+        stance = np.ones(4, dtype=bool)
+        for i, (t_lift, mine) in enumerate(self._legs):
+            k = int(np.searchsorted(t_lift, t, side="right")) - 1
+            if k < 0:
+                continue
+            step = mine[k]
+            if t < step.t_touchdown:
+                feet[i], v_feet[i], a_feet[i] = (step.swing.evaluate(t, d) for d in (0, 1, 2))
+                stance[i] = False
+            else:
+                feet[i] = step.target
+        quat = np.array([0.0, 0.0, np.sin(0.5 * self.heading), np.cos(0.5 * self.heading)])
+        zero = np.zeros(3)
+        return TaskTarget(t, p - R @ self.com_offset_B, v, a, quat, zero, zero, feet, v_feet, a_feet, stance)
+
+    def to_dict(self) -> dict:
+        n = max(2, int(np.ceil(self.duration / JSON_SAMPLE_PERIOD)) + 1)
+        ts = np.linspace(0.0, self.duration, n)
+        return {
+            "version": PLAN_JSON_VERSION,
+            "planner": self.planner,
+            "feet": list(self.feet),
+            "initial_footholds": {leg: self.initial_footholds[i].tolist() for i, leg in enumerate(self.feet)},
+            "steps": [{"leg": s.leg, "t_liftoff": s.t_liftoff, "t_touchdown": s.t_touchdown,
+                       "from": s.start.tolist(), "to": s.target.tolist(), "swing": s.swing.to_segments()}
+                      for s in self.steps],
+            "cog": {"t": ts.tolist(), "p": self.cog.evaluate(ts).tolist(), "segments": self.cog.to_segments()},
+            "dco": self.dco.tolist(), "si": self.si.tolist(), "so": self.so.tolist(),
+            "params": self.params, "duration": self.duration, "heading": self.heading,
+            "com_offset_B": self.com_offset_B.tolist(),
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict())
+
+    @staticmethod
+    def from_dict(d: dict) -> WalkPlan:
+        try:
+            steps = [Footstep(s["leg"], float(s["t_liftoff"]), float(s["t_touchdown"]), s["from"], s["to"],
+                              PiecewisePolynomial.from_segments(s["swing"])) for s in d["steps"]]
+            return WalkPlan(d["planner"], tuple(d["feet"]),
+                            np.array([d["initial_footholds"][leg] for leg in d["feet"]]), steps,
+                            PiecewisePolynomial.from_segments(d["cog"]["segments"]), d["dco"], d["si"], d["so"],
+                            dict(d["params"]), float(d["duration"]), float(d.get("heading", 0.0)),
+                            np.asarray(d.get("com_offset_B", [0.0, 0.0, 0.0])))
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise ConfigError(f"plan data is malformed: {exc!r}") from exc
+
+    @staticmethod
+    def from_json(text: str) -> WalkPlan:
+        try:
+            return WalkPlan.from_dict(json.loads(text))
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"plan JSON is malformed: {exc}") from exc
+
+
+def plan_cog(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry, planner: str = "line") -> CogPlan:
+    """Dispatch to the line-based planner or the polygon baseline."""
+    check_choice("planner", planner, PLANNERS)
+    return (plan_cog_line if planner == "line" else plan_cog_polygon)(fplan, params, geometry)
+
+
+def start_feet(height_map: HeightMap, start, geometry: LegGeometry) -> np.ndarray:
+    """Start footholds: a (4, 3) array as given, or a pose (x, y, yaw) standing nominally."""
+    arr = np.asarray(start, dtype=float)
+    if arr.shape == (4, 3):
+        return arr
+    if arr.shape == (3,):
+        return nominal_footholds(height_map, geometry, arr[0], arr[1], arr[2])
+    raise ConfigError(f"start must be footholds (4, 3) or a pose (x, y, yaw); got shape {arr.shape}")
+
+
+def make_plan(height_map: HeightMap, start, goal: tuple[float, float], params: PlannerParams | dict | None = None,
+              planner: str = "line", geometry: LegGeometry | None = None) -> WalkPlan:
+    """Plan a crawl from ``start`` (footholds (4, 3) or pose (x, y, yaw)) to ``goal`` (x, y)."""
+    check_choice("planner", planner, PLANNERS)
+    if params is None:
+        params = PlannerParams()
+    elif isinstance(params, dict):
+        params = PlannerParams.from_params(params)
+    geometry = geometry or leg_geometry()
+    feet0 = start_feet(height_map, start, geometry)
+    fplan = plan_footholds(height_map, feet0, goal, geometry, params.footholds)
+    cplan = plan_cog(fplan, params.cog, geometry, planner)
+    states = fplan.states()
+    steps = []
+    for k, leg in enumerate(fplan.legs):
+        t0, t1 = (float(x) for x in cplan.swing_times[k])
+        traj = swing_trajectory(height_map, states[k, leg], fplan.targets[k], t0, t1, params.swing,
+                                geometry.foot_radius)
+        steps.append(Footstep(contract.LEGS[leg], t0, t1, states[k, leg], fplan.targets[k], traj))
+    plan = WalkPlan(planner, contract.LEGS, fplan.initial, steps, cplan.cog, cplan.dco, cplan.si, cplan.so,
+                    params.to_dict(), cplan.cog.end, fplan.heading, geometry.com_B)
+    check_reach(plan, geometry)
+    return plan
+
+
+def check_reach(plan: WalkPlan, geometry: LegGeometry, fraction: float = REACH_CHECK_FRACTION) -> None:
+    """PlanningError if a stance foot leaves its hip's reach anywhere along the plan."""
+    ts = np.arange(0.0, plan.duration, REACH_CHECK_PERIOD)
+    body = plan.cog.evaluate(ts) - yaw_matrix(plan.heading) @ plan.com_offset_B
+    hips = geometry.hips_W(body, plan.heading)
+    for t, hip in zip(ts, hips, strict=True):
+        viol = geometry.reach_violation(plan.footholds_at(t), hip, 0.0, fraction)
+        if np.any(viol > 0):
+            i = int(np.argmax(viol))
+            raise PlanningError(f"at t={t:.2f} s the {contract.LEGS[i]} foot is {viol[i]:.3f} m beyond reach "
+                                f"of its hip (body at {body[np.searchsorted(ts, t)][:2].round(3).tolist()})")

@@ -1,0 +1,143 @@
+"""Swing-foot trajectories over the known terrain (paper Sec. IV.B "Swing leg trajectory").
+
+The paper uses "a simple convex hull computed over the obstacles of the terrain and a
+spline based swing leg trajectory". Per swing we sample the *perceived* height profile
+along the straight ground path from lift-off to touch-down, take its upper convex hull in
+that vertical plane (distance along the path vs. height) and fly the foot centre above
+``hull + clearance + foot radius``.
+
+The trajectory has three rest-to-rest quintic profiles (zero velocity and acceleration at
+both ends, so touch-down velocity is zero): lift to the apex height, travel along the path,
+lower to the target. [choice] The travel may start before the lift ends (``overlap``) —
+the overlapped profile is kept only if it clears the hull at every sample farther than a
+foot radius (along the path) from the lift-off and touch-down points, else the phases
+are run one after the other (which clears it by construction: the foot travels at the apex
+height, the hull maximum plus the margins). Unknown (NaN) cells are ignored; a profile with
+no known cell uses the two endpoints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from msg_defs.errors import check_range
+from msg_defs.height_map import HeightMap
+from ldog_planner.splines import PiecewisePolynomial, constant, quintic, stack
+
+CHECK_SAMPLES = 60
+"""Samples of the swing used to verify clearance of an overlapped profile."""
+
+
+@dataclass(frozen=True)
+class SwingParams:
+    """Clearance (m) above the terrain hull (plus the foot radius); phase shares of the swing time."""
+
+    clearance: float = 0.025
+    lift_fraction: float = 0.3
+    overlap: float = 0.3
+    profile_spacing: float = 0.005
+
+    def __post_init__(self) -> None:
+        check_range("clearance", self.clearance, 0.0, 0.2)
+        check_range("lift_fraction", self.lift_fraction, 0.0, 0.45, low_open=True)
+        check_range("overlap", self.overlap, 0.0, 1.0)
+        check_range("profile_spacing", self.profile_spacing, 0.0, 0.05, low_open=True)
+
+    @classmethod
+    def from_params(cls, params: dict) -> SwingParams:
+        """Build from a ROS-parameter mapping (keys not of this class are ignored)."""
+        return cls(**{f.name: params[f.name] for f in fields(cls) if f.name in params})
+
+
+def upper_hull(s: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Upper convex hull of points (s, h), s increasing (Andrew's monotone chain)."""
+    hull: list[int] = []
+    for i in range(len(s)):
+        while len(hull) >= 2:
+            a, b = hull[-2], hull[-1]
+            cross = (s[b] - s[a]) * (h[i] - h[a]) - (h[b] - h[a]) * (s[i] - s[a])
+            if cross >= 0:  # b lies on or below the chord a-i
+                hull.pop()
+            else:
+                break
+        hull.append(i)
+    idx = np.array(hull)
+    return s[idx], h[idx]
+
+
+def terrain_profile(hm: HeightMap, start: np.ndarray, target: np.ndarray, spacing: float,
+                    foot_radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ground heights along the straight path (distance s from ``start``); endpoints from the feet."""
+    length = float(np.linalg.norm(target[:2] - start[:2]))
+    n = max(2, int(np.ceil(length / spacing)) + 1)
+    s = np.linspace(0.0, length, n)
+    xy = start[:2] + (target[:2] - start[:2]) * (s / max(length, 1e-12))[:, None]
+    h = np.asarray(hm.height(xy[:, 0], xy[:, 1]), dtype=float).reshape(-1)
+    h[0] = min(h[0], start[2] - foot_radius) if np.isfinite(h[0]) else start[2] - foot_radius
+    h[-1] = min(h[-1], target[2] - foot_radius) if np.isfinite(h[-1]) else target[2] - foot_radius
+    known = np.isfinite(h)
+    return s[known], h[known]
+
+
+def swing_trajectory(hm: HeightMap, start: np.ndarray, target: np.ndarray, t_liftoff: float, t_touchdown: float,
+                     params: SwingParams, foot_radius: float) -> PiecewisePolynomial:
+    """Foot-centre spline (3-D) from ``start`` to ``target`` over [t_liftoff, t_touchdown]."""
+    start, target = np.asarray(start, dtype=float), np.asarray(target, dtype=float)
+    T = t_touchdown - t_liftoff
+    s, h = terrain_profile(hm, start, target, params.profile_spacing, foot_radius)
+    hs, hh = upper_hull(s, h)
+    apex = max(float(np.max(hh)) + foot_radius + params.clearance, start[2], target[2])
+    tl = params.lift_fraction * T
+    for overlap in (params.overlap, 0.0):
+        t0 = t_liftoff
+        travel_start = t0 + tl * (1.0 - overlap)
+        travel_end = t_touchdown - tl * (1.0 - overlap)
+        xy = _profile(start[:2], target[:2], t0, travel_start, travel_end, t_touchdown)
+        z = _z_profile(start[2], apex, target[2], t0, t0 + tl, t_touchdown - tl, t_touchdown)
+        traj = stack([xy, z])
+        if overlap == 0.0 or clears(traj, start, target, hs, hh, foot_radius + params.clearance, foot_radius):
+            return traj
+    return traj  # pragma: no cover - the loop always returns on overlap 0
+
+
+def _profile(p0, p1, t0, ta, tb, t1) -> PiecewisePolynomial:
+    """Rest at p0 on [t0, ta], rest-to-rest quintic to p1 on [ta, tb], rest at p1 on [tb, t1]."""
+    zero = np.zeros_like(p0)
+    parts = []
+    if ta - t0 > 0:
+        parts.append(constant(p0, t0, ta - t0))
+    parts.append(quintic(p0, zero, zero, p1, zero, zero, ta, tb - ta))
+    if t1 - tb > 0:
+        parts.append(constant(p1, tb, t1 - tb))
+    return PiecewisePolynomial(np.concatenate([p.t_start for p in parts]),
+                               np.concatenate([p.durations for p in parts]),
+                               np.concatenate([p.coefficients for p in parts]))
+
+
+def _z_profile(z0, apex, z1, t0, ta, tb, t1) -> PiecewisePolynomial:
+    """Lift z0 -> apex on [t0, ta], hold, lower apex -> z1 on [tb, t1] (rest-to-rest quintics)."""
+    zero = np.zeros(1)
+    parts = [quintic([z0], zero, zero, [apex], zero, zero, t0, ta - t0)]
+    if tb - ta > 0:
+        parts.append(constant([apex], ta, tb - ta))
+    parts.append(quintic([apex], zero, zero, [z1], zero, zero, tb, t1 - tb))
+    return PiecewisePolynomial(np.concatenate([p.t_start for p in parts]),
+                               np.concatenate([p.durations for p in parts]),
+                               np.concatenate([p.coefficients for p in parts]))
+
+
+def clears(traj: PiecewisePolynomial, start: np.ndarray, target: np.ndarray, hs: np.ndarray, hh: np.ndarray,
+           margin: float, column: float) -> bool:
+    """True if the foot is >= hull + margin wherever it is more than ``column`` (along the path)
+    away from the lift-off and touch-down points."""
+    t = np.linspace(traj.start, traj.end, CHECK_SAMPLES)
+    p = traj.evaluate(t)
+    length = float(np.linalg.norm(target[:2] - start[:2]))
+    if length <= 0:
+        return True
+    s = (p[:, :2] - start[:2]) @ ((target[:2] - start[:2]) / length)
+    away = (s > column) & (s < length - column)
+    need = np.interp(s, hs, hh) + margin
+    return bool(np.all(p[away, 2] >= need[away] - 1e-9))

@@ -1,0 +1,174 @@
+"""Conversions between the core's arrays and the ldog/ROS messages, with validation.
+
+Every node converts through here, so message layout is known in one place. Incoming
+messages are checked (sizes, names, finiteness, quaternion norm) and a bad one raises
+``MessageError`` naming the offending field and values; nodes refuse it and go on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Pose, Vector3
+from ldog_msgs.msg import FootForces, HeightMap as HeightMapMsg, RobotState, TorqueCommand
+
+from msg_defs import contract
+from msg_defs.errors import MessageError
+from msg_defs.height_map import HeightMap
+
+NS_PER_S = 1_000_000_000
+QUAT_NORM_TOLERANCE = 0.05
+"""A received base quaternion may deviate this much from unit norm before it is refused."""
+
+
+def stamp(t: float) -> Time:
+    ns = round(t * NS_PER_S)
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+def seconds(stamp_msg: Time) -> float:
+    return stamp_msg.sec + stamp_msg.nanosec / NS_PER_S
+
+
+def vec3(a) -> Vector3:
+    return Vector3(x=float(a[0]), y=float(a[1]), z=float(a[2]))
+
+
+def point(a) -> Point:
+    return Point(x=float(a[0]), y=float(a[1]), z=float(a[2]))
+
+
+def pose(p, quat) -> Pose:
+    out = Pose()
+    out.position = point(p)
+    out.orientation.x, out.orientation.y, out.orientation.z, out.orientation.w = (float(c) for c in quat)
+    return out
+
+
+def xyz(msg) -> np.ndarray:
+    return np.array([msg.x, msg.y, msg.z])
+
+
+def _finite(name: str, arr: np.ndarray) -> np.ndarray:
+    if not np.all(np.isfinite(arr)):
+        bad = np.flatnonzero(~np.isfinite(arr.ravel()))
+        raise MessageError(f"{name} holds NaN/inf at indices {bad.tolist()}: {arr.ravel()[bad].tolist()}")
+    return arr
+
+
+def _sized(name: str, values, size: int) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    if arr.shape != (size,):
+        raise MessageError(f"{name} has {arr.size} values, expected {size}")
+    return _finite(name, arr)
+
+
+def joint_order(names, expected: tuple[str, ...] = contract.JOINT_NAMES) -> np.ndarray | None:
+    """Permutation putting ``names`` in contract order (None if already in order).
+
+    Raises MessageError for unknown, missing or repeated names.
+    """
+    names = tuple(names)
+    if names == expected:
+        return None
+    unknown = sorted(set(names) - set(expected))
+    missing = sorted(set(expected) - set(names))
+    if unknown or missing or len(names) != len(expected):
+        raise MessageError(f"joint names do not match the contract: unknown {unknown}, missing {missing}, "
+                           f"got {len(names)} names; valid: {', '.join(expected)}")
+    index = {n: i for i, n in enumerate(names)}
+    return np.array([index[n] for n in expected])
+
+
+def torque_command(tick: int, t: float, effort: np.ndarray) -> TorqueCommand:
+    msg = TorqueCommand()
+    msg.header.stamp = stamp(t)
+    msg.tick = int(tick)
+    msg.joint_names = list(contract.JOINT_NAMES)
+    msg.effort = np.asarray(effort, dtype=float).tolist()
+    return msg
+
+
+def torques_from_msg(msg: TorqueCommand) -> np.ndarray:
+    """The 12 torques of a command in contract order; MessageError if malformed."""
+    order = joint_order(msg.joint_names)
+    tau = _sized("effort", msg.effort, contract.NUM_JOINTS)
+    return tau if order is None else tau[order]
+
+
+@dataclass(frozen=True)
+class MeasuredState:
+    """A RobotState message as arrays (contract order, pinocchio conventions)."""
+
+    tick: int
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    tau_measured: np.ndarray
+    foot_forces: np.ndarray
+    contact: np.ndarray
+
+
+def foot_forces_msg(t: float, forces: np.ndarray, contact: np.ndarray) -> FootForces:
+    msg = FootForces()
+    msg.header.stamp = stamp(t)
+    msg.header.frame_id = contract.WORLD_FRAME
+    msg.foot_names = list(contract.FOOT_FRAMES)
+    msg.forces = [vec3(f) for f in forces]
+    msg.contact = [bool(c) for c in contact]
+    return msg
+
+
+def robot_state_msg(tick: int, t: float, q, v, tau, forces, contact, imu, base_pose: Pose) -> RobotState:
+    msg = RobotState()
+    msg.header.stamp = stamp(t)
+    msg.header.frame_id = contract.WORLD_FRAME
+    msg.tick = int(tick)
+    msg.joint_names = list(contract.JOINT_NAMES)
+    msg.q = np.asarray(q, dtype=float).tolist()
+    msg.v = np.asarray(v, dtype=float).tolist()
+    msg.tau_measured = np.asarray(tau, dtype=float).tolist()
+    msg.foot_forces = foot_forces_msg(t, forces, contact)
+    msg.imu = imu
+    msg.base_pose = base_pose
+    return msg
+
+
+def state_from_msg(msg: RobotState) -> MeasuredState:
+    """Validate and convert a RobotState; MessageError names what is wrong."""
+    order = joint_order(msg.joint_names)
+    q = _sized("q", msg.q, contract.NQ)
+    v = _sized("v", msg.v, contract.NV)
+    tau = _sized("tau_measured", msg.tau_measured, contract.NUM_JOINTS)
+    norm = float(np.linalg.norm(q[3:7]))
+    if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
+        raise MessageError(f"base quaternion {q[3:7].tolist()} has norm {norm:.4f}, expected 1")
+    q = q.copy()
+    q[3:7] /= norm
+    if order is not None:
+        q[7:], v[6:], tau = q[7:][order], v[6:][order], tau[order]
+    ff = msg.foot_forces
+    if tuple(ff.foot_names) != contract.FOOT_FRAMES or len(ff.forces) != len(contract.FOOT_FRAMES):
+        raise MessageError(f"foot forces must name {contract.FOOT_FRAMES}, got {tuple(ff.foot_names)}")
+    forces = _finite("foot_forces", np.array([xyz(f) for f in ff.forces]))
+    contact = np.array(ff.contact, dtype=bool) if len(ff.contact) == len(contract.LEGS) else forces[:, 2] > 0
+    return MeasuredState(int(msg.tick), seconds(msg.header.stamp), q, v, tau, forces, contact)
+
+
+def height_map_msg(hmap: HeightMap, t: float = 0.0) -> HeightMapMsg:
+    msg = HeightMapMsg()
+    msg.header.stamp = stamp(t)
+    msg.header.frame_id = contract.WORLD_FRAME
+    msg.x0, msg.y0, msg.resolution = float(hmap.x0), float(hmap.y0), float(hmap.resolution)
+    msg.nx, msg.ny = (int(n) for n in hmap.shape)
+    msg.heights = hmap.heights.astype(np.float32).ravel().tolist()
+    return msg
+
+
+def height_map_from_msg(msg: HeightMapMsg) -> HeightMap:
+    grid = np.asarray(msg.heights, dtype=float)
+    if grid.size != msg.nx * msg.ny:
+        raise MessageError(f"height map has {grid.size} heights, expected nx*ny = {msg.nx * msg.ny}")
+    return HeightMap(msg.x0, msg.y0, msg.resolution, grid.reshape(msg.nx, msg.ny))

@@ -1,0 +1,67 @@
+"""Run nodes: one executor, waiting with ``EventsExecutor.spin_once`` (never ``spin``).
+
+In these rclpy wheels ``EventsExecutor.spin()`` burns a core and fires nothing, so
+every process loops on ``spin_once(timeout)`` until its nodes say they are done or the
+context shuts down (SIGINT/SIGTERM). Used by every entry point and by composed runs.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+
+from msg_defs.errors import LdogError
+
+SPIN_TIMEOUT = 0.1
+"""Longest wait (s) between checks of the stop condition."""
+EXIT_OK, EXIT_CONFIG = 0, 2
+
+
+def log_final(node: Node, text: str) -> None:
+    """Log a closing line, also after the context has shut down (then to stderr)."""
+    if rclpy.ok(context=node.context):
+        node.get_logger().info(text)
+    else:
+        print(f"[{node.get_name()}] {text}", file=sys.stderr)
+
+
+def spin_until(nodes: Sequence[Node], done: Callable[[], bool], executor: EventsExecutor | None = None) -> None:
+    """Process callbacks of ``nodes`` until ``done()`` or shutdown."""
+    executor = executor or EventsExecutor(context=nodes[0].context)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        while rclpy.ok(context=nodes[0].context) and not done():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+
+
+def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Entry-point body: init, build the node (config errors -> exit 2), spin, shut down."""
+    rclpy.init(args=args)
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    try:
+        node = make_node()
+    except LdogError as exc:
+        print(f"{program}: error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return EXIT_CONFIG
+    try:
+        spin_until([node], lambda: getattr(node, "done", False))
+        return int(getattr(node, "exit_code", EXIT_OK))
+    finally:
+        close = getattr(node, "close", None)
+        if close is not None:
+            close()
+        node.destroy_node()
+        rclpy.try_shutdown()

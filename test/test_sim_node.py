@@ -1,0 +1,102 @@
+"""The simulator node as a real process, driven in lockstep by a controller process."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from ldog_msgs.msg import SimStatus, TorqueCommand
+from rclpy.context import Context
+from rclpy.experimental import EventsExecutor
+
+import ros_util
+from msg_defs import contract, convert
+
+pytestmark = pytest.mark.ros
+HOLD_SECONDS = 2.0
+CONTROL_PERIOD = 0.002
+STARTUP_TIMEOUT = 60.0
+HERE = Path(__file__).parent
+
+
+class Observer:
+    """An in-test node on the run's domain that keeps the latest SimStatus."""
+
+    def __init__(self, domain_id: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("observer", context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.status: SimStatus | None = None
+        self.node.create_subscription(SimStatus, contract.TOPICS.sim_status, self._on_status, contract.sensor_qos())
+        self.cmd_pub = self.node.create_publisher(TorqueCommand, contract.TOPICS.torque_command,
+                                                  contract.sensor_qos())
+
+    def _on_status(self, msg: SimStatus) -> None:
+        self.status = msg
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def domain():
+    return ros_util.fresh_domain_id()
+
+
+def test_sim_stands_in_lockstep_with_a_controller_process(domain, tmp_path):
+    ticks = round(HOLD_SECONDS / CONTROL_PERIOD)
+    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", f"duration:={HOLD_SECONDS}"], domain, tmp_path, "sim")
+    ctrl = ros_util.start([sys.executable, str(HERE / "hold_controller.py")], domain, tmp_path, "controller")
+    obs = Observer(domain)
+    try:
+        ros_util.wait_for(lambda: obs.status is not None and obs.status.tick >= ticks, STARTUP_TIMEOUT,
+                          f"{ticks} lockstep ticks", poll=obs.spin, procs=(sim, ctrl))
+        status = obs.status
+        assert status.missed_commands == 0, ros_util.log_text(sim)[-2000:]
+        assert status.rejected_commands == 0
+        assert not status.fallen
+        assert status.base_pose_truth.position.z > 0.14
+        assert sim.wait(timeout=30) == 0  # duration reached: the sim exits by itself
+    finally:
+        obs.close()
+        ros_util.stop(ctrl)
+        ros_util.stop(sim)
+
+
+def test_bad_commands_are_refused_and_counted(domain, tmp_path):
+    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", "command_timeout:=0.05"], domain, tmp_path, "sim")
+    obs = Observer(domain)
+    try:
+        ros_util.wait_for(lambda: obs.status is not None, STARTUP_TIMEOUT, "the first SimStatus", poll=obs.spin,
+                          procs=(sim,))
+        nan_cmd = convert.torque_command(0, 0.0, np.full(12, np.nan))
+        short_cmd = convert.torque_command(0, 0.0, np.zeros(12))
+        short_cmd.effort = [0.0] * 5
+        bad_names = convert.torque_command(0, 0.0, np.zeros(12))
+        bad_names.joint_names = ["tail", *bad_names.joint_names[1:]]
+        cases = ((nan_cmd, "NaN/inf"), (short_cmd, "expected 12"), (bad_names, "unknown ['tail']"))
+        for count, (cmd, text) in enumerate(cases, start=1):
+
+            def refused(cmd=cmd, count=count) -> bool:
+                obs.cmd_pub.publish(cmd)
+                return obs.status.rejected_commands >= count
+
+            ros_util.wait_for(refused, STARTUP_TIMEOUT, f"rejection of a command with {text}", poll=obs.spin,
+                              procs=(sim,))
+            ros_util.wait_for(lambda text=text: text in obs.status.last_rejection, STARTUP_TIMEOUT,
+                              f"the reason {text!r} in SimStatus", poll=obs.spin, procs=(sim,))
+        assert sim.poll() is None  # still alive
+        assert "rejected torque command" in ros_util.log_text(sim)
+    finally:
+        obs.close()
+        assert ros_util.stop(sim) == 0
