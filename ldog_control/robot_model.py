@@ -92,3 +92,9 @@ def make_robot_model(model: pin.Model) -> RobotModel:
 def load_robot(path: str | None = None) -> RobotModel:
     """The process-wide robot model (built once per URDF path)."""
     return make_robot_model(build_pin_model(path or urdf_path()))
+
+
+def foot_positions(robot: RobotModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """Foot (sphere centre) positions in W, (4, 3), contract order."""
+    pin.framesForwardKinematics(robot.model, data, q)
+    return np.array([data.oMf[f].translation for f in robot.foot_frames])

@@ -89,3 +89,24 @@ def clock_qos():
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     return QoSProfile(depth=SENSOR_QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+
+
+TOPIC_TYPES: dict[str, str] = {
+    TOPICS.clock: "rosgraph_msgs/msg/Clock",
+    TOPICS.joint_states: "sensor_msgs/msg/JointState",
+    TOPICS.foot_forces: "ldog_msgs/msg/FootForces",
+    TOPICS.imu: "sensor_msgs/msg/Imu",
+    TOPICS.base_pose: "geometry_msgs/msg/PoseStamped",
+    TOPICS.robot_state: "ldog_msgs/msg/RobotState",
+    TOPICS.sim_status: "ldog_msgs/msg/SimStatus",
+    TOPICS.torque_command: "ldog_msgs/msg/TorqueCommand",
+    TOPICS.controller_diagnostics: "ldog_msgs/msg/ControllerDiagnostics",
+    TOPICS.plan: "ldog_msgs/msg/WalkPlan",
+    TOPICS.plan_markers: "visualization_msgs/msg/MarkerArray",
+    TOPICS.goal: "geometry_msgs/msg/PoseStamped",
+    TOPICS.height_map: "ldog_msgs/msg/HeightMap",
+    TOPICS.diagnostics: "diagnostic_msgs/msg/DiagnosticArray",
+}
+"""Every topic of the stack and its type (a recorder can subscribe before publishers exist)."""
+
+LATCHED_TOPICS: tuple[str, ...] = (TOPICS.plan, TOPICS.plan_markers, TOPICS.height_map)

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, Vector3
-from ldog_msgs.msg import FootForces, HeightMap as HeightMapMsg, RobotState, TorqueCommand
+from ldog_msgs.msg import FootForces, RobotState, TorqueCommand
+from ldog_msgs.msg import HeightMap as HeightMapMsg
 
 from msg_defs import contract
 from msg_defs.errors import MessageError

@@ -30,7 +30,7 @@ def declare_from_config(node: Node, file: str, ranges: dict[str, Range] | None =
     descriptions = descriptions or {}
     defaults = node_parameters(file, node.get_name())
     values = {}
-    overrides = node._parameter_overrides  # noqa: SLF001 - the only place rclpy keeps them
+    overrides = node._parameter_overrides
     for name, default in defaults.items():
         given = overrides.get(name)
         if given is not None and isinstance(default, float) and given.type_ == Parameter.Type.INTEGER:

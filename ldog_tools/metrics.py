@@ -1,0 +1,106 @@
+"""Walk metrics from recorded arrays (no ROS): what the summary and Table I report.
+
+- distance walked: forward displacement of the true base position (course x axis);
+- foothold tracking error at touch-down (paper Sec. V, Table I): for every planned step,
+  the distance between the foot centre measured at the planned touch-down time and the
+  planned foothold, 3-D and horizontal;
+- static stability margin: during each planned single-leg swing, the signed distance of
+  the actual COG's ground projection to the nearest edge of the triangle of the three
+  planned stance footholds (positive inside); the minimum over the walk.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ldog_control.robot_model import RobotModel, foot_positions
+from ldog_planner.plan import WalkPlan
+
+TOUCHDOWN_SETTLE = 0.0
+"""Foot positions are taken this long (s) after the planned touch-down."""
+
+
+@dataclass(frozen=True)
+class FootholdErrors:
+    legs: tuple[str, ...]
+    error_3d: np.ndarray
+    error_xy: np.ndarray
+
+    @property
+    def mean_mm(self) -> float:
+        return float(1000 * self.error_3d.mean()) if self.error_3d.size else float("nan")
+
+    @property
+    def max_mm(self) -> float:
+        return float(1000 * self.error_3d.max()) if self.error_3d.size else float("nan")
+
+
+def signed_distance_to_triangle(p: np.ndarray, tri: np.ndarray) -> float:
+    """Signed distance (m) of 2-D point p to triangle ``tri`` (3, 2): >0 inside, <0 outside."""
+    area2 = (tri[1, 0] - tri[0, 0]) * (tri[2, 1] - tri[0, 1]) - (tri[1, 1] - tri[0, 1]) * (tri[2, 0] - tri[0, 0])
+    orient = 1.0 if area2 >= 0 else -1.0
+    dists = []
+    for i in range(3):
+        a, b = tri[i], tri[(i + 1) % 3]
+        edge = b - a
+        normal = orient * np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)  # inward
+        dists.append(float(normal @ (p - a)))
+    inside = min(dists)
+    if inside >= 0:
+        return inside
+    # outside: the true Euclidean distance to the triangle, negated
+    best = np.inf
+    for i in range(3):
+        a, b = tri[i], tri[(i + 1) % 3]
+        s = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+        best = min(best, float(np.linalg.norm(p - (a + s * (b - a)))))
+    return -best
+
+
+def foothold_errors(plan: WalkPlan, t_plan: np.ndarray, feet_W: np.ndarray) -> FootholdErrors:
+    """Foothold error of every step whose touch-down lies within the recorded times.
+
+    ``t_plan`` (n,) plan times of the samples, ``feet_W`` (n, 4, 3) measured foot centres.
+    """
+    from msg_defs import contract
+
+    legs, e3, exy = [], [], []
+    for step in plan.steps:
+        t = step.t_touchdown + TOUCHDOWN_SETTLE
+        if t_plan.size == 0 or t > t_plan[-1] or t < t_plan[0]:
+            continue
+        k = int(np.searchsorted(t_plan, t))
+        k = min(k, t_plan.size - 1)
+        d = feet_W[k, contract.LEGS.index(step.leg)] - step.target
+        legs.append(step.leg)
+        e3.append(float(np.linalg.norm(d)))
+        exy.append(float(np.linalg.norm(d[:2])))
+    return FootholdErrors(tuple(legs), np.array(e3), np.array(exy))
+
+
+def stability_margins(plan: WalkPlan, t_plan: np.ndarray, cog_W: np.ndarray) -> np.ndarray:
+    """Signed margin of the actual COG at each sample that lies in a planned single-leg swing (NaN elsewhere)."""
+    out = np.full(t_plan.shape, np.nan)
+    for k, t in enumerate(t_plan):
+        if not 0.0 <= t <= plan.duration:
+            continue
+        stance = plan.sample(t).stance
+        if stance.sum() != 3:
+            continue
+        tri = plan.footholds_at(t)[stance][:, :2]
+        out[k] = signed_distance_to_triangle(cog_W[k, :2], tri)
+    return out
+
+
+def kinematics(robot: RobotModel, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Foot positions (n, 4, 3) and COM (n, 3) of a sequence of configurations."""
+    data = robot.data()
+    feet = np.empty((len(qs), 4, 3))
+    com = np.empty((len(qs), 3))
+    for k, q in enumerate(qs):
+        feet[k] = foot_positions(robot, data, q)
+        com[k] = pin.centerOfMass(robot.model, data, q)
+    return feet, com

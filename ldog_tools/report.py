@@ -1,0 +1,278 @@
+"""``ldog_report RUN_DIR``: plots and ``summary.md`` of a walk, computed from its bag only.
+
+Plots: top view (footholds, support diagonals, planned vs actual COG), a knee joint's
+desired vs actual angle with its motor command split into feed-forward and feedback
+(paper Fig. 5), predicted vs measured vertical foot forces, base height and orientation.
+Numbers: distance, time, fall, foothold error at touch-down, minimum stability margin,
+missed ticks, messages recorded; the bring-up's ``result.json`` adds loop speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from rclpy.serialization import deserialize_message
+
+from ldog_tools.bag import BagError, BagReader, message_class
+from msg_defs import contract, convert
+from msg_defs.errors import LdogError
+
+KNEE_JOINT = "lf_knee"
+PLOT_DPI = 110
+BAG_DIR = "bag"
+
+
+@dataclass
+class RunData:
+    """The arrays of one run (robot-state ticks; diagnostics aligned by tick)."""
+
+    tick: np.ndarray
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    forces: np.ndarray
+    truth_pos: np.ndarray
+    truth_quat: np.ndarray
+    truth_t: np.ndarray
+    fallen: bool
+    missed: int
+    rejected: int
+    diag: dict[str, np.ndarray] = field(default_factory=dict)
+    plan: object | None = None
+    plan_start: float = 0.0
+    counts: dict[str, int] = field(default_factory=dict)
+    truncated: bool = False
+    warnings: list[str] = field(default_factory=list)
+
+
+DIAG_FIELDS = ("tau_total", "tau_feedforward", "tau_feedback_p", "tau_feedback_d", "tau_force", "q_desired")
+
+
+def load_run(bag: Path) -> RunData:
+    """Decode the topics the report needs; BagError if the bag cannot be read at all."""
+    from ldog_planner.plan_msg import plan_from_msg
+
+    reader = BagReader(bag, require_metadata=False)
+    types = reader.types
+    classes = {t: message_class(types[t]) for t in types}
+    state_rows, truth_rows, diag_rows = [], [], {}
+    fallen, missed, rejected, plan, plan_start = False, 0, 0, None, 0.0
+    wanted = [contract.TOPICS.robot_state, contract.TOPICS.sim_status, contract.TOPICS.controller_diagnostics,
+              contract.TOPICS.plan]
+    for m in reader.messages([t for t in wanted if t in types]):
+        msg = deserialize_message(m.data, classes[m.topic])
+        if m.topic == contract.TOPICS.robot_state:
+            ff = msg.foot_forces.forces
+            state_rows.append((msg.tick, convert.seconds(msg.header.stamp), np.array(msg.q), np.array(msg.v),
+                               np.array([convert.xyz(f) for f in ff]) if len(ff) == 4 else np.zeros((4, 3))))
+        elif m.topic == contract.TOPICS.sim_status:
+            p, o = msg.base_pose_truth.position, msg.base_pose_truth.orientation
+            truth_rows.append((convert.seconds(msg.header.stamp), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)))
+            fallen |= msg.fallen
+            missed, rejected = msg.missed_commands, msg.rejected_commands
+        elif m.topic == contract.TOPICS.controller_diagnostics:
+            diag_rows[msg.tick] = (np.array(msg.stance, dtype=bool),
+                                   np.array([convert.xyz(f) for f in msg.contact_forces_predicted]),
+                                   *(np.array(getattr(msg, f)) for f in DIAG_FIELDS))
+        else:
+            plan, plan_start = plan_from_msg(msg)
+    if not state_rows:
+        raise BagError(f"{bag} holds no {contract.TOPICS.robot_state} messages")
+    # keep the last state of each tick (tick 0 is repeated while the sim waits)
+    by_tick = {r[0]: r for r in state_rows}
+    ticks = np.array(sorted(by_tick))
+    rows = [by_tick[k] for k in ticks]
+    diag = {}
+    common = [k for k in ticks if k in diag_rows]
+    if common:
+        diag["tick"] = np.array(common)
+        names = ("stance", "forces_predicted", *DIAG_FIELDS)
+        for i, name in enumerate(names):
+            diag[name] = np.array([diag_rows[k][i] for k in common])
+    return RunData(
+        tick=ticks, t=np.array([r[1] for r in rows]), q=np.array([r[2] for r in rows]),
+        v=np.array([r[3] for r in rows]), forces=np.array([r[4] for r in rows]),
+        truth_pos=np.array([r[1] for r in truth_rows]).reshape(-1, 3),
+        truth_quat=np.array([r[2] for r in truth_rows]).reshape(-1, 4),
+        truth_t=np.array([r[0] for r in truth_rows]), fallen=fallen, missed=missed, rejected=rejected,
+        diag=diag, plan=plan, plan_start=plan_start, counts={k: v.count for k, v in reader.topics.items()},
+        truncated=reader.truncated, warnings=list(reader.warnings))
+
+
+@dataclass
+class Report:
+    summary_path: Path
+    summary_lines: list[str]
+    plots: list[Path]
+    numbers: dict
+
+
+def _rpy(quat: np.ndarray) -> np.ndarray:
+    x, y, z, w = quat.T
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.column_stack([roll, pitch, yaw])
+
+
+def compute_numbers(run: RunData) -> dict:
+    from ldog_control.robot_model import load_robot
+    from ldog_tools.metrics import foothold_errors, kinematics, stability_margins
+
+    robot = load_robot()
+    feet, com = kinematics(robot, run.q)
+    out = {
+        "distance_m": float(run.truth_pos[-1, 0] - run.truth_pos[0, 0]) if len(run.truth_pos) else 0.0,
+        "sim_time_s": float(run.t[-1] - run.t[0]),
+        "fell": bool(run.fallen), "missed_ticks": int(run.missed), "rejected_commands": int(run.rejected),
+        "messages": int(sum(run.counts.values())), "bag_truncated": run.truncated,
+    }
+    if run.plan is not None:
+        t_plan = run.t - run.plan_start
+        errs = foothold_errors(run.plan, t_plan, feet)
+        margins = stability_margins(run.plan, t_plan, com)
+        out.update({
+            "steps_planned": len(run.plan.steps), "steps_evaluated": int(errs.error_3d.size),
+            "foothold_error_mm_mean": errs.mean_mm, "foothold_error_mm_max": errs.max_mm,
+            "foothold_error_xy_mm_mean": float(1000 * errs.error_xy.mean()) if errs.error_xy.size else float("nan"),
+            "min_stability_margin_mm": float(1000 * np.nanmin(margins)) if np.any(np.isfinite(margins))
+            else float("nan"),
+        })
+    if "tau_feedforward" in run.diag:
+        ff = np.abs(run.diag["tau_feedforward"]).sum()
+        fb = np.abs(run.diag["tau_feedback_p"] + run.diag["tau_feedback_d"] + run.diag["tau_force"]).sum()
+        out["feedforward_share"] = float(ff / (ff + fb)) if ff + fb > 0 else float("nan")
+    return out, feet, com
+
+
+def _plots(run: RunData, feet: np.ndarray, com: np.ndarray, out_dir: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    # top view
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    if run.plan is not None:
+        from ldog_planner.markers import diagonal_segments
+
+        segs = diagonal_segments(run.plan)
+        for a, b in zip(segs[0::2], segs[1::2], strict=True):
+            ax.plot([a[0], b[0]], [a[1], b[1]], color="0.8", lw=0.6)
+        targets = np.array([s.target for s in run.plan.steps] or np.zeros((0, 3)))
+        ax.plot(*run.plan.initial_footholds[:, :2].T, "s", color="tab:blue", ms=4, label="start footholds")
+        if len(targets):
+            ax.plot(targets[:, 0], targets[:, 1], "o", color="tab:blue", ms=4, mfc="none", label="planned footholds")
+        ts = np.linspace(0, run.plan.duration, 400)
+        cog = run.plan.cog.evaluate(ts)
+        ax.plot(cog[:, 0], cog[:, 1], color="tab:orange", label="planned COG")
+        for name, pts, mk in (("DCO", run.plan.dco, "x"), ("SI", run.plan.si, "^"), ("SO", run.plan.so, "v")):
+            if len(pts):
+                ax.plot(pts[:, 0], pts[:, 1], mk, ms=4, label=name)
+    ax.plot(com[:, 0], com[:, 1], color="k", lw=1, label="actual COG")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(fontsize=7, ncol=4, loc="upper left")
+    ax.set_title("Top view")
+    paths.append(_save(fig, out_dir / "top_view.png"))
+    # knee tracking and command split (paper Fig. 5)
+    j = contract.JOINT_NAMES.index(KNEE_JOINT)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    a1.plot(run.t, run.q[:, 7 + j], label="actual")
+    if "q_desired" in run.diag:
+        td = run.diag["tick"] * (run.t[1] - run.t[0] if len(run.t) > 1 else 0.002)
+        a1.plot(td, run.diag["q_desired"][:, j], "--", label="desired")
+        a2.plot(td, run.diag["tau_total"][:, j], color="k", lw=0.8, label="total")
+        a2.plot(td, run.diag["tau_feedforward"][:, j], label="feed-forward (ID)")
+        fb = run.diag["tau_feedback_p"][:, j] + run.diag["tau_feedback_d"][:, j] + run.diag["tau_force"][:, j]
+        a2.plot(td, fb, label="feedback (PD + force)")
+    a1.set_ylabel(f"{KNEE_JOINT} (rad)")
+    a1.legend(fontsize=8)
+    a2.set_ylabel("command (N m)")
+    a2.set_xlabel("t (s)")
+    a2.legend(fontsize=8)
+    paths.append(_save(fig, out_dir / "knee_tracking.png"))
+    # forces
+    fig, axs = plt.subplots(4, 1, figsize=(9, 7), sharex=True)
+    for i, leg in enumerate(contract.LEGS):
+        axs[i].plot(run.t, run.forces[:, i, 2], lw=0.8, label="measured")
+        if "forces_predicted" in run.diag:
+            td = run.diag["tick"] * (run.t[1] - run.t[0] if len(run.t) > 1 else 0.002)
+            axs[i].plot(td, run.diag["forces_predicted"][:, i, 2], lw=0.8, label="predicted (eq. 7)")
+        axs[i].set_ylabel(f"{leg} F_z (N)")
+    axs[0].legend(fontsize=8)
+    axs[-1].set_xlabel("t (s)")
+    paths.append(_save(fig, out_dir / "foot_forces.png"))
+    # base
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    if len(run.truth_t):
+        a1.plot(run.truth_t, run.truth_pos[:, 2])
+        rpy = _rpy(run.truth_quat)
+        for k, name in enumerate(("roll", "pitch", "yaw")):
+            a2.plot(run.truth_t, rpy[:, k], label=name)
+    a1.set_ylabel("base height (m)")
+    a2.set_ylabel("orientation (rad)")
+    a2.set_xlabel("t (s)")
+    a2.legend(fontsize=8)
+    paths.append(_save(fig, out_dir / "base.png"))
+    return paths
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=PLOT_DPI)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path
+
+
+def _fmt(v) -> str:
+    return f"{v:.3f}" if isinstance(v, float) else str(v)
+
+
+def write_report(run_dir: Path) -> Report:
+    """Plots and summary.md of ``run_dir`` (with ``bag/``, optionally ``result.json``)."""
+    run_dir = Path(run_dir)
+    bag = run_dir / BAG_DIR if (run_dir / BAG_DIR).is_dir() else run_dir
+    run = load_run(bag)
+    numbers, feet, com = compute_numbers(run)
+    result_file = run_dir / "result.json"
+    if result_file.is_file():
+        res = json.loads(result_file.read_text())
+        numbers.update({k: res[k] for k in ("outcome", "ticks_per_second", "real_time_factor", "wall_time")
+                        if k in res})
+        rs = res.get("record_stats", {})
+        numbers["messages_dropped"] = rs.get("dropped", "n/a")
+    plots = _plots(run, feet, com, run_dir)
+    lines = [f"{k:28s} {_fmt(v)}" for k, v in numbers.items()]
+    md = ["# ldog walk summary", "", f"Bag: `{bag}`", "", "| quantity | value |", "|---|---|"]
+    md += [f"| {k} | {_fmt(v)} |" for k, v in numbers.items()]
+    md += ["", *[f"![{p.stem}]({p.name})" for p in plots]]
+    if run.warnings:
+        md += ["", "Bag warnings:", *[f"- {w}" for w in run.warnings]]
+    path = run_dir / "summary.md"
+    path.write_text("\n".join(md) + "\n")
+    (run_dir / "summary.json").write_text(json.dumps(numbers, indent=2))
+    return Report(path, lines, plots, numbers)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="ldog_report", description="Plots and summary of a recorded walk.")
+    ap.add_argument("run_dir", type=Path)
+    a = ap.parse_args(argv)
+    try:
+        report = write_report(a.run_dir)
+    except LdogError as exc:
+        print(f"ldog_report: error: {exc}", file=sys.stderr)
+        return 2
+    print("\n".join(report.summary_lines))
+    print(f"wrote {report.summary_path} and {len(report.plots)} plots")
+    return 0

@@ -1,0 +1,359 @@
+"""``ldog_walk``: the whole system on one course, recorded, summarised and plotted.
+
+Starts the recorder, ``ldog_sim``, ``ldog_planner`` and ``ldog_controller`` as separate
+processes on a private ROS domain (or, with ``--composed``, as nodes of one process and
+one executor, like ROS 2 composition), waits until each is ready (graph and topic
+conditions with deadlines, never fixed sleeps), runs until the body reaches the goal,
+the robot falls or the time limit passes, stops everything (SIGINT, then SIGTERM after a
+grace period), and writes the report. Exit code 0 when the goal was reached.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from msg_defs import contract
+from msg_defs.errors import ConfigError, LdogError, check_range
+from msg_defs.resources import config_path, load_yaml
+
+EXIT_OK, EXIT_FAILED, EXIT_CONFIG = 0, 1, 2
+READY_TIMEOUT = 60.0
+"""Longest wait (wall s) for a process to become ready."""
+WALL_TIMEOUT_FACTOR = 20.0
+"""The whole run may take at most this many times its sim-time limit in wall time (plus READY_TIMEOUT)."""
+DEFAULT_TIME_LIMIT = 60.0
+POLL_TIMEOUT = 0.05
+BAG_DIR = "bag"
+SETTLE_TICKS = 1
+
+
+@dataclass(frozen=True)
+class WalkOptions:
+    course: str = "flat"
+    goal_x: float | None = None
+    goal_y: float = 0.0
+    controller: str = "LG-F/ID"
+    obstacle_height: float = 0.0
+    obstacle_x: float | None = None
+    obstacle_y: float | None = None
+    seed: int = 0
+    mode: str = "lockstep"
+    gui: bool = False
+    composed: bool = False
+    out: Path = field(default_factory=lambda: Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
+    duration: float = DEFAULT_TIME_LIMIT
+    domain_id: int | None = None
+    record: bool = True
+    report: bool = True
+
+    def __post_init__(self) -> None:
+        from ldog_control.control_law import VARIANT_NAMES
+
+        from ldog_sim.sim_config import MODES
+        from ldog_sim.terrain import course_names
+        from msg_defs.errors import check_choice
+
+        check_choice("course", self.course, course_names())
+        check_choice("controller", self.controller, VARIANT_NAMES)
+        check_choice("mode", self.mode, MODES)
+        check_range("obstacle_height", self.obstacle_height, 0.0, 0.10)
+        check_range("duration", self.duration, 0.0, 3600.0, low_open=True)
+        if self.domain_id is not None and not 0 <= self.domain_id <= 101:
+            raise ConfigError(f"domain_id={self.domain_id} is out of range [0, 101]")
+
+    @property
+    def goal(self) -> tuple[float, float]:
+        if self.goal_x is not None:
+            return self.goal_x, self.goal_y
+        courses = load_yaml(config_path("courses"))["courses"]
+        return float(courses[self.course]["goal_x"]), self.goal_y
+
+    def sim_params(self) -> dict:
+        params = {"course": self.course, "seed": self.seed, "mode": self.mode, "gui": self.gui,
+                  "obstacle_height": float(self.obstacle_height), "duration": float(self.duration)}
+        if self.obstacle_x is not None:
+            params["obstacle_x"] = float(self.obstacle_x)
+        if self.obstacle_y is not None:
+            params["obstacle_y"] = float(self.obstacle_y)
+        return params
+
+    def planner_params(self) -> dict:
+        gx, gy = self.goal
+        return {"goal_x": float(gx), "goal_y": float(gy)}
+
+    def controller_params(self) -> dict:
+        return {"variant": self.controller, "wait_for_plan": True}
+
+
+@dataclass
+class WalkResult:
+    outcome: str
+    distance: float
+    sim_time: float
+    wall_time: float
+    ticks: int
+    ticks_per_second: float
+    real_time_factor: float
+    missed_ticks: int
+    rejected_commands: int
+    final_position: tuple[float, float, float]
+    composed: bool
+    domain_id: int
+    record_stats: dict = field(default_factory=dict)
+    error: str = ""
+
+    @property
+    def success(self) -> bool:
+        return self.outcome == "goal"
+
+
+def _result(monitor, outcome: str, wall: float, composed: bool, domain: int, error: str = "") -> WalkResult:
+    p = monitor.progress
+    rtf = p.sim_time / wall if wall > 0 else 0.0
+    return WalkResult(outcome, p.distance, p.sim_time, wall, p.tick, p.ticks_per_second, rtf, p.missed,
+                      p.rejected, (p.x, p.y, p.z), composed, domain, error=error)
+
+
+class _Graph:
+    """Graph and topic conditions, checked from the monitor's node."""
+
+    def __init__(self, monitor, executor) -> None:
+        self.monitor, self.executor = monitor, executor
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=POLL_TIMEOUT)
+
+    def subscribed(self, node_name: str, topics) -> bool:
+        node = self.monitor
+        return all(any(info.node_name == node_name for info in node.get_subscriptions_info_by_topic(t))
+                   for t in topics)
+
+    def wait(self, condition, what: str, procs=(), timeout: float = READY_TIMEOUT) -> None:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            for p in procs:
+                if p.poll() is not None:
+                    raise LdogError(f"{p.name} exited with code {p.poll()} while waiting for {what}; "
+                                    f"its log ({p.log_path}) ends with:\n{p.log(2000)}")
+            if time.monotonic() > deadline:
+                raise LdogError(f"timed out after {timeout:.0f} s waiting for {what}")
+            self.spin()
+
+
+def _record_argv(bag: Path) -> list[str]:
+    argv = ["ldog_record", "--out", str(bag)]
+    for topic, type_name in contract.TOPIC_TYPES.items():
+        argv += ["--expect", f"{topic}={type_name}"]
+    return argv
+
+
+def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+
+    from ldog_sim.sim_config import SimConfig
+    from ldog_tools.monitor import WalkMonitor
+    from ldog_tools.processes import NodeProcess, ros_args
+
+    logs = opts.out / "logs"
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    monitor = WalkMonitor(opts.goal[0], opts.duration, SimConfig().control_period, context=ctx)
+    executor = EventsExecutor(context=ctx)
+    executor.add_node(monitor)
+    graph = _Graph(monitor, executor)
+    procs: list = []
+    outcome, error = "error", ""
+    t0 = time.monotonic()
+    try:
+        if opts.record:
+            procs.append(NodeProcess("record", _record_argv(opts.out / BAG_DIR), domain, logs))
+            graph.wait(lambda: graph.subscribed("ldog_record", contract.TOPIC_TYPES), "the recorder", procs)
+        procs.append(NodeProcess("sim", ["ldog_sim", *ros_args(opts.sim_params())], domain, logs))
+        graph.wait(lambda: monitor.progress.start_x is not None, "the simulator's first state", procs)
+        procs.append(NodeProcess("planner", ["ldog_planner", *ros_args(opts.planner_params())], domain, logs))
+        graph.wait(lambda: monitor.progress.plan_id > 0, "the walk plan", procs)
+        procs.append(NodeProcess("controller", ["ldog_controller", *ros_args(opts.controller_params())],
+                                 domain, logs))
+        wall_limit = READY_TIMEOUT + WALL_TIMEOUT_FACTOR * opts.duration
+        t0 = time.monotonic()
+        graph.wait(lambda: monitor.done, "the end of the walk", procs, timeout=wall_limit)
+        outcome = monitor.outcome
+    except KeyboardInterrupt:
+        outcome = "interrupted"
+    except LdogError as exc:
+        error = str(exc)
+    wall = time.monotonic() - t0
+    for p in reversed(procs):  # controller, planner, sim, then the recorder last
+        p.stop()
+    result = _result(monitor, outcome, wall, False, domain, error)
+    executor.shutdown()
+    monitor.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    return result
+
+
+def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
+    """All nodes in this process on one executor (lockstep stays exact: the same messages flow)."""
+    import rclpy
+    from ldog_control.node import ControllerNode
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+
+    from ldog_planner.node import PlannerNode
+    from ldog_sim.node import SimNode
+    from ldog_sim.sim_config import SimConfig
+    from ldog_tools.monitor import WalkMonitor
+    from ldog_tools.record import Recorder, RecordOptions
+
+    def overrides(params: dict) -> list:
+        return [Parameter(k, value=v) for k, v in params.items()]
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    nodes, recorder, outcome, error = [], None, "error", ""
+    monitor = WalkMonitor(opts.goal[0], opts.duration, SimConfig().control_period, context=ctx)
+    executor = EventsExecutor(context=ctx)
+    executor.add_node(monitor)
+    graph = _Graph(monitor, executor)
+    t0 = time.monotonic()
+    try:
+        if opts.record:
+            rec_node = rclpy.create_node("ldog_record", context=ctx)
+            recorder = Recorder(rec_node, RecordOptions(out=opts.out / BAG_DIR,
+                                                        expect=dict(contract.TOPIC_TYPES)))
+            nodes.append(rec_node)
+            executor.add_node(rec_node)
+        for make, params in ((SimNode, opts.sim_params()), (PlannerNode, opts.planner_params())):
+            node = make(context=ctx, parameter_overrides=overrides(params))
+            nodes.append(node)
+            executor.add_node(node)
+        graph.wait(lambda: monitor.progress.plan_id > 0, "the walk plan")
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(opts.controller_params()))
+        nodes.append(ctrl)
+        executor.add_node(ctrl)
+        t0 = time.monotonic()
+        graph.wait(lambda: monitor.done, "the end of the walk",
+                   timeout=READY_TIMEOUT + WALL_TIMEOUT_FACTOR * opts.duration)
+        outcome = monitor.outcome
+    except KeyboardInterrupt:
+        outcome = "interrupted"
+    except LdogError as exc:
+        error = str(exc)
+    wall = time.monotonic() - t0
+    result = _result(monitor, outcome, wall, True, domain, error)
+    for node in reversed(nodes):
+        close = getattr(node, "close", None)
+        if close is not None:
+            close()
+    if recorder is not None:
+        result.record_stats = recorder.close().as_dict()
+    for node in [*nodes, monitor]:
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.shutdown()
+    rclpy.try_shutdown(context=ctx)
+    return result
+
+
+def _check_out_dir(out: Path) -> None:
+    if out.exists() and any(out.iterdir()):
+        raise ConfigError(f"--out {out} exists and is not empty; give a new directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"--out {out} is not writable: {exc}") from exc
+
+
+def walk(opts: WalkOptions) -> WalkResult:
+    """Run one walk and write ``result.json`` (and the report) into ``opts.out``."""
+    from ldog_tools.processes import private_domain_id
+
+    _check_out_dir(opts.out)
+    domain = opts.domain_id if opts.domain_id is not None else private_domain_id()
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    result = (run_composed if opts.composed else run_separate)(opts, domain)
+    stats_file = opts.out / BAG_DIR / "record_stats.json"
+    if not result.record_stats and stats_file.is_file():
+        result.record_stats = json.loads(stats_file.read_text())
+    record = asdict(result)
+    record["options"] = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(opts).items()}
+    (opts.out / "result.json").write_text(json.dumps(record, indent=2))
+    return result
+
+
+def parse_args(argv: list[str] | None) -> WalkOptions:
+    ap = argparse.ArgumentParser(prog="ldog_walk", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--course", default="flat")
+    ap.add_argument("--goal", nargs="+", type=float, metavar=("X", "Y"), help="goal (m, course frame)")
+    ap.add_argument("--controller", default="LG-F/ID", help="variant, e.g. LG-F/ID, HG-PD")
+    ap.add_argument("--obstacle-height", type=float, default=0.0, help="unperceived obstacle height (m)")
+    ap.add_argument("--obstacle-x", type=float)
+    ap.add_argument("--obstacle-y", type=float)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    ap.add_argument("--gui", action="store_true")
+    ap.add_argument("--composed", action="store_true", help="all nodes in one process")
+    ap.add_argument("--out", type=Path)
+    ap.add_argument("--duration", type=float, default=DEFAULT_TIME_LIMIT, help="sim-time limit (s)")
+    ap.add_argument("--domain-id", type=int)
+    ap.add_argument("--no-record", action="store_true")
+    ap.add_argument("--no-report", action="store_true")
+    a = ap.parse_args(argv)
+    if a.goal is not None and len(a.goal) not in (1, 2):
+        raise ConfigError(f"--goal takes X [Y], got {a.goal}")
+    kwargs = {}
+    if a.out is not None:
+        kwargs["out"] = a.out
+    return WalkOptions(course=a.course, goal_x=None if a.goal is None else a.goal[0],
+                       goal_y=0.0 if a.goal is None or len(a.goal) < 2 else a.goal[1], controller=a.controller,
+                       obstacle_height=a.obstacle_height, obstacle_x=a.obstacle_x, obstacle_y=a.obstacle_y,
+                       seed=a.seed, mode=a.mode, gui=a.gui, composed=a.composed, duration=a.duration,
+                       domain_id=a.domain_id, record=not a.no_record, report=not a.no_report, **kwargs)
+
+
+def summary_lines(result: WalkResult) -> list[str]:
+    rs = result.record_stats
+    return [
+        f"outcome            {result.outcome}{' (' + result.error + ')' if result.error else ''}",
+        f"distance walked    {result.distance:.3f} m in {result.sim_time:.2f} s sim time",
+        f"final position     ({result.final_position[0]:.3f}, {result.final_position[1]:.3f}, "
+        f"{result.final_position[2]:.3f}) m",
+        f"control ticks/s    {result.ticks_per_second:.0f} (real-time factor {result.real_time_factor:.2f})",
+        f"missed ticks       {result.missed_ticks}; rejected commands {result.rejected_commands}",
+        f"messages recorded  {rs.get('written', 'n/a')}; dropped {rs.get('dropped', 'n/a')}",
+        f"mode               {'composed (one process)' if result.composed else 'separate processes'}, "
+        f"ROS_DOMAIN_ID {result.domain_id}",
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        opts = parse_args(argv)
+        result = walk(opts)
+    except LdogError as exc:
+        print(f"ldog_walk: error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    print("\n".join(summary_lines(result)))
+    if opts.report and opts.record and (opts.out / BAG_DIR).is_dir():
+        from ldog_tools.report import write_report
+
+        try:
+            report = write_report(opts.out)
+            print("\n".join(report.summary_lines))
+            print(f"report             {report.summary_path}")
+        except LdogError as exc:
+            print(f"ldog_walk: report failed: {exc}", file=sys.stderr)
+    print(f"output             {opts.out}")
+    return EXIT_OK if result.success else EXIT_FAILED
