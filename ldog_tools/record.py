@@ -36,6 +36,9 @@ DRAIN_MAX_S = 1.0
 """At shutdown, never spend longer than this taking already-delivered messages."""
 STATS_FILE = "record_stats.json"
 IGNORED_TOPICS = ("/rosout", "/parameter_events")
+LATCHED_SUFFIX = "@latched"
+EXPECTED_OFFER_DEPTH = 10
+"""Depth written as the offered QoS of an ``--expect``-ed topic (its publisher's is not known yet)."""
 """Topics left out of discovery unless named with ``--topics``."""
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -54,9 +57,15 @@ class RecordOptions:
     max_duration_s: float | None = None
     discovery_period_s: float = DISCOVERY_PERIOD_S
     chunk_size: int = DEFAULT_CHUNK_SIZE
+    expect: dict[str, str] = field(default_factory=dict)
+    """Topics to subscribe to at once, before any publisher exists: ``{topic: type}``; a type
+    ending in ``@latched`` is subscribed reliable + transient-local, else reliable + volatile."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "out", Path(self.out))
+        for topic, type_name in self.expect.items():
+            if not topic.startswith("/") or type_name.count("/") != 2:
+                raise ConfigError(f"--expect {topic}={type_name}: need an absolute topic and a type pkg/msg/Type")
         object.__setattr__(self, "topics", tuple(self.topics))
         check_range("flush_period_s", self.flush_period_s, 0.0, low_open=True)
         check_range("discovery_period_s", self.discovery_period_s, 0.0, low_open=True)
@@ -79,7 +88,7 @@ class RecordOptions:
         """True if ``topic`` is to be recorded."""
         if self.exclude is not None and re.search(self.exclude, topic):
             return False
-        if topic in self.topics:
+        if topic in self.topics or topic in self.expect:
             return True
         if self.regex is not None:
             return re.search(self.regex, topic) is not None
@@ -131,6 +140,18 @@ def adapt_qos(offers: list[Any]) -> Any:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+def expected_subscription(topic: str, type_spec: str) -> tuple[str, str, list[Any]]:
+    """(topic, type, [offered QoS]) for a topic named in ``--expect`` (no publisher needed)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    latched = type_spec.endswith(LATCHED_SUFFIX)
+    type_name = type_spec.removesuffix(LATCHED_SUFFIX)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=EXPECTED_OFFER_DEPTH,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    return topic, type_name, [qos]
+
+
 class Recorder:
     """Records the topics ``options`` selects on ``node`` (or on a new node in ``context``).
 
@@ -151,6 +172,8 @@ class Recorder:
         self.closed = False
         self._discovery_timer = self.node.create_timer(options.discovery_period_s, self.discover)
         self._flush_timer = self.node.create_timer(options.flush_period_s, self.writer.flush)
+        for topic, type_name in options.expect.items():
+            self._subscribe(*expected_subscription(topic, type_name))
         self.discover()
 
     @property
@@ -244,6 +267,16 @@ class Recorder:
         return self.stats
 
 
+def _parse_expect(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        topic, sep, type_name = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--expect {item!r}: write TOPIC=pkg/msg/Type (append {LATCHED_SUFFIX} for latched)")
+        out[topic] = type_name
+    return out
+
+
 def parse_args(argv: list[str] | None) -> RecordOptions:
     parser = argparse.ArgumentParser(prog="ldog_record", description=__doc__.splitlines()[0])
     parser.add_argument("--out", "-o", required=True, help="new bag directory (must not exist or be empty)")
@@ -254,10 +287,12 @@ def parse_args(argv: list[str] | None) -> RecordOptions:
                         help="write the open chunk out at least this often (seconds)")
     parser.add_argument("--max-duration", type=float, default=None, metavar="S", help="stop after S seconds")
     parser.add_argument("--discovery-period", type=float, default=DISCOVERY_PERIOD_S, metavar="S")
+    parser.add_argument("--expect", action="append", default=[], metavar="TOPIC=TYPE",
+                        help=f"subscribe at once, before a publisher exists (TYPE{LATCHED_SUFFIX} for latched)")
     args, _ros_args = parser.parse_known_args(argv)
     return RecordOptions(out=Path(args.out), topics=tuple(args.topics), regex=args.regex, exclude=args.exclude,
                          flush_period_s=args.flush_period, max_duration_s=args.max_duration,
-                         discovery_period_s=args.discovery_period)
+                         discovery_period_s=args.discovery_period, expect=_parse_expect(args.expect))
 
 
 class StopFlag:

@@ -54,7 +54,6 @@ class WalkOptions:
 
     def __post_init__(self) -> None:
         from ldog_control.control_law import VARIANT_NAMES
-
         from ldog_sim.sim_config import MODES
         from ldog_sim.terrain import course_names
         from msg_defs.errors import check_choice
@@ -148,9 +147,16 @@ class _Graph:
 
 def _record_argv(bag: Path) -> list[str]:
     argv = ["ldog_record", "--out", str(bag)]
-    for topic, type_name in contract.TOPIC_TYPES.items():
-        argv += ["--expect", f"{topic}={type_name}"]
+    for topic, type_spec in expected_topics().items():
+        argv += ["--expect", f"{topic}={type_spec}"]
     return argv
+
+
+def expected_topics() -> dict[str, str]:
+    """Every contract topic for the recorder to subscribe to before its publisher starts."""
+    from ldog_tools.record import LATCHED_SUFFIX
+
+    return {t: ty + (LATCHED_SUFFIX if t in contract.LATCHED_TOPICS else "") for t, ty in contract.TOPIC_TYPES.items()}
 
 
 def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
@@ -203,11 +209,11 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
 def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
     """All nodes in this process on one executor (lockstep stays exact: the same messages flow)."""
     import rclpy
-    from ldog_control.node import ControllerNode
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
 
+    from ldog_control.node import ControllerNode
     from ldog_planner.node import PlannerNode
     from ldog_sim.node import SimNode
     from ldog_sim.sim_config import SimConfig
@@ -229,7 +235,7 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
         if opts.record:
             rec_node = rclpy.create_node("ldog_record", context=ctx)
             recorder = Recorder(rec_node, RecordOptions(out=opts.out / BAG_DIR,
-                                                        expect=dict(contract.TOPIC_TYPES)))
+                                                        expect=expected_topics()))
             nodes.append(rec_node)
             executor.add_node(rec_node)
         for make, params in ((SimNode, opts.sim_params()), (PlannerNode, opts.planner_params())):
