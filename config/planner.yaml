@@ -1,8 +1,14 @@
 # Defaults of the ldog planner (ldog_planner/*, paper Sec. IV). SI units: m, s, rad.
-# Every key maps to a field of FootholdParams, CogParams or SwingParams
-# (PlannerParams.from_params rejects unknown keys).
+# Every key but the node's own (first block) maps to a field of FootholdParams,
+# CogParams or SwingParams (PlannerParams.from_params rejects unknown keys).
 ldog_planner:
   ros__parameters:
+    # --- the ldog_planner node itself (ldog_planner/node.py) ---
+    goal_x: 1.2             # goal in the course frame (m); a PoseStamped on /ldog/goal replaces it
+    goal_y: 0.0
+    planner: line           # line (the paper's) | polygon (the support-triangle baseline)
+    start_delay: 0.5        # plan time 0 is this long after the start state (s of sim time)
+    map_file: ""            # a height-map JSON instead of the sim's /ldog/height_map
     # --- COG planner (cog_planner.CogParams, paper Sec. IV.B steps 1-7) ---
     v_x: 0.04               # average desired forward COG velocity (m/s)
     m_s: 0.02               # static stability margin (m)
@@ -24,7 +30,7 @@ ldog_planner:
     edge_preferred: 0.04    # closer than this to an edge costs w_edge per metre (m)
     max_height_diff: 0.09   # foothold height within this of the other stance feet (m)
     reach_min_fraction: 0.55  # hip-to-foot distance range, as fractions of the leg length
-    reach_max_fraction: 0.93
+    reach_max_fraction: 0.97
     final_fraction: 0.5     # within this many step lengths of the goal the feet square up
     max_steps: 400          # give up (PlanningError) after this many steps
     w_slope: 0.02           # cost per rad of slope

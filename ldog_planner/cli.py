@@ -87,7 +87,9 @@ def main(argv: list[str] | None = None) -> int:
         from msg_defs.errors import check_choice
 
         check_choice("--planner", args.planner, PLANNERS)
-        params = dict(load_yaml(config_path("planner"))["ldog_planner"]["ros__parameters"])
+        from ldog_planner.node_keys import planner_section
+
+        params = planner_section(load_yaml(config_path("planner"))["ldog_planner"]["ros__parameters"])
         if args.vx is not None:
             params["v_x"] = check_range("--vx", args.vx, 0.0, 0.5, low_open=True)
         if args.step_length is not None:

@@ -22,6 +22,7 @@ from visualization_msgs.msg import MarkerArray
 
 from ldog_control.robot_model import foot_positions, load_robot
 from ldog_planner.markers import plan_markers
+from ldog_planner.node_keys import NODE_KEYS
 from ldog_planner.plan import PLANNERS, PlannerParams, WalkPlan, make_plan
 from ldog_planner.plan_msg import plan_to_msg
 from msg_defs import contract, convert
@@ -31,8 +32,6 @@ from msg_defs.node_params import declare_from_config
 from msg_defs.runner import run_node
 
 NODE_NAME = "ldog_planner"
-NODE_KEYS = ("goal_x", "goal_y", "planner", "start_delay", "map_file")
-"""Parameters of the node itself; the rest of the section are PlannerParams."""
 MAX_START_DELAY = 60.0
 
 

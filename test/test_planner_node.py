@@ -1,0 +1,77 @@
+"""The planner node as a real process: plans from the sim's map and state, latched, replans."""
+
+from __future__ import annotations
+
+import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from ldog_msgs.msg import WalkPlan
+from rclpy.context import Context
+from rclpy.experimental import EventsExecutor
+from visualization_msgs.msg import MarkerArray
+
+import ros_util
+from ldog_planner.plan_msg import plan_from_msg
+from msg_defs import contract
+
+pytestmark = pytest.mark.ros
+TIMEOUT = 60.0
+
+
+class LateListener:
+    """Joins after the plan was published: the latched QoS must still deliver it."""
+
+    def __init__(self, domain_id: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("late_listener", context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.plans: list[WalkPlan] = []
+        self.markers: list[MarkerArray] = []
+        self.node.create_subscription(WalkPlan, contract.TOPICS.plan, self.plans.append, contract.latched_qos())
+        self.node.create_subscription(MarkerArray, contract.TOPICS.plan_markers, self.markers.append,
+                                      contract.latched_qos())
+        self.goal_pub = self.node.create_publisher(PoseStamped, contract.TOPICS.goal, contract.sensor_qos())
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def test_plan_is_latched_and_replanned_on_a_new_goal(tmp_path):
+    domain = ros_util.fresh_domain_id()
+    sim = ros_util.start(["ldog_sim"], domain, tmp_path, "sim")
+    planner = ros_util.start(["ldog_planner", "--ros-args", "-p", "goal_x:=0.6"], domain, tmp_path, "planner")
+    procs = (sim, planner)
+    try:
+        ros_util.wait_for(lambda: "plan 1 (line)" in ros_util.log_text(planner), TIMEOUT, "the first plan",
+                          procs=procs)
+        listener = LateListener(domain)
+        try:
+            ros_util.wait_for(lambda: listener.plans and listener.markers, TIMEOUT, "the latched plan and markers",
+                              poll=listener.spin, procs=procs)
+            plan, start = plan_from_msg(listener.plans[-1])
+            assert plan.steps and plan.duration > 0
+            assert max(s.target[0] for s in plan.steps) > 0.4  # it walks towards x = 0.6
+            assert start == pytest.approx(0.5)  # start_delay after the tick-0 state
+            assert len(listener.markers[-1].markers) == 6
+
+            def replanned() -> bool:
+                goal = PoseStamped()
+                goal.pose.position.x = 0.9
+                listener.goal_pub.publish(goal)
+                return any(p.plan_id >= 2 for p in listener.plans)
+
+            ros_util.wait_for(replanned, TIMEOUT, "a replan for the new goal", poll=listener.spin, procs=procs)
+            new_plan, _ = plan_from_msg(listener.plans[-1])
+            assert max(s.target[0] for s in new_plan.steps) > max(s.target[0] for s in plan.steps)
+        finally:
+            listener.close()
+    finally:
+        for p in procs:
+            ros_util.stop(p)
