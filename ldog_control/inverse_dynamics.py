@@ -17,26 +17,28 @@ torques τ that realise it, without measuring λ and without inverting M:
 Assumptions (eq. 5): J_c has full row rank k and its base block J_b (k×6) rank 6, so at
 least three feet in stance. M v̇_d + h comes from ONE call of ``pinocchio.rnea``.
 
-How it is computed (same numbers, cheaper linear algebra). With J_cᵀ = Q₁R (the first k
-columns of Q), the rows of S_u Qᵀ are an orthonormal basis of null(J_c) and S_c Qᵀ = Q₁ᵀ.
-Because A⁺ gives the minimum-norm solution of A τ = c when A has full row rank, eq. (4)
-is the minimum-norm τ for which M v̇_d + h − Sᵀτ lies in range(J_cᵀ) = range(Q₁), i.e.
-for which some λ satisfies eq. (1); that λ is unique (J_cᵀ has full column rank) and
-equals R⁻¹Q₁ᵀ(M v̇_d + h − Sᵀτ), eq. (7). So (τ, λ̂) is the unique minimiser of
-½‖τ‖² subject to eq. (1). Writing b = M v̇_d + h = (b_b, b_j) and J_c = [J_b  J_j], the joint
-rows give τ = b_j − J_jᵀλ, and the base rows J_bᵀλ = b_b constrain λ; the optimality
-conditions are the symmetric (k+6)-system
+How it is computed. ``method="qr"`` (the default, the paper's) does eqs. (3), (4), (7):
+one Householder QR of J_cᵀ whose reflections are also applied to Sᵀ and to M v̇_d + h
+(``qr_solve``: no Q is formed), the right pseudo-inverse through one Cholesky solve with
+A Aᵀ, and λ̂ by one solve with R. ``reference_qr`` is the same, term by term with Q formed.
+``method="kkt"`` computes the same numbers with cheaper linear algebra: eq. (4) is the
+minimum-norm τ for which eq. (1) can hold with some λ (S_u Qᵀ annihilates J_cᵀ, and A⁺
+is the minimum-norm solution operator of A τ = c for A = S_u Qᵀ Sᵀ of full row rank). So
+(τ, λ̂) is the unique minimiser of ½‖τ‖² subject to Sᵀτ + J_cᵀλ = M v̇_d + h. Its Lagrange
+conditions (multiplier y ∈ R^18: τ = S y, J_c y = 0) are the KKT system
 
-    [J_j J_jᵀ   J_b] [λ̂]   [J_j b_j]
-    [J_bᵀ        0 ] [μ] = [b_b    ]
+    [SᵀS  J_cᵀ] [y ]   [M v̇_d + h]
+    [J_c   0  ] [λ̂] = [    0    ],      τ = S y.
 
-which is nonsingular exactly when the assumptions of eq. (5) hold (J_b full column rank
-and J_jJ_jᵀ positive definite on null(J_bᵀ) ⟺ J_c full row rank). It is solved with one
-full-pivoting LU from Eigen (through eigenpy), whose rank also checks eq. (5): ~6 µs
-instead of ~40 µs for numpy's QR of the 18×k J_cᵀ. ``reference_qr`` below is the literal
-eq. (3)-(4)-(7) with numpy's QR, kept for readers and for the benchmark;
-``test/test_inverse_dynamics.py`` checks both against pinocchio's constrained forward
-dynamics.
+Conversely, J_c y = 0 makes y = Q S_uᵀ z; the first row, premultiplied by S_u Qᵀ, gives
+A Aᵀ z = S_u Qᵀ (M v̇_d + h), hence τ = S y = Aᵀ(AAᵀ)⁻¹ S_u Qᵀ (M v̇_d + h): eq. (4); and
+J_cᵀλ̂ = M v̇_d + h − Sᵀτ with J_cᵀ = Q₁R gives eq. (7). The matrix is nonsingular exactly
+when eq. (5) holds (J_c full row rank, and no base-only motion y = (ξ, 0) in null(J_c),
+i.e. the base block has rank 6). One partial-pivoting LU of this (18+k)-matrix from Eigen
+(through eigenpy) replaces numpy's QR (mostly call overhead on 18×12). Neither forms M.
+``test/test_inverse_dynamics.py`` checks both against each other, against ``reference_qr``
+and against pinocchio's own constrained forward dynamics; ``bench/bench_controller.py``
+times both.
 
 Graceful degradation. When the assumptions fail (0-2 stance feet, feet on a line, J_c
 rank-deficient) eq. (3) is replaced by its rank-revealing counterpart, the SVD
@@ -65,8 +67,13 @@ DIM_FOOT = 3
 DIM_BASE = 6
 MIN_FEET_FOR_FULL_BASE_RANK = 3
 """Two point feet leave the rotation about their connecting line free (base rank 5)."""
-KKT_PIVOT_RTOL = 1e-9
-"""FullPivLU: a pivot below this fraction of the largest one counts as zero (eq. 5 check)."""
+KKT_SOLUTION_MAX = 1e6
+"""A partial-pivoting LU of a singular KKT matrix (eq. 5 violated) divides by a vanishing
+pivot: a solution (N m, N) that is non-finite or larger than this sends the tick to the
+rank-revealing degraded path, which then measures the ranks."""
+ID_METHODS = ("qr", "kkt")
+QR_RANK_RTOL = 1e-9
+"""QR path: |R_ii| below this fraction of the largest means J_c is rank-deficient (eq. 5 fails)."""
 JC_SIGMA_RTOL = 1e-9
 """Degraded path: singular values of J_c below this fraction of the largest are dropped."""
 BASE_SIGMA_MIN = 1e-3
@@ -102,28 +109,45 @@ class IDResult:
 
 @dataclass
 class _StancePlan:
-    """Per-stance-set work cached across ticks: row indices and solver buffers."""
+    """Per-stance-set work cached across ticks: row indices, KKT buffers, LU workspace."""
 
     rows: np.ndarray
     k: int
     kkt: np.ndarray = field(repr=False)
     rhs: np.ndarray = field(repr=False)
     lu: object = field(repr=False)
+    qr_work: np.ndarray = field(repr=False)
 
 
-def foot_jacobians(robot: RobotModel, data: pin.Data, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+class FootJacobians:
     """The four feet's 3-row translational Jacobians stacked (12, 18), LOCAL_WORLD_ALIGNED.
 
     Row block i belongs to foot i (contract order); in its joint columns only leg i's are
-    non-zero, so ``J[:, 6:]`` is block diagonal with the legs' 3×3 J_f. Runs the kinematics.
+    non-zero, so ``J[:, 6:]`` is block diagonal with the legs' 3×3 J_f. Computed with one
+    ``computeJointJacobians`` and pinocchio's stacked constraint Jacobian of 3D point
+    contacts at the foot frames (cheaper than four ``getFrameJacobian`` calls).
     """
-    model = robot.model
-    if out is None:
-        out = np.empty((NUM_FEET * DIM_FOOT, contract.NV))
-    pin.computeJointJacobians(model, data, q)
-    for i, fid in enumerate(robot.foot_frames):
-        out[DIM_FOOT * i: DIM_FOOT * (i + 1)] = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
-    return out
+
+    def __init__(self, robot: RobotModel, data: pin.Data) -> None:
+        model = robot.model
+        self._model, self._data = model, data
+        self._cmodels = pin.StdVec_RigidConstraintModel()
+        self._cdatas = pin.StdVec_RigidConstraintData()
+        for fid in robot.foot_frames:
+            frame = model.frames[fid]
+            cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_3D, model, frame.parentJoint,
+                                          frame.placement, pin.LOCAL_WORLD_ALIGNED)
+            self._cmodels.append(cm)
+            self._cdatas.append(cm.createData())
+        self._pairs = tuple(zip(self._cmodels, self._cdatas, strict=True))
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """J at q (runs the kinematics on the shared Data)."""
+        model, data = self._model, self._data
+        pin.computeJointJacobians(model, data, q)
+        for cm, cd in self._pairs:
+            cm.calc(model, data, cd)  # foot placements, which the stacked Jacobian reads
+        return pin.getConstraintsJacobian(model, data, self._cmodels, self._cdatas)
 
 
 def stance_rows(stance: np.ndarray) -> np.ndarray:
@@ -132,8 +156,50 @@ def stance_rows(stance: np.ndarray) -> np.ndarray:
     return (DIM_FOOT * feet[:, None] + np.arange(DIM_FOOT)[None, :]).ravel()
 
 
+def qr_solve(b: np.ndarray, J_c: np.ndarray, work: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Eqs. (3), (4), (7) by one Householder QR: (τ (12,), λ̂ (k,)); None when eq. (5) fails.
+
+    The QR runs on the augmented matrix [J_cᵀ | Sᵀ | b] (18 × (k+13)). Householder QR
+    works column by column, so its first k reflections are exactly the QR of J_cᵀ
+    (eq. 3) and leave the other columns as Qᵀ Sᵀ and Qᵀ b, with no Q formed (LAPACK's
+    ``ormqr`` idea). Rows :k of those columns are S_c Qᵀ Sᵀ and S_c Qᵀ b; rows k: are
+    W S_u Qᵀ Sᵀ and W S_u Qᵀ b, where W is the orthogonal map of the later reflections,
+    and eq. (4) does not depend on W: (W A)⁺ W c = A⁺ c. Making diag(R) positive flips the
+    rows of R and of S_c Qᵀ together, which leaves λ̂ unchanged, so it needs no work.
+    ``work`` is a (18, k+13) buffer whose column block k:k+12 holds Sᵀ (see ``qr_workspace``).
+    """
+    k = J_c.shape[0]
+    aug = qr_workspace(k) if work is None else work
+    aug[:, :k] = J_c.T
+    aug[:, k + contract.NUM_JOINTS] = b
+    T = np.triu(eigenpy.HouseholderQR(aug).matrixQR())  # eq. (3), reflections applied to Sᵀ and b
+    diag = np.abs(T.diagonal()[:k])
+    if diag.min() <= QR_RANK_RTOL * diag.max():
+        return None  # J_c rank-deficient
+    n = contract.NUM_JOINTS
+    A = T[k:, k:k + n]  # W S_u Qᵀ Sᵀ
+    G = A @ A.T
+    llt = eigenpy.LLT(G)
+    z = llt.solve(T[k:, k + n])  # (A Aᵀ)⁻¹ W S_u Qᵀ (M v̇_d + h)
+    if llt.info() != eigenpy.ComputationInfo.Success or not z.dot(z) < KKT_SOLUTION_MAX**2:
+        return None  # A lost row rank: the base block of J_c has rank < 6
+    tau = A.T @ z  # eq. (4): right pseudo-inverse
+    lam = eigenpy.PartialPivLU(T[:k, :k]).solve(T[:k, k + n] - T[:k, k:k + n] @ tau)  # eq. (7)
+    if not lam.dot(lam) < KKT_SOLUTION_MAX**2:
+        return None
+    return tau, lam
+
+
+def qr_workspace(k: int) -> np.ndarray:
+    """The (18, k+13) buffer of ``qr_solve`` with Sᵀ in its middle column block."""
+    work = np.zeros((contract.NV, k + contract.NUM_JOINTS + 1))
+    work[DIM_BASE:, k:k + contract.NUM_JOINTS] = np.eye(contract.NUM_JOINTS)
+    return work
+
+
 def reference_qr(b: np.ndarray, J_c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Literal eqs. (3), (4), (7) with numpy's QR: (tau (12,), lambda (k,)). Needs eq. (5)."""
+    """Eqs. (3), (4), (7) term by term with numpy, Q formed: (τ, λ̂). For tests and the benchmark."""
     k = J_c.shape[0]
     Q, R_full = np.linalg.qr(J_c.T, mode="complete")  # eq. (3)
     signs = np.where(np.diag(R_full[:k]) < 0.0, -1.0, 1.0)
@@ -174,17 +240,19 @@ def degraded_solve(b: np.ndarray, J_c: np.ndarray) -> tuple[np.ndarray, np.ndarr
 class FloatingBaseID:
     """Eqs. (3)-(4)-(7) for one robot model; see the module docstring."""
 
-    def __init__(self, robot: RobotModel) -> None:
+    def __init__(self, robot: RobotModel, method: str = "qr") -> None:
+        if method not in ID_METHODS:
+            raise ValueError(f"method={method!r} is not valid; choose one of: {', '.join(ID_METHODS)}")
+        self.method = method
         self.robot = robot
         self._model = robot.model
         self._data = robot.data()
-        self._J = np.zeros((NUM_FEET * DIM_FOOT, contract.NV))
-        self._forces = np.zeros(NUM_FEET * DIM_FOOT)
+        self._jacobians = FootJacobians(robot, self._data)
         self._plans: dict[bytes, _StancePlan] = {}
 
     def foot_jacobians(self, q: np.ndarray) -> np.ndarray:
-        """Stacked (12, 18) foot Jacobians at q (a buffer reused by the next call)."""
-        return foot_jacobians(self.robot, self._data, q, self._J)
+        """Stacked (12, 18) foot Jacobians at q (see ``FootJacobians``)."""
+        return self._jacobians(q)
 
     def _plan(self, stance: np.ndarray) -> _StancePlan:
         key = stance.tobytes()
@@ -192,10 +260,11 @@ class FloatingBaseID:
         if plan is None:
             rows = stance_rows(stance)
             k = rows.size
-            n = k + DIM_BASE
-            lu = eigenpy.FullPivLU(np.eye(n))
-            lu.setThreshold(KKT_PIVOT_RTOL)
-            plan = _StancePlan(rows=rows, k=k, kkt=np.zeros((n, n)), rhs=np.zeros(n), lu=lu)
+            nv = contract.NV
+            kkt = np.zeros((nv + k, nv + k))
+            kkt[DIM_BASE:nv, DIM_BASE:nv] = np.eye(contract.NUM_JOINTS)  # SᵀS
+            plan = _StancePlan(rows=rows, k=k, kkt=kkt, rhs=np.zeros(nv + k),
+                               lu=eigenpy.PartialPivLU(np.eye(nv + k)), qr_work=qr_workspace(k))
             self._plans[key] = plan
         return plan
 
@@ -206,36 +275,47 @@ class FloatingBaseID:
         ``stance`` (4,) bool; ``foot_jacobian`` the (12, 18) result of ``foot_jacobians(q)``
         if the caller already has it (else it is computed here).
         """
-        stance = np.asarray(stance, dtype=bool)
+        if not (isinstance(stance, np.ndarray) and stance.dtype == np.bool_):
+            stance = np.asarray(stance, dtype=bool)
         b = pin.rnea(self._model, self._data, q, v, a_des)  # M v̇_d + h, one RNEA pass
         J = self.foot_jacobians(q) if foot_jacobian is None else foot_jacobian
         plan = self._plan(stance)
         k = plan.k
+        nv = contract.NV
         J_c = J if k == NUM_FEET * DIM_FOOT else J[plan.rows]
-        forces = self._forces
-        forces[:] = 0.0
         if k >= MIN_FEET_FOR_FULL_BASE_RANK * DIM_FOOT:
-            J_b = J_c[:, :DIM_BASE]
-            J_j = J_c[:, DIM_BASE:]
-            kkt, rhs = plan.kkt, plan.rhs
-            kkt[:k, :k] = J_j @ J_j.T
-            kkt[:k, k:] = J_b
-            kkt[k:, :k] = J_b.T
-            rhs[:k] = J_j @ b[DIM_BASE:]
-            rhs[k:] = b[:DIM_BASE]
-            lu = plan.lu
-            lu.compute(kkt)
-            if lu.rank() == k + DIM_BASE:  # eq. (5) holds
-                lam = lu.solve(rhs)[:k]  # eq. (7): λ̂ = R⁻¹ S_c Qᵀ (M v̇_d + h − Sᵀτ)
-                tau = b[DIM_BASE:] - J_j.T @ lam  # eq. (4): joint rows of eq. (1)
-                forces[plan.rows] = lam
-                return IDResult(tau, forces.reshape(NUM_FEET, DIM_FOOT).copy(), True, k)
+            solved = qr_solve(b, J_c, plan.qr_work) if self.method == "qr" else self._kkt(b, J_c, plan)
+            if solved is not None:
+                tau, lam = solved
+                if k == NUM_FEET * DIM_FOOT:
+                    forces = lam.reshape(NUM_FEET, DIM_FOOT)
+                else:
+                    forces = np.zeros((NUM_FEET, DIM_FOOT))
+                    forces.reshape(-1)[plan.rows] = lam
+                return IDResult(tau, forces, True, k)
         tau, lam, rank, base_rank = degraded_solve(b, J_c)
-        forces[plan.rows] = lam
+        forces = np.zeros((NUM_FEET, DIM_FOOT))
+        forces.reshape(-1)[plan.rows] = lam
         n_feet = k // DIM_FOOT
         if rank < k:
             reason = f"J_c has rank {rank} < {k} ({n_feet} stance feet)"
-        else:
+        elif base_rank < nv - rank:
             reason = (f"base block of J_c has rank < {DIM_BASE} with {n_feet} stance feet"
-                      f" (S_u Qᵀ Sᵀ rank {base_rank} < {contract.NV - rank})")
-        return IDResult(tau, forces.reshape(NUM_FEET, DIM_FOOT).copy(), False, rank, reason)
+                      f" (S_u Qᵀ Sᵀ rank {base_rank} < {nv - rank})")
+        else:
+            reason = f"the eq. (5) system is near-singular with {n_feet} stance feet"
+        return IDResult(tau, forces, False, rank, reason)
+
+    @staticmethod
+    def _kkt(b: np.ndarray, J_c: np.ndarray, plan: _StancePlan) -> tuple[np.ndarray, np.ndarray] | None:
+        """The same τ and λ̂ from the KKT system (module docstring); None when eq. (5) fails."""
+        nv = contract.NV
+        kkt, rhs, lu = plan.kkt, plan.rhs, plan.lu
+        kkt[:nv, nv:] = J_c.T
+        kkt[nv:, :nv] = J_c
+        rhs[:nv] = b
+        lu.compute(kkt)
+        sol = lu.solve(rhs)
+        if not sol.dot(sol) < KKT_SOLUTION_MAX**2:  # eq. (5) fails (also for NaN/inf)
+            return None
+        return sol[DIM_BASE:nv], sol[nv:]

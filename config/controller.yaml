@@ -1,0 +1,47 @@
+# Defaults of the ldog_controller node; ControllerConfig.from_params validates this mapping
+# less the node's own keys (ldog_control/control_law.py). Units SI; joint order and types per msg_defs.contract.
+ldog_controller:
+  ros__parameters:
+    # --- the ldog_controller node itself (ldog_control/node.py; not ControllerConfig) ---
+    wait_for_plan: false    # true: answer no state before a plan arrives (ldog_walk sets it)
+    sway_amplitude: 0.0     # without a plan: sideways body sway amplitude (m), 0 = hold still
+    sway_period: 2.0        # ... and its period (s)
+    # --- ControllerConfig ---
+    # One of the paper's twelve controllers: HG|MG|LG - PD|F|F/ID|ID (MG = HG/2, LG = HG/6
+    # for kp and kd). LG-F/ID is the paper's most robust one.
+    variant: "LG-F/ID"
+    # HG ("high gain") PD gains per joint type, N m/rad and N m s/rad. PROVISIONAL (no walk
+    # exists yet; the lead will refine them on the walk). Chosen in PyBullet (LittleDogSim,
+    # 500 Hz control, 1 kHz physics, flat course) holding the nominal stand with HG-PD, i.e.
+    # pure position control without gravity compensation, for 3 s:
+    #   kp 2 -> body sags 6 mm, worst joint error 0.11 rad;  kp 4 -> 3 mm, 0.054 rad;
+    #   kp 8 -> 1.8 mm, 0.026 rad;                            kp 12 -> 1.3 mm, 0.018 rad.
+    # kp = 8 is "high": PD alone holds the stand within 1.5 degrees, while LG (kp 1.33) with
+    # ID still holds it within 0.004 rad (LG-PD alone sags 9 mm / 0.17 rad, as the paper
+    # expects of low gains without ID). kd is bounded by the sampled loop, not by taste:
+    # kd < ~2 I/dt for the lightest link: the shank about the knee has I ~ 5.7e-5 kg m^2
+    # (0.000038 + 0.0464 * 0.0202^2), dt = 2 ms, so kd < ~0.057. 0.05 stood on four feet
+    # but a hanging leg pressed onto a box chattered at the torque limit; 0.03 is clean.
+    kp_hip_roll: 8.0
+    kp_hip_pitch: 8.0
+    kp_knee: 8.0
+    kd_hip_roll: 0.03
+    kd_hip_pitch: 0.03
+    kd_knee: 0.03
+    # Eq. (9) force-control gain K_F (dimensionless, not scaled by the gain set); the term is
+    # +K_F J_f^T (F_measured - F_predicted), which makes a leg yield to unexpected contact.
+    # Must stay < 1 (stiff contact closes a one-tick loop F[n+1] ~ F0 - K_F F[n]): 1.0
+    # chattered while standing in PyBullet, 0.7 disturbed HG-F, 0.5 was clean for all four
+    # F variants. 0.5 cuts unexpected forces to 2/3 (quasi-static 1/(1+K_F)).
+    kf: 0.5
+    # Fraction of the URDF effort limit (3 N m) the clamped command may use, (0, 1].
+    effort_limit_scale: 1.0
+    # Safety state (stale state or tilted body): joint damping only, N m s/rad.
+    damping_kd: 0.05
+    # Seconds (wall clock) without a fresh robot state before the safety state.
+    state_timeout: 0.5
+    # Body tilt (rad, angle between body z and world z) beyond which: safety state.
+    tilt_limit: 0.8
+    # Inverse-dynamics algorithm: qr (eqs. 3-4-7 as written, the paper's) or kkt (the same
+    # numbers by one LU of the KKT system, faster; see ldog_control/inverse_dynamics.py).
+    id_method: qr

@@ -1,0 +1,115 @@
+"""Task-space target -> whole-body desired state (q_d, v_d, a_d) in pinocchio conventions.
+
+Base (free-flyer): q_d[:7] is the target body pose; the velocity is the body twist in B,
+v_B = R_WBᵀ ṗ_W, ω_B = R_WBᵀ ω_W, and the acceleration is its time derivative
+(what pinocchio's ``a`` means for a free-flyer, NOT the classical acceleration):
+
+    d/dt (R_WBᵀ ṗ_W) = R_WBᵀ p̈_W − ω_B × v_B,      d/dt (R_WBᵀ ω_W) = R_WBᵀ α_W.
+
+Legs: the foot targets in B, p_B = R_WBᵀ (p_W_foot − p_W_body), are solved by damped
+Newton iterations on the pinocchio model (base at identity, so world axes are B), started
+from ``q_nominal`` (or a given guess) and kept inside the joint limits. A target that the
+leg cannot reach within its limits raises ``UnreachableTargetError``. Joint rates follow
+from v_W_foot = J v (J the LOCAL_WORLD_ALIGNED foot Jacobian), and joint accelerations from
+a_W_foot = J a + J̇ v, where J̇ v is pinocchio's classical foot acceleration computed with
+(q_d, v_d, a = 0). Only the leg's own 3×3 block is inverted, so a stretched (singular)
+leg also raises ``UnreachableTargetError``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ldog_control.robot_model import RobotModel
+from ldog_control.task_space import TaskTarget
+from msg_defs import contract
+from msg_defs.errors import MessageError
+
+IK_TOL = 1e-10
+"""Newton stops when every foot is this close (m) to its target."""
+IK_MAX_ITER = 50
+IK_MAX_STEP = 0.3
+"""Largest joint step (rad) per Newton iteration, so a far target does not overshoot."""
+IK_DAMPING = 1e-6
+"""Levenberg damping (m) of the Newton step, so a near-singular leg stays finite."""
+MIN_LEG_DET = 1e-9
+"""|det J_f| (m³) below which a leg counts as singular when mapping rates (legs ~1e-4)."""
+DIM_FOOT = 3
+NB_V = contract.NV - contract.NUM_JOINTS
+NB_Q = contract.NQ - contract.NUM_JOINTS
+
+
+class UnreachableTargetError(MessageError):
+    """A foot target lies out of the leg's reach (or beyond its joint limits)."""
+
+
+def _quat_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
+    x, y, z, w = quat_xyzw
+    return pin.Quaternion(w, x, y, z).toRotationMatrix()
+
+
+def leg_inverse_kinematics(robot: RobotModel, data: pin.Data, p_B_feet: np.ndarray,
+                           q_guess: np.ndarray | None = None) -> np.ndarray:
+    """Joint angles (12,) placing the feet at ``p_B_feet`` (4, 3), expressed in B."""
+    model = robot.model
+    lower, upper = robot.lower_limit, robot.upper_limit
+    q = pin.neutral(model)
+    q[NB_Q:] = robot.q_nominal[NB_Q:] if q_guess is None else np.clip(q_guess, lower, upper)
+    target = np.asarray(p_B_feet, dtype=float)
+    eye = np.eye(DIM_FOOT)
+    err = np.full_like(target, np.inf)
+    for _ in range(IK_MAX_ITER):
+        pin.computeJointJacobians(model, data, q)  # also the forward kinematics
+        pin.updateFramePlacements(model, data)
+        err = target - np.array([data.oMf[f].translation for f in robot.foot_frames])
+        if np.abs(err).max() < IK_TOL:
+            return q[NB_Q:].copy()
+        D = np.array([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3, s]
+                      for f, s in zip(robot.foot_frames, robot.leg_v_slices, strict=True)])
+        Dt = D.transpose(0, 2, 1)
+        step = (Dt @ np.linalg.solve(D @ Dt + IK_DAMPING**2 * eye, err[:, :, None]))[:, :, 0]
+        scale = min(1.0, IK_MAX_STEP / max(np.abs(step).max(), IK_MAX_STEP * 1e-12))
+        q[NB_Q:] = np.clip(q[NB_Q:] + scale * step.reshape(-1), lower, upper)
+    worst = int(np.argmax(np.linalg.norm(err, axis=1)))
+    raise UnreachableTargetError(
+        f"foot {contract.FOOT_FRAMES[worst]} target {target[worst]} (in B) is out of reach within the joint "
+        f"limits: {np.linalg.norm(err[worst]):.3g} m short after {IK_MAX_ITER} Newton steps")
+
+
+def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
+                       q_guess: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q_d (19,), v_d (18,), a_d (18,)) realising ``target``; see the module docstring.
+
+    ``q_guess`` (12,) warm-starts the IK (default ``q_nominal``); ``data`` is the caller's.
+    """
+    model = robot.model
+    R = _quat_matrix(target.quat_WB)
+    p_B_feet = (target.p_W_feet - target.p_W_body) @ R  # rows: Rᵀ (p_W_foot − p_W_body)
+    q_d = np.empty(contract.NQ)
+    q_d[:3] = target.p_W_body
+    q_d[3:NB_Q] = target.quat_WB
+    q_d[NB_Q:] = leg_inverse_kinematics(robot, data, p_B_feet, q_guess)
+
+    v_B = R.T @ target.v_W_body
+    w_B = R.T @ target.omega_W
+    v_d = np.zeros(contract.NV)
+    v_d[:3], v_d[3:NB_V] = v_B, w_B
+    a_d = np.zeros(contract.NV)
+    a_d[:3] = R.T @ target.a_W_body - np.cross(w_B, v_B)  # d/dt of the B-frame linear velocity
+    a_d[3:NB_V] = R.T @ target.alpha_W
+
+    pin.computeJointJacobians(model, data, q_d)
+    jac = [pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3] for f in robot.foot_frames]
+    legs = []
+    for i, s in enumerate(robot.leg_v_slices):
+        D = jac[i][:, s]
+        if abs(np.linalg.det(D)) < MIN_LEG_DET:
+            raise UnreachableTargetError(f"leg {contract.LEGS[i]} is singular (stretched) at its target")
+        legs.append(D)
+        v_d[s] = np.linalg.solve(D, target.v_W_feet[i] - jac[i][:, :NB_V] @ v_d[:NB_V])
+    pin.forwardKinematics(model, data, q_d, v_d, np.zeros(contract.NV))
+    for i, s in enumerate(robot.leg_v_slices):
+        drift = pin.getFrameClassicalAcceleration(model, data, robot.foot_frames[i], pin.LOCAL_WORLD_ALIGNED).linear
+        a_d[s] = np.linalg.solve(legs[i], target.a_W_feet[i] - drift - jac[i][:, :NB_V] @ a_d[:NB_V])
+    return q_d, v_d, a_d

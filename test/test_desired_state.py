@@ -1,0 +1,141 @@
+"""Whole-body desired state: IK accuracy, stance consistency, finite-difference derivatives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ldog_control.desired_state import UnreachableTargetError, whole_body_desired
+from ldog_control.task_space import TaskTarget
+from msg_defs.errors import MessageError
+
+IK_MATCH_TOL = 1e-6
+STANCE_ACC_TOL = 1e-8
+FD_STEP = 1e-4
+FD_TOL = 1e-6
+SAMPLE_TIMES = (0.0, 0.13, 0.41, 0.77)
+
+# A smooth synthetic walk-like target: body sways and bobs, rolls/pitches/yaws a little;
+# feet 0, 1, 3 planted, foot 2 (rf) draws a smooth loop.
+AMP_BODY = np.array([0.02, 0.015, 0.01])
+FREQ_BODY = np.array([1.3, 1.7, 2.1])
+AMP_ANG = np.array([0.08, 0.06, 0.1])
+FREQ_ANG = np.array([1.1, 1.9, 0.7])
+AMP_SWING = np.array([0.02, 0.01, 0.025])
+FREQ_SWING = 2.3
+
+
+def _feet_nominal(robot):
+    data = robot.data()
+    pin.framesForwardKinematics(robot.model, data, robot.q_nominal)
+    return np.array([data.oMf[f].translation for f in robot.foot_frames]), robot.q_nominal[:3].copy()
+
+
+def _rpy_quat(rpy):
+    R = pin.rpy.rpyToMatrix(*rpy)
+    return R, pin.Quaternion(R).coeffs()  # (x, y, z, w)
+
+
+def _angular(rpy, rpy_dot, rpy_ddot, h=1e-5):
+    """ω_W and α_W of the RPY trajectory by differentiating R(t) (independent of the code)."""
+    def omega(r, rd):
+        R0 = pin.rpy.rpyToMatrix(*(r - h * rd))
+        R1 = pin.rpy.rpyToMatrix(*(r + h * rd))
+        return pin.log3(R1 @ R0.T) / (2 * h)
+    w = omega(rpy, rpy_dot)
+    # α = d/dt ω along the trajectory: ω(t) depends on rpy(t), rpy_dot(t)
+    w1 = omega(rpy + h * rpy_dot, rpy_dot + h * rpy_ddot)
+    w0 = omega(rpy - h * rpy_dot, rpy_dot - h * rpy_ddot)
+    return w, (w1 - w0) / (2 * h)
+
+
+def _target(robot, t: float) -> TaskTarget:
+    feet0, body0 = _feet_nominal(robot)
+    s, c = np.sin(FREQ_BODY * t), np.cos(FREQ_BODY * t)
+    p = body0 + AMP_BODY * s
+    v = AMP_BODY * FREQ_BODY * c
+    a = -AMP_BODY * FREQ_BODY**2 * s
+    sa, ca = np.sin(FREQ_ANG * t), np.cos(FREQ_ANG * t)
+    rpy = AMP_ANG * sa
+    rpy_dot = AMP_ANG * FREQ_ANG * ca
+    rpy_ddot = -AMP_ANG * FREQ_ANG**2 * sa
+    _, quat = _rpy_quat(rpy)
+    omega, alpha = _angular(rpy, rpy_dot, rpy_ddot)
+    feet = feet0.copy()
+    vf = np.zeros((4, 3))
+    af = np.zeros((4, 3))
+    ph = FREQ_SWING * t
+    feet[2] += AMP_SWING * np.array([np.sin(ph), np.sin(2 * ph), 1 - np.cos(ph)])
+    vf[2] = AMP_SWING * FREQ_SWING * np.array([np.cos(ph), 2 * np.cos(2 * ph), np.sin(ph)])
+    af[2] = AMP_SWING * FREQ_SWING**2 * np.array([-np.sin(ph), -4 * np.sin(2 * ph), np.cos(ph)])
+    return TaskTarget(t, p, v, a, quat, omega, alpha, feet, vf, af, np.array([True, True, False, True]))
+
+
+def test_ik_feet_match_targets(robot):
+    data = robot.data()
+    for t in SAMPLE_TIMES:
+        target = _target(robot, t)
+        q_d, _, _ = whole_body_desired(robot, data, target)
+        check = robot.data()
+        pin.framesForwardKinematics(robot.model, check, q_d)
+        feet = np.array([check.oMf[f].translation for f in robot.foot_frames])
+        np.testing.assert_allclose(feet, target.p_W_feet, atol=IK_MATCH_TOL)
+        assert np.all(q_d[7:] >= robot.lower_limit) and np.all(q_d[7:] <= robot.upper_limit)
+        np.testing.assert_allclose(q_d[:7], np.r_[target.p_W_body, target.quat_WB])
+
+
+def test_stance_feet_do_not_accelerate(robot):
+    """J_c a_d + J̇_c v_d = 0 for planted feet: pinocchio's classical foot acceleration."""
+    data = robot.data()
+    for t in SAMPLE_TIMES:
+        target = _target(robot, t)
+        q_d, v_d, a_d = whole_body_desired(robot, data, target)
+        check = robot.data()
+        pin.forwardKinematics(robot.model, check, q_d, v_d, a_d)
+        pin.updateFramePlacements(robot.model, check)
+        for i, f in enumerate(robot.foot_frames):
+            vel = pin.getFrameVelocity(robot.model, check, f, pin.LOCAL_WORLD_ALIGNED).linear
+            acc = pin.getFrameClassicalAcceleration(robot.model, check, f, pin.LOCAL_WORLD_ALIGNED).linear
+            np.testing.assert_allclose(vel, target.v_W_feet[i], atol=STANCE_ACC_TOL)
+            np.testing.assert_allclose(acc, target.a_W_feet[i], atol=STANCE_ACC_TOL)
+            if target.stance[i]:
+                assert np.abs(acc).max() < STANCE_ACC_TOL
+
+
+def test_derivatives_match_finite_differences(robot):
+    data = robot.data()
+    model = robot.model
+    for t in SAMPLE_TIMES:
+        q0, v0, _ = whole_body_desired(robot, data, _target(robot, t - FD_STEP))
+        q1, v1, _ = whole_body_desired(robot, data, _target(robot, t + FD_STEP))
+        _, v, a = whole_body_desired(robot, data, _target(robot, t))
+        np.testing.assert_allclose(pin.difference(model, q0, q1) / (2 * FD_STEP), v, atol=FD_TOL)
+        np.testing.assert_allclose((v1 - v0) / (2 * FD_STEP), a, atol=FD_TOL * 10)
+
+
+def test_base_velocity_is_expressed_in_the_body_frame(robot):
+    """A pure yawed body with world-x velocity: pinocchio's v is (Rᵀ v_W, Rᵀ ω_W)."""
+    feet0, body0 = _feet_nominal(robot)
+    yaw = 0.7
+    R, quat = _rpy_quat([0.0, 0.0, yaw])
+    feet = (feet0 - body0) @ R.T + body0
+    vW = np.array([0.1, 0.0, 0.0])
+    wW = np.array([0.0, 0.0, 0.2])
+    target = TaskTarget(0.0, body0, vW, np.zeros(3), quat, wW, np.zeros(3), feet, np.zeros((4, 3)),
+                        np.zeros((4, 3)), np.ones(4, dtype=bool))
+    _, v_d, a_d = whole_body_desired(robot, robot.data(), target)
+    np.testing.assert_allclose(v_d[:3], [0.1 * np.cos(yaw), -0.1 * np.sin(yaw), 0.0], atol=1e-12)
+    np.testing.assert_allclose(v_d[3:6], wW, atol=1e-12)
+    # constant world velocity seen from a turning frame: d/dt (Rᵀ v_W) = −ω_B × v_B
+    np.testing.assert_allclose(a_d[:3], -np.cross(v_d[3:6], v_d[:3]), atol=1e-12)
+
+
+def test_unreachable_target_raises(robot):
+    feet0, body0 = _feet_nominal(robot)
+    feet = feet0.copy()
+    feet[0, 2] -= 0.3  # far below the reach of a 0.17 m leg
+    target = TaskTarget.standing(body0, feet)
+    with pytest.raises(UnreachableTargetError, match="lf_foot") as info:
+        whole_body_desired(robot, robot.data(), target)
+    assert isinstance(info.value, MessageError) and isinstance(info.value, ValueError)
