@@ -1,6 +1,6 @@
 # Defaults of the ldog planner (ldog_planner/*, paper Sec. IV). SI units: m, s, rad.
 # Every key but the node's own (first block) maps to a field of FootholdParams,
-# CogParams or SwingParams (PlannerParams.from_params rejects unknown keys).
+# CogParams, SwingParams or BodyParams (PlannerParams.from_params rejects unknown keys).
 ldog_planner:
   ros__parameters:
     # --- the ldog_planner node itself (ldog_planner/node.py) ---
@@ -17,9 +17,15 @@ ldog_planner:
     min_swing_time: 0.35    # shortest single swing (s); the swing spline segment is stretched to 2x this
     transfer_factor: 2.0    # start/stop segments (and baseline transfers) take factor * distance / v_x
     min_transfer_time: 0.3  # shortest start/stop/transfer segment (s)
+    # --- body pose (body_pose.BodyParams): attitude and height follow the footholds ---
+    attitude_gain: 1.0      # body pitch/roll = gain * slope angles of the plane through the four feet
+    max_pitch: 0.4          # pitch limit (rad)
+    max_roll: 0.1           # roll limit (rad): one raised foot should not roll the body much
+    height_reach_fraction: 0.95  # body low enough that every stance foot is within this fraction of the leg
+    min_body_height: 0.09   # body origin at least this high above the ground under it (m)
     # --- footholds (footholds.FootholdParams, method 4.1) ---
     step_length: 0.08       # nominal step length L of every foot per 4-step cycle (m)
-    search_half_length: 0.06  # candidate window around the nominal target, along the heading (m)
+    search_half_length: 0.12  # candidate window around the nominal target, along the heading (m)
     search_half_width: 0.025  # ... and sideways (m)
     candidate_spacing: 0.005  # candidate grid spacing (m)
     patch_radius: 0.012     # foot support patch for the roughness test (m)
@@ -29,7 +35,7 @@ ldog_planner:
     min_edge_distance: 0.02 # admissible footholds are at least this far from an edge or unknown cell (m)
     edge_preferred: 0.04    # closer than this to an edge costs w_edge per metre (m)
     max_height_diff: 0.09   # foothold height within this of the other stance feet (m)
-    reach_min_fraction: 0.55  # hip-to-foot distance range, as fractions of the leg length
+    reach_min_fraction: 0.4   # hip-to-foot distance range, as fractions of the leg length
     reach_max_fraction: 0.97
     final_fraction: 0.5     # within this many step lengths of the goal the feet square up
     max_steps: 400          # give up (PlanningError) after this many steps

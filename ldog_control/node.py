@@ -73,6 +73,8 @@ class ControllerNode(Node):
         self._last_state_wall: float | None = None
         self._last_v = np.zeros(contract.NV)
         self._last_tick = 0
+        self._q_guess: np.ndarray | None = None
+        """Last tick's desired joints: warm start of the IK (1-2 Newton steps instead of ~5)."""
         t, qos = contract.TOPICS, contract.sensor_qos()
         self.pub_cmd = self.create_publisher(TorqueCommand, t.torque_command, qos)
         self.pub_diag = self.create_publisher(ControllerDiagnostics, t.controller_diagnostics, qos)
@@ -130,7 +132,8 @@ class ControllerNode(Node):
             return
         target = self._target(s)
         try:
-            q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target)
+            q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess)
+            self._q_guess = q_d[7:]
             terms = self.law.compute(s.q, s.v, q_d, v_d, a_d, target.stance, s.foot_forces)
         except LdogError as exc:
             self._set_safety("bad_plan", f"cannot track the target at t={s.t:.3f}: {exc}")
@@ -156,17 +159,17 @@ class ControllerNode(Node):
         d.variant = self.config.variant.name
         d.safety_state, d.safety_reason = self.safety_state, self.safety_reason
         d.joint_names = list(contract.JOINT_NAMES)
-        d.tau_total = np.asarray(tau).tolist()
+        d.tau_total = convert.f64(tau)
         d.contact_forces_measured = [convert.vec3(f) for f in s.foot_forces]
         if terms is not None:
             q_d, v_d = desired
-            d.tau_feedforward = terms.tau_feedforward.tolist()
-            d.tau_feedback_p = terms.tau_p.tolist()
-            d.tau_feedback_d = terms.tau_d.tolist()
-            d.tau_force = terms.tau_force.tolist()
-            d.q_desired = q_d[7:].tolist()
-            d.q_error = (s.q[7:] - q_d[7:]).tolist()
-            d.v_error = (s.v[6:] - v_d[6:]).tolist()
+            d.tau_feedforward = convert.f64(terms.tau_feedforward)
+            d.tau_feedback_p = convert.f64(terms.tau_p)
+            d.tau_feedback_d = convert.f64(terms.tau_d)
+            d.tau_force = convert.f64(terms.tau_force)
+            d.q_desired = convert.f64(q_d[7:])
+            d.q_error = convert.f64(s.q[7:] - q_d[7:])
+            d.v_error = convert.f64(s.v[6:] - v_d[6:])
             d.stance = [bool(x) for x in target.stance]
             d.contact_forces_predicted = [convert.vec3(f) for f in terms.contact_forces_predicted]
             d.id_assumptions_ok = bool(terms.id_assumptions_ok)

@@ -25,16 +25,21 @@ Steps (all vectorised over pairs):
 [choice] points:
 - Naming: the paper labels SI on IH-CF and SO on IF-CH relative to different swing legs;
   we name by what happens: SI = entry into the pair's region, SO = exit from it (step 5).
-- Velocity at SI/SO is the full vector d (m/s), acceleration 0 (C2 by construction).
+- Velocity at SI/SO has the direction of d = (v_x, v_y); its size is |d| unless a neighbouring
+  segment's mean speed (chord / duration) is lower, then that (stretched swings would
+  otherwise overshoot and come back). Acceleration 0 at the knots (C2 by construction).
 - T(j) is spread over DCO(j-1) -> SI(j) -> SO(j) -> DCO(j) in proportion to the chord
   lengths; each swing lasts at least ``min_swing_time`` (the swing segment is stretched).
 - Before the first pair and after the last the feature lines come from virtual footholds:
   the previous pair moved the C-side feet by the first hind step displacement, the next hind
   step repeats that leg's last displacement.
-- Start and end: rest at the centroid of the four feet; the start/stop segments take
+- Start: rest at the centroid of the four feet; end: rest on the last DCO (centre of the
+  segment of the last diagonal inside the four-foot polygon). Start/stop segments take
   ``transfer_factor * distance / v_x`` (rest to speed averages half the speed).
 - Height: COG z at each knot = mean height of the feet on the ground then + body height
   above ground + the COM offset of the nominal posture; a multi-knot quintic joins them.
+  This is the planner's own (level-body) estimate; ``make_plan`` replaces the z by the body
+  height and attitude of ``body_pose`` (the xy path, which alone decides stability, stays).
 """
 
 from __future__ import annotations
@@ -43,11 +48,11 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from msg_defs import contract
-from msg_defs.errors import PlanningError, check_range
 from ldog_planner.footholds import FootholdPlan
 from ldog_planner.kinematics import LegGeometry, yaw_matrix
 from ldog_planner.splines import PiecewisePolynomial, hermite_quintic, knot_derivatives
+from msg_defs import contract
+from msg_defs.errors import PlanningError, check_range
 
 PARALLEL_EPS = 1e-9
 """Determinant below which two lines count as parallel."""
@@ -245,7 +250,8 @@ def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry)
     t_swing = np.maximum(T * b / total, 2.0 * params.min_swing_time)
     t_in, t_out = T * a / total, T * c / total
     t_four = t_out[:-1] + t_in[1:]  # SO(j) -> SI(j+1)
-    start, end = start_end_points(fplan, params, geometry)
+    start, _ = start_end_points(fplan, params, geometry)
+    end = np.array([*dco[-1], cog_height(F[-2], params, geometry)])  # rest on the last DCO
     t_start = max(params.min_transfer_time, params.transfer_factor * np.linalg.norm(si[0] - start[:2]) / params.v_x)
     t_end = max(params.min_transfer_time, params.transfer_factor * np.linalg.norm(end[:2] - so[-1]) / params.v_x)
     # knots: start, SI0, SO0, SI1, SO1, ..., SO(J-1), end
@@ -263,6 +269,14 @@ def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry)
     P[2:-1:2, :2], P[2:-1:2, 2] = so, z_so
     V[1:-1:2] = d[:-1]
     V[2:-1:2] = d[1:]
+    # [choice] knot speed: d scaled down to the slower adjacent segment's mean speed (chord / duration),
+    # so that stretched swings do not overshoot and come back
+    chord = np.linalg.norm(np.diff(P[:, :2], axis=0), axis=1)
+    mean_speed = chord / np.maximum(seg, MIN_SEGMENT_TIME)
+    mean_speed[seg <= MIN_SEGMENT_TIME] = np.inf
+    adjacent = np.minimum(mean_speed[:-1], mean_speed[1:])
+    speed = np.linalg.norm(V[1:-1], axis=1)
+    V[1:-1] *= np.minimum(1.0, adjacent / np.maximum(speed, PARALLEL_EPS))[:, None]
     keep = np.concatenate([[True], np.diff(times) > MIN_SEGMENT_TIME])  # merge SO = SI knots (m = 0)
     cog = assemble(times[keep], P[keep], np.column_stack([V, np.zeros(len(V))])[keep])
     t_si = times[1:-1:2]

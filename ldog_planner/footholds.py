@@ -9,17 +9,29 @@ Nominal target (steady crawl): every foot steps by the step length L once per 4-
 cycle and is placed L/2 ahead of its hip, so it ends its stance L/2 behind it. Averaged
 over the 4 stance feet the feet lie L/8 behind their hips, hence the body reference of
 step k is ``b_k = mean(foot - nominal offset) + L/8 along psi`` ([choice]; projected
-laterally onto the start-goal line). The last cycle squares the feet up around the goal.
+laterally onto the start-goal line). Whole 4-step cycles are planned until the body
+reference is within ``final_fraction * L`` of the goal ([choice]: the robot stops in its
+staggered crawl stance; no short squaring-up steps, which would act like very short steps).
 
 Admissible ([choice] thresholds in :class:`FootholdParams`): finite height; local slope
 below ``max_slope``; height range in a foot-sized patch below ``max_patch_range``
 (rough cells, cracks); distance to the nearest edge (height jump > ``edge_height`` or an
 unknown cell) at least ``min_edge_distance``; height within ``max_height_diff`` of the
 other stance feet; reachable from its hip (``kinematics``) at the start and at the end of
-its stance. Cost ([choice] weights): ``w_slope*slope + w_roughness*range +
+its stance (the body's advance over the stance shifts with the foot's offset from nominal,
+so short steps slow the body and long steps speed it up). Cost ([choice] weights): ``w_slope*slope + w_roughness*range +
 w_edge*max(0, edge_preferred - edge_distance) + w_nominal*|p - p_nom|^2 +
 w_step*(step - L)^2``. Step length adapts because the window reaches past gaps and
 edges; nothing admissible → :class:`PlanningError` saying where and why.
+
+Step length adaptation ([choice]): the window reaches ``search_half_length`` (12 cm) past
+the nominal target, so feet step long over gaps and cracks or short before edges; the
+reach test is that of the planned body pose (``body_pose``: attitude from the four feet,
+any height in the reach bounds above ``min_body_height``), at the body reference of the
+step (all four feet) and at its estimated end of stance (the new foot). If the body
+reference advances less than ``STALL_FRACTION`` L per cycle for ``STALL_CYCLES`` cycles,
+every further step must advance its foot by ``STALL_FRACTION`` L (no shuffling on the
+spot): the search then reports what blocks the way instead of running to ``max_steps``.
 """
 
 from __future__ import annotations
@@ -28,15 +40,20 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ldog_planner.body_pose import BodyParams, attitude, lowest_body_z
+from ldog_planner.kinematics import LegGeometry, rotation_zyx, yaw_matrix
 from msg_defs import contract
 from msg_defs.errors import ConfigError, PlanningError, check_range
 from msg_defs.height_map import HeightMap
-from ldog_planner.kinematics import LegGeometry, yaw_matrix
 
 STEADY_FOOT_LAG = 1.0 / 8.0
 """Mean lag of the 4 stance feet behind their hips, in step lengths (steady crawl)."""
 LEAD_OF_PLACEMENT = 0.5
 """A new foot lands this many step lengths ahead of its hip."""
+STALL_FRACTION = 0.25
+"""A 4-step cycle that advances the body reference by less than this many step lengths stalls."""
+STALL_CYCLES = 2
+"""After this many stalled cycles in a row every step must advance its foot by STALL_FRACTION * L."""
 
 
 @dataclass(frozen=True)
@@ -44,7 +61,7 @@ class FootholdParams:
     """Foothold search parameters (SI units; weights are per unit of their term)."""
 
     step_length: float = 0.08
-    search_half_length: float = 0.06
+    search_half_length: float = 0.12
     search_half_width: float = 0.025
     candidate_spacing: float = 0.005
     patch_radius: float = 0.012
@@ -54,8 +71,8 @@ class FootholdParams:
     min_edge_distance: float = 0.02
     edge_preferred: float = 0.04
     max_height_diff: float = 0.09
-    reach_min_fraction: float = 0.55
-    reach_max_fraction: float = 0.93
+    reach_min_fraction: float = 0.4
+    reach_max_fraction: float = 0.97
     final_fraction: float = 0.5
     max_steps: int = 400
     w_slope: float = 0.02
@@ -136,7 +153,7 @@ def terrain_features(hm: HeightMap, params: FootholdParams) -> TerrainFeatures:
     res = hm.resolution
     gx, gy = np.gradient(h, res)
     slope = np.arctan(np.hypot(gx, gy))
-    k = max(1, int(round(params.patch_radius / res)))
+    k = max(1, round(params.patch_radius / res))
     patch_range = _window_reduce(h, k, np.max) - _window_reduce(h, k, np.min)
     local = _window_reduce(h, 1, np.max) - _window_reduce(h, 1, np.min)
     edge = ~(local <= params.edge_height)  # NaN counts as an edge
@@ -165,8 +182,13 @@ def nominal_footholds(hm: HeightMap, geometry: LegGeometry, x: float, y: float, 
 
 
 def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, float], geometry: LegGeometry,
-                   params: FootholdParams, features: TerrainFeatures | None = None) -> FootholdPlan:
-    """Footholds from ``start_feet`` (4, 3) to the goal, whole 4-step cycles in swing order."""
+                   params: FootholdParams, features: TerrainFeatures | None = None,
+                   body: BodyParams | None = None) -> FootholdPlan:
+    """Footholds from ``start_feet`` (4, 3) to the goal, whole 4-step cycles in swing order.
+
+    ``body`` gives the body-pose parameters the reach test assumes (default ``BodyParams()``).
+    """
+    pose = body if body is not None else BodyParams()
     feet = np.asarray(start_feet, dtype=float).reshape(4, 3).copy()
     gx, gy = float(goal[0]), float(goal[1])
     if not (hm.contains(gx, gy) and np.isfinite(hm.height(gx, gy))):
@@ -184,39 +206,65 @@ def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, flo
     e = R[:2, 0]
     lateral = R[:2, 1]
     foot_B_W = geometry.foot_B @ R.T
-    hip_B_W = geometry.hip_B @ R.T
     du = np.arange(-params.search_half_length, params.search_half_length + 1e-12, params.candidate_spacing)
     dw = np.arange(-params.search_half_width, params.search_half_width + 1e-12, params.candidate_spacing)
     UU, WW = np.meshgrid(du, dw, indexing="ij")
     offsets = UU.reshape(-1, 1) * e + WW.reshape(-1, 1) * lateral
     legs, targets = [], []
-    final = False
-    while not final:
-        body = np.mean(feet[:, :2] - foot_B_W[:, :2], axis=0)
-        final = float((np.array([gx, gy]) - body) @ e) <= params.final_fraction * L
+    stalled, last = 0, -np.inf
+    while True:
+        body = np.mean(feet[:, :2] - foot_B_W[:, :2], axis=0) + STEADY_FOOT_LAG * L * e
+        stalled = stalled + 1 if float(body @ e) - last < STALL_FRACTION * L else 0
+        last = float(body @ e)
+        if float((np.array([gx, gy]) - body) @ e) <= params.final_fraction * L:
+            break
+        if len(legs) >= params.max_steps:
+            raise PlanningError(f"goal ({gx:.3f}, {gy:.3f}) not reached within max_steps={params.max_steps} "
+                                f"steps (body at {body[0]:.3f}, {body[1]:.3f})")
         for name in contract.SWING_ORDER:
             leg = contract.LEGS.index(name)
             body = np.mean(feet[:, :2] - foot_B_W[:, :2], axis=0) + STEADY_FOOT_LAG * L * e
             body = start_xy + ((body - start_xy) @ e) * e  # project onto the start-goal line
-            if final:
-                b0, b1 = body, np.array([gx, gy])
-                nominal = b1 + foot_B_W[leg, :2]
-            else:
-                b0, b1 = body, body + L * e
-                nominal = body + foot_B_W[leg, :2] + LEAD_OF_PLACEMENT * L * e
-            w_step = 0.0 if final else params.w_step  # squaring-up steps have no nominal length
-            p = _choose(hm, feat, feet, leg, nominal, nominal + offsets, b0, b1, hip_B_W, geometry, params, e,
-                        len(legs), w_step)
+            nominal = body + foot_B_W[leg, :2] + LEAD_OF_PLACEMENT * L * e
+            p = _choose(hm, feat, feet, leg, nominal, nominal + offsets, body, body + L * e, geometry,
+                        params, pose, e, len(legs), STALL_FRACTION * L if stalled >= STALL_CYCLES else -np.inf)
             feet[leg] = p
             legs.append(leg)
             targets.append(p)
-        if len(legs) > params.max_steps:
-            raise PlanningError(f"goal ({gx:.3f}, {gy:.3f}) not reached within max_steps={params.max_steps} "
-                                f"steps (body at {body[0]:.3f}, {body[1]:.3f})")
+    if not legs:
+        raise PlanningError(f"goal ({gx:.3f}, {gy:.3f}) is already within {params.final_fraction:g} step lengths "
+                            "of the start: nothing to plan")
     return FootholdPlan(np.asarray(start_feet, dtype=float), np.array(legs), np.array(targets), heading)
 
 
-def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, hip_B_W, geometry, params, e, k, w_step) -> np.ndarray:
+def _reach_violation(feet, leg, p3, cand, nominal, b0, b1, geometry, body, params, e) -> np.ndarray:
+    """> 0 where no body pose reaches the candidate (with the other feet) at b0, or it alone at b1.
+
+    The pose is that of ``body_pose``: attitude from the four feet, any height between the
+    reach bounds (``LegGeometry.height_bounds``) and above ``min_body_height``.
+    """
+    n = len(cand)
+    state = np.repeat(feet[None], n, axis=0)
+    state[:, leg] = p3
+    heading = float(np.arctan2(e[1], e[0]))
+    pitch, roll = attitude(state, heading, body)
+    R = rotation_zyx(heading, pitch, roll)
+    viol = np.zeros(n)
+    # [choice] a foot placed du off nominal (along psi) shifts the body's advance over its stance by du
+    du = np.maximum((cand - nominal) @ e, -params.step_length)
+    own = np.zeros((n, 4), dtype=bool)
+    own[:, leg] = True
+    for b, stance in ((np.broadcast_to(b0, cand.shape), np.ones((n, 4), dtype=bool)),
+                      (b1[None, :] + du[:, None] * e, own)):
+        z_lo, z_hi = geometry.height_bounds(state, stance, b, R, params.reach_min_fraction,
+                                            params.reach_max_fraction)
+        z_lo = np.maximum(z_lo, lowest_body_z(state, heading, b, body, geometry))
+        viol = np.maximum(viol, np.nan_to_num(z_lo - z_hi, posinf=1.0))
+    return viol
+
+
+def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, geometry, params, body, e, k,
+            min_advance: float = -np.inf) -> np.ndarray:
     """Cheapest admissible candidate for one step; PlanningError with the rejection counts."""
     z = np.asarray(hm.height(cand[:, 0], cand[:, 1]), dtype=float)
     res = hm.resolution
@@ -228,13 +276,8 @@ def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, hip_B_W, geometry, param
     edge_d = feat.edge_distance[i, j]
     pz = z + geometry.foot_radius
     others = np.delete(feet, leg, axis=0)
-    z_body = (np.sum(others[:, 2]) + pz) / 4.0 + geometry.foot_below_body
     p3 = np.column_stack([cand, pz])
-    viol = np.zeros(len(cand))
-    for b in (b0, b1):
-        hip = np.column_stack([np.broadcast_to(b + hip_B_W[leg, :2], cand.shape), z_body + hip_B_W[leg, 2]])
-        viol = np.maximum(viol, geometry.reach_violation(p3, hip, params.reach_min_fraction,
-                                                         params.reach_max_fraction))
+    viol = _reach_violation(feet, leg, p3, cand, nominal, b0, b1, geometry, body, params, e)
     checks = {
         "unknown/off-map": known,
         "slope": np.nan_to_num(slope, nan=np.inf) <= params.max_slope,
@@ -242,6 +285,7 @@ def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, hip_B_W, geometry, param
         "near edge": edge_d >= params.min_edge_distance,
         "height difference": np.abs(np.where(known, pz, np.inf) - np.mean(others[:, 2])) <= params.max_height_diff,
         "out of reach": viol <= 0.0,
+        "no progress (stalled)": (cand - feet[leg, :2]) @ e >= min_advance,
     }
     ok = np.logical_and.reduce(list(checks.values()))
     if not np.any(ok):
@@ -252,7 +296,7 @@ def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, hip_B_W, geometry, param
     cost = (params.w_slope * slope + params.w_roughness * rng
             + params.w_edge * np.maximum(0.0, params.edge_preferred - edge_d)
             + params.w_nominal * np.sum((cand - nominal) ** 2, axis=1)
-            + w_step * (step - params.step_length) ** 2)
+            + params.w_step * (step - params.step_length) ** 2)
     cost = np.where(ok, cost, np.inf)
     best = int(np.argmin(cost))
     return p3[best]

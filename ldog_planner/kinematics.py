@@ -2,8 +2,15 @@
 
 The paper (Sec. IV.A) assumes a kinematically feasible foothold sequence. We check it with a
 simple model: a foot is reachable from its hip-pitch joint if their distance lies in
-``[min_fraction, max_fraction] * leg_length`` (leg_length = thigh + shank-to-foot), with the
-body level at the planned height. Numbers come from the URDF through ``load_robot()``.
+``[min_fraction, max_fraction] * leg_length`` (leg_length = thigh + shank-to-foot = 0.0751 +
+0.1020 m), with the body at its planned pose (yaw, pitch, roll; ZYX Euler angles). Numbers
+come from the URDF through ``load_robot()``.
+
+[choice] The hip-pitch joint is taken at its zero-roll position in B (the hip-roll joint moves
+it by < 1 mm for the roll angles a crawl needs), so the reach set of a leg is a spherical shell
+about a body-fixed point. ``height_bounds`` turns that shell into the interval of body heights
+that keeps every stance foot inside it (the body height solver in ``body_pose`` and the foothold
+search use it); joint limits are checked against the whole-body IK in the course tests.
 """
 
 from __future__ import annotations
@@ -45,16 +52,58 @@ class LegGeometry:
         """Nominal height of the body origin above the foot centres (m)."""
         return float(-np.mean(self.foot_B[:, 2]))
 
-    def hips_W(self, p_W_body: np.ndarray, yaw: float) -> np.ndarray:
-        """Hip positions in W for a level body at ``p_W_body`` with heading ``yaw``: (..., 4, 3)."""
-        R = yaw_matrix(yaw)
-        return np.asarray(p_W_body, dtype=float)[..., None, :] + self.hip_B @ R.T
+    def hips_W(self, p_W_body: np.ndarray, yaw: float, pitch=0.0, roll=0.0) -> np.ndarray:
+        """Hip positions in W for a body at ``p_W_body`` (..., 3) with attitude (yaw, pitch, roll): (..., 4, 3)."""
+        R = rotation_zyx(yaw, pitch, roll)
+        return np.asarray(p_W_body, dtype=float)[..., None, :] + np.einsum("...ij,kj->...ki", R, self.hip_B)
+
+    def height_bounds(self, p_W_feet: np.ndarray, stance: np.ndarray, body_xy: np.ndarray, R: np.ndarray,
+                      min_fraction: float, max_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+        """Body-origin heights (z_lo, z_hi) keeping every stance foot in its reach shell.
+
+        ``p_W_feet`` (..., 4, 3), ``stance`` (..., 4) bool, ``body_xy`` (..., 2), ``R`` (..., 3, 3) the
+        body attitude. A foot at horizontal distance r from its hip bounds the body height from above
+        (the leg at ``max_fraction``) and, if r < ``min_fraction`` * leg, from below; the hip is also
+        never below the foot. z_lo > z_hi means no body height works (z_hi = -inf: a foot is too far
+        horizontally).
+        """
+        feet = np.asarray(p_W_feet, dtype=float)
+        off = np.einsum("...ij,kj->...ki", R, self.hip_B)  # (..., 4, 3) hip offsets in W
+        dxy = feet[..., :2] - (np.asarray(body_xy, dtype=float)[..., None, :] + off[..., :2])
+        r2 = np.sum(dxy**2, axis=-1)
+        base = feet[..., 2] - off[..., 2]  # body z that puts the hip level with the foot
+        hi2 = (max_fraction * self.leg_length) ** 2 - r2
+        z_hi = np.where(hi2 >= 0.0, base + np.sqrt(np.maximum(hi2, 0.0)), -np.inf)
+        lo2 = (min_fraction * self.leg_length) ** 2 - r2
+        z_lo = base + np.sqrt(np.maximum(lo2, 0.0))
+        stance = np.asarray(stance, dtype=bool)
+        return (np.max(np.where(stance, z_lo, -np.inf), axis=-1), np.min(np.where(stance, z_hi, np.inf), axis=-1))
 
     def reach_violation(self, p_W_foot: np.ndarray, p_W_hip: np.ndarray, min_fraction: float,
                         max_fraction: float) -> np.ndarray:
         """How far (m) each foot lies outside its reach shell; 0 where reachable."""
         d = np.linalg.norm(np.asarray(p_W_foot) - np.asarray(p_W_hip), axis=-1)
         return np.maximum(0.0, np.maximum(d - max_fraction * self.leg_length, min_fraction * self.leg_length - d))
+
+
+def rotation_zyx(yaw, pitch, roll) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), vectorised over broadcast angle arrays: (..., 3, 3)."""
+    y, p, r = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (yaw, pitch, roll)))
+    cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
+    R = np.empty(y.shape + (3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+    R[..., 1, 0], R[..., 1, 1], R[..., 1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+    R[..., 2, 0], R[..., 2, 1], R[..., 2, 2] = -sp, cp * sr, cp * cr
+    return R
+
+
+def quaternion_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of ``rotation_zyx(yaw, pitch, roll)``."""
+    cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
+    cp, sp = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
+    cr, sr = np.cos(0.5 * roll), np.sin(0.5 * roll)
+    return np.array([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
+                     cr * cp * cy + sr * sp * sy])
 
 
 def yaw_matrix(yaw: float) -> np.ndarray:

@@ -6,11 +6,22 @@ the COG path (Sec. IV.B, line-based or the polygon baseline) and the swing traje
 feet stay at their footholds in stance and follow their swing spline in swing. All pieces
 are quintic with continuous acceleration.
 
-[choice] Body target = COG target - R(yaw) com_B, with com_B the constant COM offset of the
+[choice] Body target = COG target - R com_B, with com_B the constant COM offset of the
 nominal posture in the body frame (the legs' motion shifts the true COM by a few mm; the
-whole-body IK may correct for it). The body keeps the walking heading (yaw = direction to
-the goal, 0 for a goal straight ahead) and stays level: roll = pitch = 0 even on slopes,
-where the terrain-following COG height absorbs the mean foot height.
+whole-body IK may correct for it) and R = Rz(heading) Ry(pitch) Rx(roll). The body keeps the
+walking heading (yaw = direction to the goal, 0 for a goal straight ahead); pitch and roll
+follow the footholds and the body height keeps every stance foot in reach (``body_pose``),
+both quintic splines (C2). With Euler rates (pitch', roll') and axes a_p = Rz e_y,
+a_r = Rz Ry e_x: omega = pitch' a_p + roll' a_r, alpha = pitch'' a_p + roll'' a_r +
+pitch' roll' (a_p x a_r), and the body's v, a follow from d/dt (R com_B) = omega x R com_B.
+
+[choice] ``WalkPlan.attitude`` (2-D spline: pitch, roll) defaults to None = level body, so
+plans made without it (older plan.json, the wire message) keep their meaning; plan.json
+stores it under the key "attitude" (absent or null: level).
+
+Final check (``check_reach``): every stance foot within ``REACH_CHECK_FRACTION`` of the leg
+length (+ ``REACH_TOL``) of its hip-pitch joint, at the planned body pose, every
+``REACH_CHECK_PERIOD``; PlanningError otherwise.
 """
 
 from __future__ import annotations
@@ -21,15 +32,16 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from ldog_control.task_space import TaskTarget
-from msg_defs import contract
-from msg_defs.errors import ConfigError, PlanningError, check_choice
-from msg_defs.height_map import HeightMap
+from ldog_planner.body_pose import BodyParams, plan_body
 from ldog_planner.cog_planner import CogParams, CogPlan, plan_cog_line
 from ldog_planner.footholds import FootholdParams, FootholdPlan, nominal_footholds, plan_footholds
-from ldog_planner.kinematics import LegGeometry, leg_geometry, yaw_matrix
+from ldog_planner.kinematics import LegGeometry, leg_geometry, quaternion_zyx, rotation_zyx
 from ldog_planner.polygon_planner import plan_cog_polygon
 from ldog_planner.splines import PiecewisePolynomial
 from ldog_planner.swing import SwingParams, swing_trajectory
+from msg_defs import contract
+from msg_defs.errors import ConfigError, PlanningError, check_choice
+from msg_defs.height_map import HeightMap
 
 PLANNERS: tuple[str, ...] = ("line", "polygon")
 JSON_SAMPLE_PERIOD = 0.01
@@ -38,6 +50,8 @@ REACH_CHECK_PERIOD = 0.05
 """Period (s) at which the finished plan's stance feet are checked for reach."""
 REACH_CHECK_FRACTION = 1.0
 """Fraction of the leg length a stance foot may be from its hip in the finished plan."""
+REACH_TOL = 0.006
+"""Tolerance (m) of that check: the foothold search only estimates the body path."""
 PLAN_JSON_VERSION = 1
 
 
@@ -48,19 +62,25 @@ class PlannerParams:
     footholds: FootholdParams = field(default_factory=FootholdParams)
     cog: CogParams = field(default_factory=CogParams)
     swing: SwingParams = field(default_factory=SwingParams)
+    body: BodyParams = field(default_factory=BodyParams)
+
+    def __post_init__(self) -> None:
+        if self.body.min_body_height > self.cog.body_height:
+            raise ConfigError(f"min_body_height={self.body.min_body_height} must not exceed "
+                              f"body_height={self.cog.body_height}")
 
     @classmethod
     def from_params(cls, params: dict) -> PlannerParams:
-        known = {f.name for c in (FootholdParams, CogParams, SwingParams) for f in fields(c)}
+        known = {f.name for c in (FootholdParams, CogParams, SwingParams, BodyParams) for f in fields(c)}
         unknown = sorted(set(params) - known)
         if unknown:
             raise ConfigError(f"unknown planner parameter(s) {unknown}; valid: {sorted(known)}")
         return cls(FootholdParams.from_params(params), CogParams.from_params(params),
-                   SwingParams.from_params(params))
+                   SwingParams.from_params(params), BodyParams.from_params(params))
 
     def to_dict(self) -> dict:
         out: dict = {}
-        for part in (self.footholds, self.cog, self.swing):
+        for part in (self.footholds, self.cog, self.swing, self.body):
             out.update({f.name: getattr(part, f.name) for f in fields(part)})
         return out
 
@@ -100,6 +120,7 @@ class WalkPlan:
     duration: float
     heading: float = 0.0
     com_offset_B: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    attitude: PiecewisePolynomial | None = None
     _legs: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -107,6 +128,8 @@ class WalkPlan:
             raise ConfigError(f"plan feet {self.feet} must be the contract order {contract.LEGS}")
         object.__setattr__(self, "initial_footholds", np.asarray(self.initial_footholds, dtype=float).reshape(4, 3))
         object.__setattr__(self, "com_offset_B", np.asarray(self.com_offset_B, dtype=float).reshape(3))
+        if self.attitude is not None and self.attitude.dim != 2:
+            raise ConfigError(f"plan attitude must be a 2-D (pitch, roll) spline, got dimension {self.attitude.dim}")
         for name in ("dco", "si", "so"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float).reshape(-1, 3))
         per_leg = []
@@ -124,11 +147,52 @@ class WalkPlan:
                 out[i] = mine[k].target if t >= mine[k].t_touchdown else mine[k].start
         return out
 
+    def attitude_at(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """(pitch, roll) at times t (arrays shaped like t); zeros for a level plan."""
+        ts = np.asarray(t, dtype=float)
+        if self.attitude is None:
+            return np.zeros(ts.shape), np.zeros(ts.shape)
+        ang = self.attitude.evaluate(np.clip(ts, 0.0, self.duration))
+        return ang[..., 0], ang[..., 1]
+
+    def body_at(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Body positions (n, 3) and rotations (n, 3, 3) at times ts (vectorised)."""
+        ts = np.clip(np.asarray(ts, dtype=float).reshape(-1), 0.0, self.duration)
+        pitch, roll = self.attitude_at(ts)
+        R = rotation_zyx(self.heading, pitch, roll)
+        return self.cog.evaluate(ts) - R @ self.com_offset_B, R
+
+    def _orientation(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """R, quaternion (x, y, z, w), omega_W and alpha_W at t (see the module docstring)."""
+        if self.attitude is None:
+            pitch = roll = 0.0
+            rate = acc = np.zeros(2)
+        else:
+            pitch, roll = (float(x) for x in self.attitude.evaluate(t))
+            rate, acc = self.attitude.evaluate(t, 1), self.attitude.evaluate(t, 2)
+        Rz = rotation_zyx(self.heading, 0.0, 0.0)
+        a_p = Rz[:, 1]
+        a_r = rotation_zyx(self.heading, pitch, 0.0)[:, 0]
+        omega = rate[0] * a_p + rate[1] * a_r
+        alpha = acc[0] * a_p + acc[1] * a_r + rate[0] * rate[1] * np.cross(a_p, a_r)
+        return (rotation_zyx(self.heading, pitch, roll), quaternion_zyx(self.heading, pitch, roll), omega, alpha)
+
+    def stance_at(self, t: float) -> np.ndarray:
+        """(4,) bool: True for the feet on the ground at time t."""
+        out = np.ones(4, dtype=bool)
+        for i, (t_lift, mine) in enumerate(self._legs):
+            k = int(np.searchsorted(t_lift, t, side="right")) - 1
+            out[i] = k < 0 or t >= mine[k].t_touchdown
+        return out
+
     def sample(self, t: float) -> TaskTarget:
         """Task-space target at time t (clamped to [0, duration])."""
         t = float(np.clip(t, 0.0, self.duration))
-        R = yaw_matrix(self.heading)
+        R, quat, omega, alpha = self._orientation(t)
         p, v, a = (self.cog.evaluate(t, d) for d in (0, 1, 2))
+        c = R @ self.com_offset_B
+        wc = np.cross(omega, c)
+        p, v, a = p - c, v - wc, a - np.cross(alpha, c) - np.cross(omega, wc)
         feet = self.initial_footholds.copy()
         v_feet = np.zeros((4, 3))
         a_feet = np.zeros((4, 3))
@@ -143,9 +207,7 @@ class WalkPlan:
                 stance[i] = False
             else:
                 feet[i] = step.target
-        quat = np.array([0.0, 0.0, np.sin(0.5 * self.heading), np.cos(0.5 * self.heading)])
-        zero = np.zeros(3)
-        return TaskTarget(t, p - R @ self.com_offset_B, v, a, quat, zero, zero, feet, v_feet, a_feet, stance)
+        return TaskTarget(t, p, v, a, quat, omega, alpha, feet, v_feet, a_feet, stance)
 
     def to_dict(self) -> dict:
         n = max(2, int(np.ceil(self.duration / JSON_SAMPLE_PERIOD)) + 1)
@@ -162,6 +224,7 @@ class WalkPlan:
             "dco": self.dco.tolist(), "si": self.si.tolist(), "so": self.so.tolist(),
             "params": self.params, "duration": self.duration, "heading": self.heading,
             "com_offset_B": self.com_offset_B.tolist(),
+            "attitude": None if self.attitude is None else self.attitude.to_segments(),
         }
 
     def to_json(self) -> str:
@@ -176,7 +239,8 @@ class WalkPlan:
                             np.array([d["initial_footholds"][leg] for leg in d["feet"]]), steps,
                             PiecewisePolynomial.from_segments(d["cog"]["segments"]), d["dco"], d["si"], d["so"],
                             dict(d["params"]), float(d["duration"]), float(d.get("heading", 0.0)),
-                            np.asarray(d.get("com_offset_B", [0.0, 0.0, 0.0])))
+                            np.asarray(d.get("com_offset_B", [0.0, 0.0, 0.0])),
+                            PiecewisePolynomial.from_segments(d["attitude"]) if d.get("attitude") else None)
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise ConfigError(f"plan data is malformed: {exc!r}") from exc
 
@@ -214,7 +278,7 @@ def make_plan(height_map: HeightMap, start, goal: tuple[float, float], params: P
         params = PlannerParams.from_params(params)
     geometry = geometry or leg_geometry()
     feet0 = start_feet(height_map, start, geometry)
-    fplan = plan_footholds(height_map, feet0, goal, geometry, params.footholds)
+    fplan = plan_footholds(height_map, feet0, goal, geometry, params.footholds, body=params.body)
     cplan = plan_cog(fplan, params.cog, geometry, planner)
     states = fplan.states()
     steps = []
@@ -223,20 +287,22 @@ def make_plan(height_map: HeightMap, start, goal: tuple[float, float], params: P
         traj = swing_trajectory(height_map, states[k, leg], fplan.targets[k], t0, t1, params.swing,
                                 geometry.foot_radius)
         steps.append(Footstep(contract.LEGS[leg], t0, t1, states[k, leg], fplan.targets[k], traj))
-    plan = WalkPlan(planner, contract.LEGS, fplan.initial, steps, cplan.cog, cplan.dco, cplan.si, cplan.so,
-                    params.to_dict(), cplan.cog.end, fplan.heading, geometry.com_B)
+    body = plan_body(cplan.cog, states, fplan.legs, cplan.swing_times, fplan.heading, params.body,
+                     params.cog.body_height, geometry, params.footholds.reach_min_fraction)
+    plan = WalkPlan(planner, contract.LEGS, fplan.initial, steps, body.cog, cplan.dco, cplan.si, cplan.so,
+                    params.to_dict(), body.cog.end, fplan.heading, geometry.com_B, body.attitude)
     check_reach(plan, geometry)
     return plan
 
 
 def check_reach(plan: WalkPlan, geometry: LegGeometry, fraction: float = REACH_CHECK_FRACTION) -> None:
-    """PlanningError if a stance foot leaves its hip's reach anywhere along the plan."""
+    """PlanningError if a stance foot leaves its hip's reach (at the planned body pose) along the plan."""
     ts = np.arange(0.0, plan.duration, REACH_CHECK_PERIOD)
-    body = plan.cog.evaluate(ts) - yaw_matrix(plan.heading) @ plan.com_offset_B
-    hips = geometry.hips_W(body, plan.heading)
+    body, R = plan.body_at(ts)
+    hips = body[:, None, :] + np.einsum("nij,kj->nki", R, geometry.hip_B)
     for t, hip in zip(ts, hips, strict=True):
-        viol = geometry.reach_violation(plan.footholds_at(t), hip, 0.0, fraction)
-        if np.any(viol > 0):
+        viol = geometry.reach_violation(plan.footholds_at(t), hip, 0.0, fraction) * plan.stance_at(t)
+        if np.any(viol > REACH_TOL):
             i = int(np.argmax(viol))
             raise PlanningError(f"at t={t:.2f} s the {contract.LEGS[i]} foot is {viol[i]:.3f} m beyond reach "
                                 f"of its hip (body at {body[np.searchsorted(ts, t)][:2].round(3).tolist()})")

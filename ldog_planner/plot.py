@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ldog_planner.plan import WalkPlan
 from msg_defs import contract
 from msg_defs.height_map import HeightMap
-from ldog_planner.plan import WalkPlan
 
 PATH_SAMPLES = 2000
 FIG_SIZE = (10.0, 4.0)

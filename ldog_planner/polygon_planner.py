@@ -19,11 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from msg_defs.errors import PlanningError
-from ldog_planner.cog_planner import (CogParams, CogPlan, assemble, cog_height, pair_structure,
-                                      start_end_points)
+from ldog_planner.cog_planner import CogParams, CogPlan, assemble, cog_height, pair_structure, start_end_points
 from ldog_planner.footholds import FootholdPlan
 from ldog_planner.kinematics import LegGeometry
+from msg_defs.errors import PlanningError
 
 SWING_SPEED_RATIO = 4.0
 """Mean swing-foot speed over the mean body speed v_x."""
@@ -32,10 +31,21 @@ CHEBYSHEV_TOL = 1e-5
 AREA_EPS = 1e-12
 
 
+def cross2(u: np.ndarray, v: np.ndarray) -> float:
+    """z-component of the cross product of two 2-D vectors."""
+    return float(u[0] * v[1] - u[1] * v[0])
+
+
+def ccw(tri: np.ndarray) -> np.ndarray:
+    """The triangle's 2-D vertices in counter-clockwise order."""
+    t = np.asarray(tri, dtype=float)[:, :2]
+    return t if cross2(t[1] - t[0], t[2] - t[0]) > 0 else t[::-1]
+
+
 def half_planes(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Inward unit normals n (3, 2) and offsets c (3,) of a triangle: inside iff n.x >= c."""
     tri = np.asarray(tri, dtype=float)[:, :2]
-    area2 = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+    area2 = cross2(tri[1] - tri[0], tri[2] - tri[0])
     if abs(area2) < AREA_EPS:
         raise PlanningError(f"support triangle {tri.tolist()} is degenerate")
     if area2 < 0:
@@ -94,7 +104,7 @@ def plan_cog_polygon(fplan: FootholdPlan, params: CogParams, geometry: LegGeomet
     pairs = pair_structure(fplan)
     states = fplan.states()
     m = params.margin
-    start, end = start_end_points(fplan, params, geometry)
+    start, _ = start_end_points(fplan, params, geometry)
     pts, vel_times, swing = [start], [0.0], []
     t = 0.0
 
@@ -118,8 +128,7 @@ def plan_cog_polygon(fplan: FootholdPlan, params: CogParams, geometry: LegGeomet
         tri_f = np.delete(states[k_f], fplan.legs[k_f], axis=0)
         n_h, c_h = half_planes(tri_h)
         n_f, c_f = half_planes(tri_f)
-        seed = tri_h[:, :2] if np.cross(tri_h[1, :2] - tri_h[0, :2], tri_h[2, :2] - tri_h[0, :2]) > 0 \
-            else tri_h[::-1, :2]
+        seed = ccw(tri_h)
         centre, radius = chebyshev_centre(np.vstack([n_h, n_f]), np.concatenate([c_h, c_f]), seed)
         durations = [max(params.min_swing_time,
                          float(np.linalg.norm(fplan.targets[k] - states[k, fplan.legs[k]]))
@@ -136,8 +145,7 @@ def plan_cog_polygon(fplan: FootholdPlan, params: CogParams, geometry: LegGeomet
             for k, tri_n, tri_c, seed_k, dur in ((k_h, n_h, c_h, seed, durations[0]),
                                                  (k_f, n_f, c_f, None, durations[1])):
                 if seed_k is None:
-                    seed_k = tri_f[:, :2] if np.cross(tri_f[1, :2] - tri_f[0, :2],
-                                                      tri_f[2, :2] - tri_f[0, :2]) > 0 else tri_f[::-1, :2]
+                    seed_k = ccw(tri_f)
                 c_k, r_k = chebyshev_centre(tri_n, tri_c, seed_k)
                 if r_k < m:
                     raise PlanningError(f"step {k}: support triangle inscribed radius {r_k:.4f} m is below "
@@ -148,8 +156,7 @@ def plan_cog_polygon(fplan: FootholdPlan, params: CogParams, geometry: LegGeomet
                 swing.append((t, t + dur))
                 stay(dur)
                 pts[-1][2] = cog_height(states[k + 1], params, geometry)
-    go_to(end)
-    P = np.array(pts)
+    P = np.array(pts)  # [choice] the COG stays on its last stop (inside the last DST) at the end
     cog = assemble(np.array(vel_times), P, np.zeros_like(P))
     stops = np.array(stops)
     return CogPlan("polygon", cog, np.array(swing), np.zeros((0, 3)), stops, stops.copy(), m)

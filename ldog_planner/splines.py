@@ -179,6 +179,8 @@ def knot_derivatives(times, P, v_ends=None, a_ends=None) -> tuple[np.ndarray, np
     (default rest: zero velocity and acceleration).
     """
     t = np.asarray(times, dtype=float)
+    if t.size < 2 or np.any(np.diff(t) <= MIN_DURATION):
+        raise ConfigError(f"knot times must be strictly increasing (>= 2 knots), got {t}")
     P = np.asarray(P, dtype=float).reshape(t.size, -1)
     dim = P.shape[1]
 

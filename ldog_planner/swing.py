@@ -22,9 +22,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ldog_planner.splines import PiecewisePolynomial, constant, quintic, stack
 from msg_defs.errors import check_range
 from msg_defs.height_map import HeightMap
-from ldog_planner.splines import PiecewisePolynomial, constant, quintic, stack
 
 CHECK_SAMPLES = 60
 """Samples of the swing used to verify clearance of an overlapped profile."""

@@ -145,7 +145,7 @@ class SimNode(Node):
         js = JointState()
         js.header.stamp = stamp
         js.name = list(contract.JOINT_NAMES)
-        js.position, js.velocity, js.effort = s.q[7:].tolist(), s.v[6:].tolist(), s.tau_measured.tolist()
+        js.position, js.velocity, js.effort = convert.f64(s.q[7:]), convert.f64(s.v[6:]), convert.f64(s.tau_measured)
         self.pub_joints.publish(js)
         self.pub_forces.publish(convert.foot_forces_msg(s.t, s.foot_forces, s.contact))
         self.pub_imu.publish(imu)

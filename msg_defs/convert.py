@@ -7,6 +7,7 @@ messages are checked (sizes, names, finiteness, quaternion norm) and a bad one r
 
 from __future__ import annotations
 
+import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +23,13 @@ from msg_defs.height_map import HeightMap
 NS_PER_S = 1_000_000_000
 QUAT_NORM_TOLERANCE = 0.05
 """A received base quaternion may deviate this much from unit norm before it is refused."""
+
+
+def f64(values) -> array.array:
+    """A float64 sequence field's value without rosidl's per-element checks (fast)."""
+    out = array.array("d")
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
 
 
 def stamp(t: float) -> Time:
@@ -88,7 +96,7 @@ def torque_command(tick: int, t: float, effort: np.ndarray) -> TorqueCommand:
     msg.header.stamp = stamp(t)
     msg.tick = int(tick)
     msg.joint_names = list(contract.JOINT_NAMES)
-    msg.effort = np.asarray(effort, dtype=float).tolist()
+    msg.effort = f64(effort)
     return msg
 
 
@@ -128,9 +136,9 @@ def robot_state_msg(tick: int, t: float, q, v, tau, forces, contact, imu, base_p
     msg.header.frame_id = contract.WORLD_FRAME
     msg.tick = int(tick)
     msg.joint_names = list(contract.JOINT_NAMES)
-    msg.q = np.asarray(q, dtype=float).tolist()
-    msg.v = np.asarray(v, dtype=float).tolist()
-    msg.tau_measured = np.asarray(tau, dtype=float).tolist()
+    msg.q = f64(q)
+    msg.v = f64(v)
+    msg.tau_measured = f64(tau)
     msg.foot_forces = foot_forces_msg(t, forces, contact)
     msg.imu = imu
     msg.base_pose = base_pose

@@ -1,0 +1,150 @@
+"""Line-based COG planner (paper Sec. IV.B, Fig. 3) and the polygon baseline, on flat ground.
+
+References are independent: the margin is measured with a point-to-edge routine written
+here on the actual stance triangle of every swing.
+"""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from ldog_planner.cog_planner import CogParams, plan_cog_line
+from ldog_planner.footholds import FootholdParams, plan_footholds
+from ldog_planner.kinematics import leg_geometry
+from ldog_planner.plan import start_feet
+from ldog_planner.polygon_planner import plan_cog_polygon
+from msg_defs.errors import ConfigError
+from msg_defs.height_map import HeightMap
+
+FLAT = HeightMap(-0.5, -0.5, 0.01, np.zeros((260, 100)))
+GOAL = (1.0, 0.0)
+MARGIN_TOL = 1e-4  # m: samples vs the analytic SI/SO points
+SAMPLES_PER_SWING = 60
+VX_SWEEP = (0.01, 0.02, 0.04, 0.06, 0.08)
+NORMAL_STEPS = (0.08, 0.1)  # 0.06 m with v_x <= 0.02 (m >= 16 mm) already gives figure-eights
+SHORT_STEP = 0.03
+
+
+def _footholds(step_length: float):
+    geo = leg_geometry()
+    return plan_footholds(FLAT, start_feet(FLAT, (0.0, 0.0, 0.0), geo), GOAL, geo,
+                          FootholdParams(step_length=step_length)), geo
+
+
+def triangle_margin(p: np.ndarray, tri: np.ndarray) -> float:
+    """Signed distance of 2-D point p to the nearest edge of triangle tri (3, 2); > 0 inside."""
+    a, b, c = tri
+    best = np.inf
+    for u, v, w in ((a, b, c), (b, c, a), (c, a, b)):
+        e = v - u
+        n = np.array([-e[1], e[0]]) / np.hypot(*e)
+        if (w - u) @ n < 0:  # orient the normal towards the third vertex
+            n = -n
+        best = min(best, float((p - u) @ n))
+    return best
+
+
+def min_swing_margin(fplan, cplan) -> float:
+    states = fplan.states()
+    worst = np.inf
+    for k, (t0, t1) in enumerate(cplan.swing_times):
+        stance = [i for i in range(4) if i != fplan.legs[k]]
+        tri = states[k, stance, :2]
+        cog = cplan.cog.evaluate(np.linspace(t0, t1, SAMPLES_PER_SWING))[:, :2]
+        worst = min(worst, min(triangle_margin(p, tri) for p in cog))
+    return worst
+
+
+def _steady_sway(cplan) -> float:
+    t = np.linspace(0, cplan.cog.end, 4000)
+    p = cplan.cog.evaluate(t)
+    mid = (p[:, 0] > 0.25) & (p[:, 0] < 0.75)
+    return float(np.ptp(p[mid, 1]))
+
+
+@pytest.mark.parametrize("step_length", NORMAL_STEPS)
+@pytest.mark.parametrize("planner", [plan_cog_line, plan_cog_polygon])
+def test_cog_inside_support_triangle_with_margin(step_length, planner):
+    fplan, geo = _footholds(step_length)
+    for vx in VX_SWEEP:
+        params = CogParams(v_x=vx)
+        cplan = planner(fplan, params, geo)
+        m = max(0.0, params.m_s - params.g * vx)
+        assert cplan.margin == pytest.approx(m)
+        assert min_swing_margin(fplan, cplan) >= m - MARGIN_TOL, (step_length, vx)
+        assert len(cplan.swing_times) == len(fplan.legs)
+        assert np.all(np.diff(cplan.swing_times.ravel()) >= -1e-12)  # one leg at a time, in order
+
+
+@pytest.mark.parametrize("step_length", NORMAL_STEPS)
+def test_cog_never_moves_back_for_normal_steps(step_length):
+    fplan, geo = _footholds(step_length)
+    for vx in VX_SWEEP:
+        cplan = plan_cog_line(fplan, CogParams(v_x=vx), geo)
+        t = np.linspace(0, cplan.cog.end, 20000)
+        assert cplan.cog.evaluate(t, 1)[:, 0].min() >= -1e-9, vx
+        assert np.all(np.diff(cplan.cog.evaluate(t)[:, 0]) >= -1e-9)
+
+
+def test_faster_is_straighter():
+    """Fig. 3c: lateral sway amplitude falls monotonically as v_x rises (and v_y/v_x with it)."""
+    fplan, geo = _footholds(0.08)
+    sways = [_steady_sway(plan_cog_line(fplan, CogParams(v_x=vx), geo)) for vx in VX_SWEEP]
+    assert all(a > b for a, b in itertools.pairwise(sways)), sways
+    assert sways[0] > 0.02 and sways[-1] < 0.01, sways  # measured 0.030 -> 0.006 m
+
+
+def test_short_steps_make_a_figure_eight():
+    """Fig. 3d: very short steps force the COG to halt or move back."""
+    fplan, geo = _footholds(SHORT_STEP)
+    cplan = plan_cog_line(fplan, CogParams(v_x=0.02), geo)
+    t = np.linspace(0, cplan.cog.end, 20000)
+    vx = cplan.cog.evaluate(t, 1)[:, 0]
+    interior = (t > cplan.swing_times[0, 0]) & (t < cplan.swing_times[-1, 1])
+    assert vx[interior].min() < -0.01  # measured about -0.05 m/s: it goes back
+    # ...and the normal-step plan at the same speed does not
+    fplan_n, _ = _footholds(0.08)
+    vxn = plan_cog_line(fplan_n, CogParams(v_x=0.02), geo).cog.evaluate(t, 1)[:, 0]
+    assert vxn.min() >= -1e-9
+
+
+def test_dco_on_diagonal_and_si_so_on_shifted_lines():
+    """Steps 1 and 5 recomputed by hand for the first steady pair."""
+    fplan, geo = _footholds(0.08)
+    params = CogParams(v_x=0.04)
+    c = plan_cog_line(fplan, params, geo)
+    st = fplan.states()
+    j = 4  # pair index (steps 8, 9: LH then LF)
+    lf, lh, rf, rh = 0, 1, 2, 3
+    assert fplan.legs[2 * j] == lh and fplan.legs[2 * j + 1] == lf
+    ih, cf = st[2 * j + 1, lh, :2], st[2 * j + 1, rf, :2]
+    u = (cf - ih) / np.linalg.norm(cf - ih)
+    n = np.array([-u[1], u[0]]) * np.sign(-u[1])  # forward-pointing normal
+    dco = c.dco[j + 1, :2]
+    assert abs((dco - ih) @ n) < 1e-12  # on IH'-CF
+
+    def cross(p, q):  # intersection of IH'-CF with the line p-q
+        A = np.column_stack([u, p - q])
+        s = np.linalg.solve(A, p - ih)
+        return ih + s[0] * u
+
+    prev = cross(st[2 * j, lf, :2], st[2 * j, rh, :2])
+    nxt = cross(st[2 * j + 3, lf, :2], st[2 * j + 3, rh, :2])
+    np.testing.assert_allclose(dco, 0.5 * (prev + nxt), atol=1e-12)
+    m = params.margin
+    assert (c.so[j, :2] - ih) @ n == pytest.approx(-m, abs=1e-12)
+    assert (c.si[j + 1, :2] - ih) @ n == pytest.approx(m, abs=1e-12)
+    d = c.si[j + 1, :2] - c.so[j, :2]
+    vy = params.v_x * (1 - params.g * params.v_x / params.m_s)
+    assert d[1] / d[0] == pytest.approx(vy / params.v_x, rel=1e-9)  # direction (v_x, +v_y): left pair -> left
+
+
+def test_params_validation_and_from_params():
+    with pytest.raises(ConfigError, match="v_x"):
+        CogParams(v_x=-0.1)
+    with pytest.raises(ConfigError, match="m_s"):
+        CogParams.from_params({"m_s": 0.0})
+    p = CogParams.from_params({"v_x": 0.05, "g": 0.1, "unrelated": 1})
+    assert p.margin == pytest.approx(0.015) and p.v_y == pytest.approx(0.05 * (1 - 0.1 * 0.05 / 0.02))
+    assert CogParams(v_x=0.2).v_y == 0.0 and CogParams(v_x=0.2).margin == 0.0

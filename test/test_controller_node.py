@@ -1,0 +1,104 @@
+"""Sim + controller as separate processes in lockstep: stand and follow a body sway.
+
+The sway is y_d(t) = y0 + A sin(2 pi t / T) from the controller's first tick; the error is
+measured against the simulator's ground-truth base pose (SimStatus), not against anything
+the controller reports.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy
+from ldog_msgs.msg import ControllerDiagnostics, SimStatus
+from rclpy.context import Context
+from rclpy.experimental import EventsExecutor
+
+import ros_util
+from msg_defs import contract
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+SWAY_AMPLITUDE = 0.02
+SWAY_PERIOD = 2.0
+DURATION = 5.0
+CONTROL_PERIOD = 0.002
+SETTLE = 1.0
+"""The first second (transient from rest) is left out of the RMS."""
+TIMEOUT = 120.0
+START_Y = 0.0
+"""The sim's default start_y: the body starts there, at rest."""
+LG_FID_RMS_LIMIT = 0.008
+"""LG-F/ID must follow the 2 cm sway within 8 mm RMS (measured in-process: 4.0 mm)."""
+PD_WORSE_FACTOR = 2.0
+"""LG-PD's RMS error must be at least this many times LG-F/ID's."""
+
+
+class Recorder:
+    def __init__(self, domain_id: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("sway_observer", context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.truth: dict[int, tuple[float, float]] = {}
+        self.diag: list[ControllerDiagnostics] = []
+        self.node.create_subscription(SimStatus, contract.TOPICS.sim_status, self._on_status, contract.sensor_qos())
+        self.node.create_subscription(ControllerDiagnostics, contract.TOPICS.controller_diagnostics,
+                                      self.diag.append, contract.sensor_qos())
+
+    def _on_status(self, msg: SimStatus) -> None:
+        self.truth[msg.tick] = (msg.base_pose_truth.position.y, msg.base_pose_truth.position.z)
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def _sway_run(variant: str, tmp_path) -> tuple[float, float, int, list]:
+    """(RMS sway error, min body height, missed ticks, diagnostics) of one 5 s run."""
+    domain = ros_util.fresh_domain_id()
+    ticks = round(DURATION / CONTROL_PERIOD)
+    rec = Recorder(domain)
+    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", f"duration:={DURATION}"], domain, tmp_path,
+                         f"sim_{variant.replace('/', '')}")
+    ctrl = ros_util.start(["ldog_controller", "--ros-args", "-p", f"variant:={variant}", "-p",
+                           f"sway_amplitude:={SWAY_AMPLITUDE}", "-p", f"sway_period:={SWAY_PERIOD}"],
+                          domain, tmp_path, f"ctrl_{variant.replace('/', '')}")
+    try:
+        ros_util.wait_for(lambda: ticks in rec.truth, TIMEOUT, f"{ticks} ticks of {variant}", poll=rec.spin,
+                          procs=(sim, ctrl))
+        assert sim.wait(timeout=30) == 0
+        missed = 0 if "0 missed" in ros_util.log_text(sim) else 1
+    finally:
+        ros_util.stop(ctrl)
+        ros_util.stop(sim)
+        rec.close()
+    k = np.array(sorted(rec.truth))
+    y = np.array([rec.truth[i][0] for i in k])
+    z = np.array([rec.truth[i][1] for i in k])
+    t = k * CONTROL_PERIOD
+    y_d = START_Y + SWAY_AMPLITUDE * np.sin(2 * np.pi * t / SWAY_PERIOD)
+    keep = t >= SETTLE
+    return float(np.sqrt(np.mean((y - y_d)[keep] ** 2))), float(z.min()), missed, rec.diag
+
+
+def test_lg_fid_follows_a_body_sway_and_lg_pd_does_worse(tmp_path):
+    rms_fid, z_fid, missed, diag = _sway_run("LG-F/ID", tmp_path)
+    rms_pd, z_pd, _, _ = _sway_run("LG-PD", tmp_path)
+    print(f"sway RMS error: LG-F/ID {1000 * rms_fid:.2f} mm, LG-PD {1000 * rms_pd:.2f} mm; "
+          f"min body height {z_fid:.3f} / {z_pd:.3f} m")
+    assert missed == 0
+    assert z_fid > 0.14  # stood the whole time
+    assert rms_fid < LG_FID_RMS_LIMIT
+    assert rms_pd > PD_WORSE_FACTOR * rms_fid
+    ok = [d for d in diag if d.safety_state == "ok"]
+    assert len(ok) > 0.9 * len(diag) and all(d.id_assumptions_ok for d in ok)
+    # the diagnostics explain the torque: the terms add up to the total (before clamping)
+    d = ok[len(ok) // 2]
+    parts = (np.array(d.tau_feedforward) + np.array(d.tau_feedback_p) + np.array(d.tau_feedback_d)
+             + np.array(d.tau_force))
+    np.testing.assert_allclose(np.clip(parts, -3.0, 3.0), d.tau_total, atol=1e-9)

@@ -1,0 +1,91 @@
+"""Foothold search (method §4.1) on synthetic maps: reach, edges, cracks, gaps, errors."""
+
+import numpy as np
+import pytest
+
+from ldog_planner.footholds import FootholdParams, plan_footholds
+from ldog_planner.kinematics import leg_geometry
+from ldog_planner.plan import start_feet
+from msg_defs.errors import ConfigError, PlanningError
+from msg_defs.height_map import HeightMap
+
+RES = 0.01
+X0, Y0 = -0.5, -0.4
+NX, NY = 220, 80
+PARAMS = FootholdParams()
+# Independent robot figures (littledog_model.md): hip-pitch joints at (+-0.101, +-(0.03625+0.0236), 0),
+# thigh 0.0751, shank-to-foot |(-0.0265, 0, -0.0985)|.
+HIP = np.array([[0.101, 0.05985], [-0.101, 0.05985], [0.101, -0.05985], [-0.101, -0.05985]])
+LEG = 0.0751 + np.hypot(0.0265, 0.0985)
+FOOT_DROP = 0.1497  # body origin above foot centres in the nominal posture (robot.yaml)
+
+
+def grid() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    x = X0 + RES * np.arange(NX)
+    y = Y0 + RES * np.arange(NY)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    return X, Y, np.zeros((NX, NY))
+
+
+def plan(h: np.ndarray, goal=(1.0, 0.0), params=PARAMS):
+    hm = HeightMap(X0, Y0, RES, h)
+    geo = leg_geometry()
+    return plan_footholds(hm, start_feet(hm, (0.0, 0.0, 0.0), geo), goal, geo, params)
+
+
+def test_flat_feet_reachable_through_each_stance():
+    fp = plan(grid()[2])
+    states = fp.states()
+    assert fp.legs.size % 4 == 0 and fp.legs.size >= 4 * 10
+    assert [int(i) for i in fp.legs[:4]] == [1, 0, 3, 2]  # LH, LF, RH, RF in contract indices
+    n = fp.legs.size
+    steps = np.linalg.norm(fp.targets[:, :2] - states[np.arange(n), fp.legs, :2], axis=1)
+    np.testing.assert_allclose(steps[8:], PARAMS.step_length, atol=0.006)  # steady steps ~ L after 2 cycles
+    # body reference: mean of the feet's offsets from their nominal positions; hip at every state
+    for feet in states:
+        body = np.mean(feet[:, :2] - np.array([[0.101, 0.05985], [-0.101, 0.05985], [0.101, -0.05985],
+                                                [-0.101, -0.05985]]), axis=0)
+        hips = np.column_stack([body + HIP, np.full(4, np.mean(feet[:, 2]) + FOOT_DROP)])
+        assert np.all(np.linalg.norm(feet - hips, axis=1) <= LEG)
+    assert fp.targets[-1, 0] > 0.85  # walked towards the goal at x = 1.0
+
+
+def test_avoids_step_edge_and_crack():
+    X, _, h = grid()
+    h[X >= 0.40] = 0.03  # a 3 cm step up at x = 0.40 (level body: see report)
+    crack = (X > 0.695) & (X < 0.715)  # a 2 cm crack, 3 cm deep, across the course
+    h[crack] = 0.02
+    fp = plan(h)
+    x = fp.targets[:, 0]
+    assert np.all(np.abs(x - 0.40) >= PARAMS.min_edge_distance - RES), x
+    assert np.all(np.minimum(np.abs(x - 0.695), np.abs(x - 0.715)) >= PARAMS.min_edge_distance - RES), x
+    on_top = x > 0.42
+    np.testing.assert_allclose(fp.targets[on_top, 2], 0.03 + 0.0103, atol=1e-9)  # z = surface + foot radius
+
+
+def test_steps_over_gap_and_adapts_step_length():
+    X, _, h = grid()
+    h[(X > 0.40) & (X < 0.47)] = -0.3  # a 7 cm wide, 30 cm deep gap
+    fp = plan(h)
+    x = fp.targets[:, 0]
+    assert not np.any((x > 0.40 - PARAMS.min_edge_distance + RES) & (x < 0.47 + PARAMS.min_edge_distance - RES)), x
+    states = fp.states()
+    disp = fp.targets[:, 0] - states[np.arange(fp.legs.size), fp.legs, 0]
+    crossing = (states[np.arange(fp.legs.size), fp.legs, 0] < 0.4) & (fp.targets[:, 0] > 0.47)
+    assert np.any(crossing) and disp[crossing].max() > PARAMS.step_length + 0.01  # longer steps at the gap
+
+
+def test_infeasible_requests_raise_with_where_and_why():
+    X, _, h = grid()
+    with pytest.raises(PlanningError, match=r"goal \(5\.000"):
+        plan(h, goal=(5.0, 0.0))
+    wide = h.copy()
+    wide[(X > 0.4) & (X < 0.8)] = np.nan  # 40 cm unknown strip: nothing in reach
+    with pytest.raises(PlanningError, match=r"no admissible foothold.*unknown"):
+        plan(wide)
+    hm = HeightMap(X0, Y0, RES, h)
+    geo = leg_geometry()
+    with pytest.raises(PlanningError, match="off the map"):
+        start_feet(hm, (-0.45, 0.0, 0.0), geo)
+    with pytest.raises(ConfigError, match="step_length"):
+        FootholdParams(step_length=0.5)
