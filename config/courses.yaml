@@ -23,7 +23,7 @@ courses:
     goal_x: 1.4
     primitives:
       - {kind: box, x: -0.05, y: 0.0, sx: 1.10, sy: 1.2, top: 0.0}
-      - {kind: box, x: 1.74, y: 0.0, sx: 1.96, sy: 1.2, top: 0.0}
+      - {kind: box, x: 1.64, y: 0.0, sx: 1.96, sy: 1.2, top: 0.0}
   slope:
     # up a 10 degree ramp (field with a linear profile), a plateau, and down
     floor: 0.0

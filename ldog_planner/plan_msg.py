@@ -48,6 +48,7 @@ def plan_to_msg(plan: WalkPlan, start_time: float, plan_id: int) -> WalkPlanMsg:
     msg.duration = float(plan.duration)
     msg.heading = float(plan.heading)
     msg.com_offset_body = convert.vec3(plan.com_offset_B)
+    msg.attitude = [] if plan.attitude is None else polynomial_to_msgs(plan.attitude)
     msg.params_json = json.dumps(plan.params)
     return msg
 
@@ -63,7 +64,8 @@ def plan_from_msg(msg: WalkPlanMsg) -> tuple[WalkPlan, float]:
                         np.array([convert.xyz(p) for p in msg.si]).reshape(-1, 3),
                         np.array([convert.xyz(p) for p in msg.so]).reshape(-1, 3),
                         json.loads(msg.params_json or "{}"), msg.duration, msg.heading,
-                        convert.xyz(msg.com_offset_body))
+                        convert.xyz(msg.com_offset_body),
+                        polynomial_from_msgs(msg.attitude) if len(msg.attitude) else None)
     except (ConfigError, ValueError, json.JSONDecodeError) as exc:
         raise MessageError(f"walk plan {msg.plan_id} is malformed: {exc}") from exc
     times = [s.t_liftoff for s in plan.steps]

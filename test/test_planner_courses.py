@@ -30,7 +30,7 @@ MARGIN_TOL = 2e-3  # m: SI/SO are on the shifted diagonals; stretched swings may
 CLEARANCE_TOL = 2e-3  # m: the planner's 5 mm profile vs the 1 cm map cells
 END_COLUMN = 0.02  # m: no clearance asked this close (horizontally) to lift-off / touch-down
 COURSES = ("flat", "steps", "slope", "barrier", "rocks", "round_rocks", "logs")
-GAP_WIDTH = 0.16  # m: the width the course comment (and the paper's 15 cm) state
+WIDE_GAP = 0.26  # m: wider than a static crawl with a 0.177 m leg can cross
 
 
 def _params() -> PlannerParams:
@@ -38,15 +38,15 @@ def _params() -> PlannerParams:
                                                           ["ros__parameters"])))
 
 
-def _gap_16cm() -> tuple[HeightMap, float]:
-    """The gap course with the far platform moved back so the gap is GAP_WIDTH wide (see report)."""
+def _gap_widened(width: float) -> HeightMap:
+    """The gap course's map with its gap widened to ``width`` (the far platform moved away)."""
     hm = course_height_map("gap")
     x = hm.x0 + hm.resolution * np.arange(hm.shape[0])
     h = hm.heights.copy()
     deep = np.flatnonzero(h[:, hm.shape[1] // 2] < -0.1)
     near = x[deep[0]]
-    h[(x >= near + GAP_WIDTH - 1e-9) & (x < x[deep[-1]] + 1e-9), :] = 0.0
-    return HeightMap(hm.x0, hm.y0, hm.resolution, h), load_course("gap").goal_x
+    h[(x >= near) & (x < near + width - 1e-9), :] = h[deep[0], hm.shape[1] // 2]
+    return HeightMap(hm.x0, hm.y0, hm.resolution, h)
 
 
 _CACHE: dict = {}
@@ -54,10 +54,7 @@ _CACHE: dict = {}
 
 def _planned(name: str) -> tuple[WalkPlan, HeightMap]:
     if name not in _CACHE:
-        if name == "gap16":
-            hm, goal_x = _gap_16cm()
-        else:
-            hm, goal_x = course_height_map(name), load_course(name).goal_x
+        hm, goal_x = course_height_map(name), load_course(name).goal_x
         _CACHE[name] = (make_plan(hm, (0.0, 0.0, 0.0), (goal_x, 0.0), _params()), hm)
     return _CACHE[name]
 
@@ -80,15 +77,15 @@ def _triangle_margin(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return best
 
 
-GAP16 = pytest.param("gap16", marks=pytest.mark.xfail(
+GAP = pytest.param("gap", marks=pytest.mark.xfail(
     reason="16 cm gap: the hind legs cross last and the COG, pushed ahead by the front triangle, leaves them "
            "a 0.16 m reach back: the body dips below the knee's folding limit (see report)", strict=False))
 
 
-@pytest.mark.parametrize("name", [*COURSES, GAP16])
+@pytest.mark.parametrize("name", [*COURSES, GAP])
 def test_course_plan_is_valid(name, robot):
     plan, hm = _planned(name)
-    goal_x = load_course("gap" if name == "gap16" else name).goal_x
+    goal_x = load_course(name).goal_x
     end = plan.sample(plan.duration).p_W_body
     assert end[0] > goal_x - 0.1, end  # walked to the goal (stops within about a step of it)
     # reach: stance feet within the leg length of the hip-pitch joints at the sampled pose
@@ -157,9 +154,9 @@ def test_rocks_footholds_on_slabs_away_from_cracks():
         assert z == pytest.approx(float(hm.height(x, y)) + R_FOOT)
 
 
-def test_gap_26cm_course_is_infeasible_for_a_static_crawl():
-    """courses.yaml's gap is 26 cm (boxes end at 0.50, start at 0.76): no statically stable crawl
-    with a 0.177 m leg crosses it (front hip <= 0.48 + 0.101, target >= 0.78): a clear error."""
-    hm = course_height_map("gap")
+def test_a_26cm_gap_is_infeasible_for_a_static_crawl():
+    """A 26 cm gap (platform edges at 0.50 and 0.76): no statically stable crawl with a 0.177 m
+    leg crosses it (front hip <= 0.48 + 0.101, target >= 0.78): a clear error, not a bad plan."""
+    hm = _gap_widened(WIDE_GAP)
     with pytest.raises(PlanningError, match=r"no admissible foothold.*out of reach"):
         make_plan(hm, (0.0, 0.0, 0.0), (load_course("gap").goal_x, 0.0), _params())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
@@ -75,3 +76,22 @@ def test_plan_is_latched_and_replanned_on_a_new_goal(tmp_path):
     finally:
         for p in procs:
             ros_util.stop(p)
+
+
+@pytest.mark.parametrize("course", ["flat", "steps"])
+def test_plan_message_round_trip_is_exact(course):
+    """Every sample of the plan rebuilt from the wire equals the original (splines travel as coefficients)."""
+    from ldog_planner.plan import make_plan
+    from ldog_planner.plan_msg import plan_to_msg
+    from ldog_sim.terrain import course_height_map, load_course
+
+    goal = (load_course(course).goal_x, 0.0)
+    plan = make_plan(course_height_map(course), (0.0, 0.0, 0.0), goal)
+    back, start = plan_from_msg(plan_to_msg(plan, 1.25, 3))
+    assert start == pytest.approx(1.25)
+    assert (plan.attitude is None) == (back.attitude is None)
+    for t in np.linspace(0.0, plan.duration, 97):
+        a, b = plan.sample(t), back.sample(t)
+        for name in ("p_W_body", "v_W_body", "a_W_body", "quat_WB", "omega_W", "alpha_W", "p_W_feet",
+                     "v_W_feet", "a_W_feet", "stance"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"{name} at t={t}")

@@ -18,5 +18,7 @@ float64 duration
 # Walking heading (yaw, rad) and the nominal COM offset in the body frame (body = COG - R(yaw) offset).
 float64 heading
 geometry_msgs/Vector3 com_offset_body
+# Body attitude (pitch, roll in rad; 2-D quintic pieces) following the terrain; empty = level.
+PolynomialSegment[] attitude
 # Planner parameters as JSON text, for the record.
 string params_json
