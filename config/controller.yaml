@@ -10,21 +10,19 @@ ldog_controller:
     # One of the paper's twelve controllers: HG|MG|LG - PD|F|F/ID|ID (MG = HG/2, LG = HG/6
     # for kp and kd). LG-F/ID is the paper's most robust one.
     variant: "LG-F/ID"
-    # HG ("high gain") PD gains per joint type, N m/rad and N m s/rad. PROVISIONAL (no walk
-    # exists yet; the lead will refine them on the walk). Chosen in PyBullet (LittleDogSim,
-    # 500 Hz control, 1 kHz physics, flat course) holding the nominal stand with HG-PD, i.e.
-    # pure position control without gravity compensation, for 3 s:
-    #   kp 2 -> body sags 6 mm, worst joint error 0.11 rad;  kp 4 -> 3 mm, 0.054 rad;
-    #   kp 8 -> 1.8 mm, 0.026 rad;                            kp 12 -> 1.3 mm, 0.018 rad.
-    # kp = 8 is "high": PD alone holds the stand within 1.5 degrees, while LG (kp 1.33) with
-    # ID still holds it within 0.004 rad (LG-PD alone sags 9 mm / 0.17 rad, as the paper
-    # expects of low gains without ID). kd is bounded by the sampled loop, not by taste:
-    # kd < ~2 I/dt for the lightest link: the shank about the knee has I ~ 5.7e-5 kg m^2
-    # (0.000038 + 0.0464 * 0.0202^2), dt = 2 ms, so kd < ~0.057. 0.05 stood on four feet
-    # but a hanging leg pressed onto a box chattered at the torque limit; 0.03 is clean.
-    kp_hip_roll: 8.0
-    kp_hip_pitch: 8.0
-    kp_knee: 8.0
+    # HG ("high gain") PD gains per joint type, N m/rad and N m s/rad. The paper tunes HG
+    # so that PD alone tracks the walk well; tuned here the same way, with in-process walks
+    # (ldog_tools/batch.run_walk, flat, 0.4 m goal, 12 s, planner m_s 0.04) of HG-PD:
+    #   kp/kd  8/0.03: 37 mm mean foothold error, does not get far;  12/0.03: 7.5 mm;
+    #   16/0.03: 6.3 mm, min margin 22 mm (chosen);  16/0.02: 10 mm;  20/0.03: 22 mm;
+    #   24/0.03: 21 mm;  16/0.04, 24/0.05, 40/0.05: unstable (falls / large errors).
+    # kd is bounded by the sampled loop: kd < ~2 I/dt for the lightest link (the shank
+    # about the knee, I ~ 5.7e-5 kg m^2; dt = 2 ms) gives kd < ~0.057, less with kp high.
+    # With these HG: MG-PD walks (16 mm), LG-PD falls, LG-ID / LG-F/ID walk (10 mm) with
+    # 93 % of the command feed-forward: the paper's findings (see README).
+    kp_hip_roll: 16.0
+    kp_hip_pitch: 16.0
+    kp_knee: 16.0
     kd_hip_roll: 0.03
     kd_hip_pitch: 0.03
     kd_knee: 0.03

@@ -11,7 +11,8 @@ ldog_planner:
     map_file: ""            # a height-map JSON instead of the sim's /ldog/height_map
     # --- COG planner (cog_planner.CogParams, paper Sec. IV.B steps 1-7) ---
     v_x: 0.04               # average desired forward COG velocity (m/s)
-    m_s: 0.02               # static stability margin (m)
+    m_s: 0.035              # static stability margin (m); 0.02 (m = 12 mm) left a stance foot
+                            # nearly unloaded (1.4 N) in swing and the robot tipped (flat, LG-F/ID)
     g: 0.2                  # velocity gain (s): margin m = max(0, m_s - g|v_x|), |v_y| = |v_x|(1 - g|v_x|/m_s)
     body_height: 0.16       # body origin above the mean ground under the feet (m), as robot.yaml
     min_swing_time: 0.35    # shortest single swing (s); the swing spline segment is stretched to 2x this

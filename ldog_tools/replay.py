@@ -148,14 +148,16 @@ class Player:
         sec, nanosec = divmod(bag_ns, NS_PER_S)
         self.clock_publisher.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
 
-    def _wait_until(self, wall_target: float, wall0: float, bag0: int, stop: StopFlag,
+    def _wait_until(self, bag_target: int, wall0: float, bag0: int, stop: StopFlag,
                     next_clock: list[float]) -> None:
-        """Sleep until ``wall_target`` (monotonic), publishing ``/clock`` on the way."""
+        """Sleep until the wall time of bag time ``bag_target``, publishing ``/clock`` on the way."""
         clock_period = 1.0 / self.options.clock_hz
+        wall_target = wall0 + (bag_target - bag0) / NS_PER_S / self.options.rate
         while stop.signal is None:
             now = time.monotonic()
             if self.clock_publisher is not None and now >= next_clock[0]:
-                self._publish_clock(bag0 + int((now - wall0) * self.options.rate * NS_PER_S))
+                bag_now = bag0 + int((now - wall0) * self.options.rate * NS_PER_S)
+                self._publish_clock(min(bag_now, bag_target))
                 next_clock[0] = now + clock_period
             if now >= wall_target:
                 return
@@ -170,8 +172,7 @@ class Player:
         next_clock = [wall0]
         count = 0
         for message in self.reader.messages(self.publishers, start_ns=bag0, end_ns=bag1):
-            self._wait_until(wall0 + (message.log_time_ns - bag0) / NS_PER_S / self.options.rate,
-                             wall0, bag0, stop, next_clock)
+            self._wait_until(message.log_time_ns, wall0, bag0, stop, next_clock)
             if stop.signal is not None:
                 break
             if self.clock_publisher is not None:

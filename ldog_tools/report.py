@@ -76,6 +76,8 @@ def load_run(bag: Path) -> RunData:
             fallen |= msg.fallen
             missed, rejected = msg.missed_commands, msg.rejected_commands
         elif m.topic == contract.TOPICS.controller_diagnostics:
+            if len(msg.tau_feedforward) != len(contract.JOINT_NAMES):
+                continue  # a safety-state tick (damping only): no terms to plot
             diag_rows[msg.tick] = (np.array(msg.stance, dtype=bool),
                                    np.array([convert.xyz(f) for f in msg.contact_forces_predicted]),
                                    *(np.array(getattr(msg, f)) for f in DIAG_FIELDS))

@@ -1,0 +1,102 @@
+"""The controller of one tick, without ROS: plan or hold -> desired state -> eq. (6)/(9).
+
+``WholeBodyController.step`` takes a measured state and returns the command with all its
+terms. The ``ldog_controller`` node only converts messages around it; the in-process
+walk runner (``ldog_tools/batch.py``) calls it directly, so both run the same code.
+
+Targets: with a plan, ``plan.sample(t - plan_start)``; without one, the stance the robot
+stood in at its first tick, optionally swaying sideways. Safety: a body tilted past
+``tilt_limit`` (or a target that cannot be tracked) latches a damping-only command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ldog_control.control_law import CommandTerms, ControlLaw, ControllerConfig, damping_command
+from ldog_control.desired_state import whole_body_desired
+from ldog_control.robot_model import RobotModel, foot_positions
+from ldog_control.task_space import TaskTarget
+from ldog_sim.conversions import quat_to_matrix
+from msg_defs.errors import LdogError
+
+SAFETY_OK = "ok"
+
+
+def sway_target(base: TaskTarget, t: float, amplitude: float, period: float) -> TaskTarget:
+    """``base`` with the body swaying sideways: y = A sin(2 pi t / T), exact derivatives."""
+    if amplitude == 0.0:
+        return base
+    w = 2.0 * np.pi / period
+    off = np.array([0.0, amplitude * np.sin(w * t), 0.0])
+    vel = np.array([0.0, amplitude * w * np.cos(w * t), 0.0])
+    acc = np.array([0.0, -amplitude * w * w * np.sin(w * t), 0.0])
+    return TaskTarget(t, base.p_W_body + off, vel, acc, base.quat_WB, base.omega_W, base.alpha_W,
+                      base.p_W_feet, base.v_W_feet, base.a_W_feet, base.stance)
+
+
+@dataclass(frozen=True)
+class TickOutput:
+    """One tick's command; ``terms``/``target``/desired are None in the safety state."""
+
+    tau: np.ndarray
+    terms: CommandTerms | None
+    target: TaskTarget | None
+    q_d: np.ndarray | None
+    v_d: np.ndarray | None
+    safety_state: str
+    safety_reason: str
+    plan_time: float
+
+
+class WholeBodyController:
+    def __init__(self, robot: RobotModel, config: ControllerConfig, sway_amplitude: float = 0.0,
+                 sway_period: float = 1.0) -> None:
+        self.robot = robot
+        self.config = config
+        self.law = ControlLaw(robot, config)
+        self.data = robot.data()
+        self.sway_amplitude, self.sway_period = sway_amplitude, sway_period
+        self.plan = None
+        self.plan_start = 0.0
+        self.hold: TaskTarget | None = None
+        self.safety_state, self.safety_reason = SAFETY_OK, ""
+        self._q_guess: np.ndarray | None = None
+        """Last tick's desired joints: warm start of the IK (1-2 Newton steps instead of ~5)."""
+
+    def set_plan(self, plan, plan_start: float) -> None:
+        self.plan, self.plan_start = plan, plan_start
+
+    def set_safety(self, state: str, reason: str) -> None:
+        self.safety_state, self.safety_reason = state, reason
+
+    def damping(self, v: np.ndarray) -> np.ndarray:
+        return damping_command(v, self.config.damping_kd, self.law.limit)
+
+    def target(self, t: float, q: np.ndarray) -> TaskTarget:
+        if self.plan is not None:
+            return self.plan.sample(t - self.plan_start)
+        if self.hold is None:
+            self.hold = TaskTarget.standing(q[:3], foot_positions(self.robot, self.data, q), t)
+        return sway_target(self.hold, t - self.hold.t, self.sway_amplitude, self.sway_period)
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, foot_forces: np.ndarray) -> TickOutput:
+        plan_time = t - self.plan_start if self.plan is not None else 0.0
+        tilt = float(np.arccos(np.clip(quat_to_matrix(q[3:7])[2, 2], -1.0, 1.0)))
+        if tilt > self.config.tilt_limit and self.safety_state == SAFETY_OK:
+            self.set_safety("tilt", f"body tilt {tilt:.2f} rad exceeds tilt_limit {self.config.tilt_limit} rad")
+        if self.safety_state != SAFETY_OK:
+            return TickOutput(self.damping(v), None, None, None, None, self.safety_state, self.safety_reason,
+                              plan_time)
+        target = self.target(t, q)
+        try:
+            q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess)
+        except LdogError as exc:
+            self.set_safety("bad_plan", f"cannot track the target at t={t:.3f}: {exc}")
+            return TickOutput(self.damping(v), None, None, None, None, self.safety_state, self.safety_reason,
+                              plan_time)
+        self._q_guess = q_d[7:]
+        terms = self.law.compute(q, v, q_d, v_d, a_d, target.stance, foot_forces)
+        return TickOutput(terms.tau_total, terms, target, q_d, v_d, SAFETY_OK, "", plan_time)

@@ -1,0 +1,126 @@
+"""A walk without ROS: sim, planner and controller cores in one loop (fast batch runs).
+
+The same cores the nodes call, wired in the same order: the plan is made from the
+perceived height map and the feet of the tick-0 state, and starts ``start_delay`` later;
+each tick the controller answers the measured state and the simulator steps. Used by
+the experiments and to cross-check the node-based walk.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ldog_control.control_law import ControllerConfig
+from ldog_control.controller import WholeBodyController
+from ldog_control.node_keys import controller_section
+from ldog_control.robot_model import RobotModel, foot_positions, load_robot
+from ldog_planner.node_keys import planner_section
+from ldog_planner.plan import PlannerParams, WalkPlan, make_plan
+from ldog_sim.physics import LittleDogSim
+from ldog_sim.sim_config import SimConfig
+from ldog_tools.metrics import foothold_errors, kinematics, stability_margins
+from msg_defs.resources import node_parameters
+
+PLAN_END_MARGIN = 2.0
+"""The walk may run this long (s) past the plan's end before it counts as timed out."""
+
+
+@dataclass
+class WalkRecord:
+    """Arrays of one in-process walk (per control tick) and its outcome."""
+
+    outcome: str
+    plan: WalkPlan | None
+    plan_start: float
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    tau_ff: np.ndarray
+    forces: np.ndarray
+    forces_predicted: np.ndarray
+    q_d: np.ndarray
+    error: str = ""
+    numbers: dict = field(default_factory=dict)
+
+
+def default_planner_params() -> PlannerParams:
+    return PlannerParams.from_params(planner_section(node_parameters("planner", "ldog_planner")))
+
+
+def default_controller_params() -> dict:
+    return controller_section(node_parameters("controller", "ldog_controller"))
+
+
+def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | None = None,
+             controller_overrides: dict | None = None, planner_params: PlannerParams | None = None,
+             time_limit: float | None = None, robot: RobotModel | None = None,
+             controller_robot: RobotModel | None = None, start_delay: float | None = None,
+             push: tuple[float, np.ndarray, float] | None = None) -> WalkRecord:
+    """Walk ``sim_config``'s course with ``variant``; ``controller_robot`` may be a perturbed model.
+
+    ``push`` = (time s, force N in W, duration s) applies an external force to the body.
+    """
+    from ldog_sim.terrain import load_course
+
+    robot = robot or load_robot()
+    sim = LittleDogSim(sim_config, robot)
+    try:
+        s = sim.reset()
+        goal = goal or (load_course(sim_config.course).goal_x, 0.0)
+        feet = foot_positions(robot, robot.data(), s.q)
+        delay = node_parameters("planner", "ldog_planner")["start_delay"] if start_delay is None else start_delay
+        try:
+            plan = make_plan(sim.perceived_height_map(), feet, goal, planner_params or default_planner_params())
+        except Exception as exc:  # noqa: BLE001 - a planning failure is an outcome of the trial
+            return WalkRecord("plan_failed", None, 0.0, *(np.zeros((0,)) for _ in range(8)), error=str(exc))
+        params = default_controller_params() | {"variant": variant} | (controller_overrides or {})
+        ctrl = WholeBodyController(controller_robot or robot, ControllerConfig.from_params(params))
+        ctrl.set_plan(plan, s.t + delay)
+        limit = time_limit if time_limit is not None else plan.duration + delay + PLAN_END_MARGIN
+        rows = []
+        outcome = "time_limit"
+        while s.t < limit:
+            out = ctrl.step(s.t, s.q, s.v, s.foot_forces)
+            ff = out.terms.tau_feedforward if out.terms is not None else np.zeros(12)
+            fp = out.terms.contact_forces_predicted if out.terms is not None else np.zeros((4, 3))
+            qd = out.q_d[7:] if out.q_d is not None else np.full(12, np.nan)
+            rows.append((s.t, s.truth_q, s.truth_v, out.tau, ff, s.foot_forces, fp, qd))
+            if push is not None and push[0] <= s.t < push[0] + push[2]:
+                for _ in range(sim_config.substeps):
+                    sim.apply_push(push[1])
+            s = sim.step(out.tau)
+            if s.fallen:
+                outcome = "fell"
+                break
+            if s.truth_q[0] >= goal[0]:
+                outcome = "goal"
+                break
+        cols = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0,))] * 8
+        rec = WalkRecord(outcome, plan, s.t * 0 + delay, *cols)
+        rec.numbers = walk_numbers(rec, robot)
+        return rec
+    finally:
+        sim.close()
+
+
+def walk_numbers(rec: WalkRecord, robot: RobotModel) -> dict:
+    """Distance, foothold error at touch-down, minimum margin, feed-forward share."""
+    out = {"outcome": rec.outcome, "distance_m": float(rec.q[-1, 0] - rec.q[0, 0]) if len(rec.q) else 0.0,
+           "sim_time_s": float(rec.t[-1]) if len(rec.t) else 0.0}
+    if rec.plan is None or not len(rec.q):
+        return out
+    feet, com = kinematics(robot, rec.q)
+    t_plan = rec.t - rec.plan_start
+    errs = foothold_errors(rec.plan, t_plan, feet)
+    margins = stability_margins(rec.plan, t_plan, com)
+    fb = np.abs(rec.tau - rec.tau_ff).sum()
+    ff = np.abs(rec.tau_ff).sum()
+    out.update({"steps_evaluated": int(errs.error_3d.size), "foothold_error_mm_mean": errs.mean_mm,
+                "foothold_error_mm_max": errs.max_mm,
+                "min_stability_margin_mm": float(1000 * np.nanmin(margins)) if np.any(np.isfinite(margins))
+                else float("nan"),
+                "feedforward_share": float(ff / (ff + fb)) if ff + fb > 0 else float("nan")})
+    return out
