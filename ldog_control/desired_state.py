@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ldog_control.leg_ik import LegIK
 from ldog_control.robot_model import RobotModel
 from ldog_control.task_space import TaskTarget
 from msg_defs import contract
@@ -77,6 +78,17 @@ def leg_inverse_kinematics(robot: RobotModel, data: pin.Data, p_B_feet: np.ndarr
         f"limits: {np.linalg.norm(err[worst]):.3g} m short after {IK_MAX_ITER} Newton steps")
 
 
+_IK_CACHE: dict[int, LegIK] = {}
+
+
+def _closed_form_ik(robot: RobotModel) -> LegIK:
+    """The closed-form IK of ``robot`` (built once per model); Newton remains the fallback."""
+    ik = _IK_CACHE.get(id(robot.model))
+    if ik is None or ik.robot is not robot:
+        ik = _IK_CACHE[id(robot.model)] = LegIK(robot)
+    return ik
+
+
 def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
                        q_guess: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q_d (19,), v_d (18,), a_d (18,)) realising ``target``; see the module docstring.
@@ -89,7 +101,8 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
     q_d = np.empty(contract.NQ)
     q_d[:3] = target.p_W_body
     q_d[3:NB_Q] = target.quat_WB
-    q_d[NB_Q:] = leg_inverse_kinematics(robot, data, p_B_feet, q_guess)
+    q_legs, _ = _closed_form_ik(robot).solve(p_B_feet, q_guess)
+    q_d[NB_Q:] = q_legs if q_legs is not None else leg_inverse_kinematics(robot, data, p_B_feet, q_guess)
 
     v_B = R.T @ target.v_W_body
     w_B = R.T @ target.omega_W
@@ -100,16 +113,21 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
     a_d[3:NB_V] = R.T @ target.alpha_W
 
     pin.computeJointJacobians(model, data, q_d)
-    jac = [pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3] for f in robot.foot_frames]
-    legs = []
+    jac = np.array([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3] for f in robot.foot_frames])
+    D = np.array([jac[i][:, s] for i, s in enumerate(robot.leg_v_slices)])  # (4, 3, 3) leg blocks
+    dets = np.abs(np.linalg.det(D))  # the four legs in one call (numpy's per-call cost dominates)
+    if dets.min() < MIN_LEG_DET:
+        raise UnreachableTargetError(f"leg {contract.LEGS[int(np.argmin(dets))]} is singular (stretched) at its target")
+    base = jac[:, :, :NB_V]  # (4, 3, 6)
+    rhs = target.v_W_feet - base @ v_d[:NB_V]
+    v_legs = np.linalg.solve(D, rhs[:, :, None])[:, :, 0]
     for i, s in enumerate(robot.leg_v_slices):
-        D = jac[i][:, s]
-        if abs(np.linalg.det(D)) < MIN_LEG_DET:
-            raise UnreachableTargetError(f"leg {contract.LEGS[i]} is singular (stretched) at its target")
-        legs.append(D)
-        v_d[s] = np.linalg.solve(D, target.v_W_feet[i] - jac[i][:, :NB_V] @ v_d[:NB_V])
+        v_d[s] = v_legs[i]
     pin.forwardKinematics(model, data, q_d, v_d, np.zeros(contract.NV))
+    drift = np.array([pin.getFrameClassicalAcceleration(model, data, f, pin.LOCAL_WORLD_ALIGNED).linear
+                      for f in robot.foot_frames])
+    rhs = target.a_W_feet - drift - base @ a_d[:NB_V]
+    a_legs = np.linalg.solve(D, rhs[:, :, None])[:, :, 0]
     for i, s in enumerate(robot.leg_v_slices):
-        drift = pin.getFrameClassicalAcceleration(model, data, robot.foot_frames[i], pin.LOCAL_WORLD_ALIGNED).linear
-        a_d[s] = np.linalg.solve(legs[i], target.a_W_feet[i] - drift - jac[i][:, :NB_V] @ a_d[:NB_V])
+        a_d[s] = a_legs[i]
     return q_d, v_d, a_d

@@ -23,6 +23,10 @@ def _as(name: str, value, shape: tuple[int, ...], dtype=float) -> np.ndarray:
     return arr
 
 
+TRUSTED_FIELDS = ("t", "p_W_body", "v_W_body", "a_W_body", "quat_WB", "omega_W", "alpha_W", "p_W_feet",
+                  "v_W_feet", "a_W_feet", "stance")
+
+
 @dataclass(frozen=True)
 class TaskTarget:
     """Desired body and foot motion at time ``t``.
@@ -56,6 +60,20 @@ class TaskTarget:
             raise MessageError(f"quat_WB {quat} is far from unit length (norm {norm:.3g})")
         object.__setattr__(self, "quat_WB", quat / norm)
         object.__setattr__(self, "stance", _as("stance", self.stance, (4,), dtype=bool))
+
+    @classmethod
+    def trusted(cls, t: float, p_W_body, v_W_body, a_W_body, quat_WB, omega_W, alpha_W, p_W_feet, v_W_feet,
+                a_W_feet, stance) -> TaskTarget:
+        """A target built from already-validated numbers (the planner's own splines), unchecked.
+
+        The per-tick path: a plan's splines are finite by construction (``PiecewisePolynomial``
+        refuses anything else), so the checks of ``__post_init__`` would only cost time.
+        """
+        obj = object.__new__(cls)
+        for name, value in zip(TRUSTED_FIELDS, (t, p_W_body, v_W_body, a_W_body, quat_WB, omega_W, alpha_W,
+                                                p_W_feet, v_W_feet, a_W_feet, stance), strict=True):
+            object.__setattr__(obj, name, value)
+        return obj
 
     @staticmethod
     def standing(p_W_body: np.ndarray, p_W_feet: np.ndarray, t: float = 0.0) -> TaskTarget:

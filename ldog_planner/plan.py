@@ -168,13 +168,13 @@ class WalkPlan:
             pitch = roll = 0.0
             rate = acc = np.zeros(2)
         else:
-            pitch, roll = (float(x) for x in self.attitude.evaluate(t))
-            rate, acc = self.attitude.evaluate(t, 1), self.attitude.evaluate(t, 2)
+            ang, rate, acc = self.attitude.evaluate3(t)
+            pitch, roll = float(ang[0]), float(ang[1])
         Rz = rotation_zyx(self.heading, 0.0, 0.0)
         a_p = Rz[:, 1]
         a_r = rotation_zyx(self.heading, pitch, 0.0)[:, 0]
         omega = rate[0] * a_p + rate[1] * a_r
-        alpha = acc[0] * a_p + acc[1] * a_r + rate[0] * rate[1] * np.cross(a_p, a_r)
+        alpha = acc[0] * a_p + acc[1] * a_r + rate[0] * rate[1] * cross3(a_p, a_r)
         return (rotation_zyx(self.heading, pitch, roll), quaternion_zyx(self.heading, pitch, roll), omega, alpha)
 
     def stance_at(self, t: float) -> np.ndarray:
@@ -189,10 +189,10 @@ class WalkPlan:
         """Task-space target at time t (clamped to [0, duration])."""
         t = float(np.clip(t, 0.0, self.duration))
         R, quat, omega, alpha = self._orientation(t)
-        p, v, a = (self.cog.evaluate(t, d) for d in (0, 1, 2))
+        p, v, a = self.cog.evaluate3(t)
         c = R @ self.com_offset_B
-        wc = np.cross(omega, c)
-        p, v, a = p - c, v - wc, a - np.cross(alpha, c) - np.cross(omega, wc)
+        wc = cross3(omega, c)
+        p, v, a = p - c, v - wc, a - cross3(alpha, c) - cross3(omega, wc)
         feet = self.initial_footholds.copy()
         v_feet = np.zeros((4, 3))
         a_feet = np.zeros((4, 3))
@@ -203,11 +203,11 @@ class WalkPlan:
                 continue
             step = mine[k]
             if t < step.t_touchdown:
-                feet[i], v_feet[i], a_feet[i] = (step.swing.evaluate(t, d) for d in (0, 1, 2))
+                feet[i], v_feet[i], a_feet[i] = step.swing.evaluate3(t)
                 stance[i] = False
             else:
                 feet[i] = step.target
-        return TaskTarget(t, p, v, a, quat, omega, alpha, feet, v_feet, a_feet, stance)
+        return TaskTarget.trusted(t, p, v, a, quat, omega, alpha, feet, v_feet, a_feet, stance)
 
     def to_dict(self) -> dict:
         n = max(2, int(np.ceil(self.duration / JSON_SAMPLE_PERIOD)) + 1)
@@ -250,6 +250,11 @@ class WalkPlan:
             return WalkPlan.from_dict(json.loads(text))
         except json.JSONDecodeError as exc:
             raise ConfigError(f"plan JSON is malformed: {exc}") from exc
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for 3-vectors (numpy.cross costs ~20 µs of argument handling per call)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def plan_cog(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry, planner: str = "line") -> CogPlan:

@@ -9,7 +9,8 @@ exactly ``ldog_msgs/PolynomialSegment`` (coefficients row-major per segment).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import bisect
+from dataclasses import dataclass, field
 from math import comb
 
 import numpy as np
@@ -19,6 +20,12 @@ from msg_defs.errors import ConfigError
 QUINTIC_DEGREE = 5
 MIN_DURATION = 1e-9
 """Shortest admissible segment (s); shorter segments are a planning bug."""
+_MAX_ORDER = 16
+_POWERS = np.arange(_MAX_ORDER, dtype=float)
+_D1 = _POWERS.copy()
+"""k: the factor of tau^(k-1) in the 1st derivative of c_k tau^k."""
+_D2 = _POWERS * (_POWERS - 1)
+"""k (k - 1): the factor of tau^(k-2) in the 2nd derivative."""
 
 
 def _shift_coefficients(coeffs: np.ndarray, delta: float) -> np.ndarray:
@@ -41,6 +48,8 @@ class PiecewisePolynomial:
     t_start: np.ndarray
     durations: np.ndarray
     coefficients: np.ndarray
+    _t_list: list = field(init=False, repr=False, compare=False)
+    _dur_list: list = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         t0 = np.asarray(self.t_start, dtype=float).reshape(-1)
@@ -56,6 +65,8 @@ class PiecewisePolynomial:
         object.__setattr__(self, "t_start", t0)
         object.__setattr__(self, "durations", dur)
         object.__setattr__(self, "coefficients", c)
+        object.__setattr__(self, "_t_list", t0.tolist())
+        object.__setattr__(self, "_dur_list", dur.tolist())
 
     @property
     def dim(self) -> int:
@@ -76,6 +87,22 @@ class PiecewisePolynomial:
     @property
     def knots(self) -> np.ndarray:
         return np.append(self.t_start, self.end)
+
+    def evaluate3(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Value, 1st and 2nd derivative at one time ``t`` (the controller's per-tick path).
+
+        The same numbers as ``evaluate(t, 0|1|2)`` with a fraction of the calls: one bisection,
+        one power vector, three small dot products.
+        """
+        i = bisect.bisect_right(self._t_list, t) - 1
+        i = 0 if i < 0 else i
+        tau = t - self._t_list[i]
+        dur = self._dur_list[i]
+        tau = 0.0 if tau < 0.0 else dur if tau > dur else tau
+        c = self.coefficients[i]
+        n = c.shape[1]
+        pw = tau ** _POWERS[:n]
+        return c @ pw, c[:, 1:] @ (_D1[1:n] * pw[:n - 1]), c[:, 2:] @ (_D2[2:n] * pw[:n - 2])
 
     def evaluate(self, t: np.ndarray | float, derivative: int = 0) -> np.ndarray:
         """Value (or 1st/2nd derivative) at ``t``: shape (dim,) for scalar t, else (len(t), dim)."""

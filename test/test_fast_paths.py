@@ -1,0 +1,42 @@
+"""Per-tick fast paths give the same numbers as the general code they shortcut."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ldog_control.task_space import TRUSTED_FIELDS, TaskTarget
+from ldog_planner.plan import cross3, make_plan
+from ldog_sim.terrain import course_height_map
+from ldog_tools.batch import default_planner_params
+
+
+@pytest.fixture(scope="module")
+def steps_plan():
+    return make_plan(course_height_map("steps"), (0.0, 0.0, 0.0), (1.0, 0.0), default_planner_params())
+
+
+def test_evaluate3_equals_evaluate_inside_and_outside_the_span(steps_plan):
+    polys = [steps_plan.cog, steps_plan.attitude, *(s.swing for s in steps_plan.steps[:8])]
+    for poly in polys:
+        for t in np.linspace(poly.start - 0.2, poly.end + 0.2, 101):
+            p, v, a = poly.evaluate3(float(t))
+            np.testing.assert_allclose(p, poly.evaluate(t), atol=1e-12)
+            np.testing.assert_allclose(v, poly.evaluate(t, 1), atol=1e-10)
+            np.testing.assert_allclose(a, poly.evaluate(t, 2), atol=1e-8)
+
+
+def test_cross3_equals_numpy_cross(rng):
+    for _ in range(50):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        np.testing.assert_allclose(cross3(a, b), np.cross(a, b), atol=1e-15)
+
+
+def test_plan_samples_would_pass_validation(steps_plan):
+    """sample() builds TaskTargets unchecked; the checked constructor must accept the same values."""
+    for t in np.linspace(0.0, steps_plan.duration, 200):
+        fast = steps_plan.sample(t)
+        checked = TaskTarget(*(getattr(fast, name) for name in TRUSTED_FIELDS))
+        for name in TRUSTED_FIELDS[1:]:
+            np.testing.assert_allclose(np.asarray(getattr(checked, name), dtype=float),
+                                       np.asarray(getattr(fast, name), dtype=float), atol=1e-12)
