@@ -120,7 +120,7 @@ class ControllerNode(Node):
         d.safety_state, d.safety_reason = out.safety_state, out.safety_reason
         d.joint_names = list(contract.JOINT_NAMES)
         d.tau_total = convert.f64(out.tau)
-        d.contact_forces_measured = [convert.vec3(f) for f in s.foot_forces]
+        d.contact_forces_measured = convert.f64(s.foot_forces)
         terms = out.terms
         if terms is not None:
             q_d, v_d = out.q_d, out.v_d
@@ -132,7 +132,7 @@ class ControllerNode(Node):
             d.q_error = convert.f64(s.q[7:] - q_d[7:])
             d.v_error = convert.f64(s.v[6:] - v_d[6:])
             d.stance = [bool(x) for x in out.target.stance]
-            d.contact_forces_predicted = [convert.vec3(f) for f in terms.contact_forces_predicted]
+            d.contact_forces_predicted = convert.f64(terms.contact_forces_predicted)
             d.id_assumptions_ok = bool(terms.id_assumptions_ok)
             d.plan_time = float(out.plan_time)
         self.pub_diag.publish(d)

@@ -32,7 +32,7 @@ import numpy as np
 
 from ldog_planner.kinematics import LegGeometry, rotation_zyx, yaw_matrix
 from ldog_planner.splines import PiecewisePolynomial, hermite_quintic, stack
-from msg_defs.errors import check_range
+from msg_defs.errors import PlanningError, check_range
 
 DENSE_PERIOD = 0.02
 """Sampling period (s) of the height bounds along the plan."""
@@ -169,6 +169,10 @@ def plan_body(cog: PiecewisePolynomial, states: np.ndarray, legs: np.ndarray, sw
         w = slice(lo_i[i], max(hi_i[i], lo_i[i] + 1))
         cap = float(np.min(z_hi[w]))
         zb[i] = max(min(float(z_nom[idx[i]]), cap), min(float(np.max(z_lo[w])), cap))
+    if not np.all(np.isfinite(zb)):
+        t_bad = float(knots[np.flatnonzero(~np.isfinite(zb))[0]])
+        raise PlanningError(f"near t={t_bad:.2f} s a stance foot is horizontally beyond the reach of its hip "
+                            "for any body height (COG path too far from the footholds)")
     R_k = rotation_zyx(heading, pitch_k, roll_k)
     zc = (zb + (R_k @ geometry.com_B)[:, 2])[:, None]
     zpoly = hermite_quintic(knots, zc, np.zeros_like(zc), np.zeros_like(zc))

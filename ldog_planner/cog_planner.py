@@ -21,8 +21,25 @@ Steps (all vectorised over pairs):
 6. Quintic SI(j) -> SO(j) while pair j swings; SO(j) -> SI(j+1) is four-leg support (a
    straight segment through the DCO).
 7. The time midpoint of SI(j) -> SO(j) separates the hind swing from the front swing.
+   Checked here: the hind swing must keep the margin m to every edge of (IF, CF, CH), the
+   front swing to every edge of (IH', CF, CH), so at the switch the COG must lie in the double
+   support triangle (X, CF, CH), X = IF-CH x IH'-CF, at least m from its three edges (the
+   diagonals and the side edge CF-CH). With m near the triangle's inradius (27 mm of 31-33 mm
+   at m_s = 0.035) the paper's SI lies already within m of IH'-CF and the spline runs back to
+   SO, so the midpoint left the front leg lifting 3-4 mm too close to IH'-CF. Pairs that fail
+   the check are adapted (``pair_knots``): the COG runs straight DCO(j-1) -> H -> F -> DCO(j)
+   and halts at H / F, with H = F in that eroded triangle (closest to the paper's midpoint) or,
+   if its inradius r <= m, H and F at the side-edge corners of the two eroded support
+   triangles with a four-leg shift H -> F between the swings (this shift may go backwards:
+   the figure-eight of short steps). A margin still missed (a support triangle itself too
+   small) is a PlanningError naming the step.
 
 [choice] points:
+- Margins: m on every edge of the support triangles, the side edge CF-CH included (the
+  method's "sideways margins stay constant" read as: the side edge is not relaxed below the
+  design margin; m_s on it as well would squeeze the switch point further into double support
+  triangles of only 31-33 mm inradius with the default footholds). Where the paper's pair already holds m it is kept
+  unchanged (the split knot reproduces its quintic exactly).
 - Naming: the paper labels SI on IH-CF and SO on IF-CH relative to different swing legs;
   we name by what happens: SI = entry into the pair's region, SO = exit from it (step 5).
 - Velocity at SI/SO has the direction of d = (v_x, v_y); its size is |d| unless a neighbouring
@@ -44,7 +61,7 @@ Steps (all vectorised over pairs):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -58,6 +75,12 @@ PARALLEL_EPS = 1e-9
 """Determinant below which two lines count as parallel."""
 MIN_SEGMENT_TIME = 1e-4
 """Knots closer in time than this (s) are merged (e.g. SO = SI when the margin is 0)."""
+MARGIN_CHECK_TOL = 1e-5
+"""A swing whose sampled COG comes closer than m - this (m) to its support triangle's edges fails step 7."""
+CHECK_SAMPLES = 41
+"""COG samples per swing for that check."""
+MID_P_GAIN, MID_V_GAIN, MID_VV_GAIN, MID_A_GAIN = 5.0 / 32.0, 15.0 / 8.0, 7.0 / 16.0, 1.5
+"""Quintic Hermite basis (zero end accelerations) at the time midpoint (``paper_midpoints``)."""
 
 
 @dataclass(frozen=True)
@@ -194,16 +217,228 @@ def start_end_points(fplan: FootholdPlan, params: CogParams, geometry: LegGeomet
     return out[0], out[1]
 
 
-def assemble(times: np.ndarray, P: np.ndarray, V: np.ndarray) -> PiecewisePolynomial:
-    """3-D COG spline: xy with the given knot velocities and zero acceleration, z a multi-knot quintic."""
+def assemble(times: np.ndarray, P: np.ndarray, V: np.ndarray, A: np.ndarray | None = None) -> PiecewisePolynomial:
+    """3-D COG spline: xy with the given knot velocities and accelerations (default 0), z a multi-knot quintic."""
     Vz, Az = knot_derivatives(times, P[:, 2:3])
     V3 = np.column_stack([V[:, :2], Vz[:, 0]])
-    A3 = np.column_stack([np.zeros((times.size, 2)), Az[:, 0]])
+    A3 = np.column_stack([np.zeros((times.size, 2)) if A is None else A[:, :2], Az[:, 0]])
     return hermite_quintic(times, P, V3, A3)
 
 
+def edge_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Signed distance of points p to the lines a-b (rows, 2-D), > 0 on the side of w."""
+    u = b - a
+    n = np.column_stack([-u[..., 1], u[..., 0]]) / np.linalg.norm(u, axis=-1)[..., None]
+    n *= np.sign(np.sum((w - a) * n, axis=-1))[..., None]
+    return np.sum((p - a) * n, axis=-1)
+
+
+def triangle_margin(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Signed distance (n,) of points p (n, 2) to the nearest edge of triangles tri (n, 3, 2); > 0 inside."""
+    out = np.full(p.shape[0], np.inf)
+    for i, k, w in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        out = np.minimum(out, edge_distance(p, tri[:, i], tri[:, k], tri[:, w]))
+    return out
+
+
+def closest_in_triangle(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """The point of the (solid) triangle tri (3, 2) closest to p (2,)."""
+    if triangle_margin(p[None], tri[None])[0] >= 0.0:
+        return p.copy()
+    best, best_d = p, np.inf
+    for i, k in ((0, 1), (1, 2), (2, 0)):
+        u = tri[k] - tri[i]
+        s = np.clip((p - tri[i]) @ u / max(float(u @ u), PARALLEL_EPS), 0.0, 1.0)
+        q = tri[i] + s * u
+        if np.linalg.norm(p - q) < best_d:
+            best, best_d = q, float(np.linalg.norm(p - q))
+    return best
+
+
+def shifted_intersection(a1, b1, w1, a2, b2, w2, m: float) -> np.ndarray:
+    """Intersection of the lines a1-b1 and a2-b2 after shifting each by m towards w1 / w2 (rows)."""
+    def shift(a, b, w):
+        u = b - a
+        n = np.column_stack([-u[:, 1], u[:, 0]]) / np.linalg.norm(u, axis=1)[:, None]
+        n *= np.sign(np.sum((w - a) * n, axis=1))[:, None]
+        return a + m * n, b + m * n
+    p1, q1 = shift(a1, b1, w1)
+    p2, q2 = shift(a2, b2, w2)
+    return intersect(p1, q1, p2, q2)
+
+
+@dataclass(frozen=True)
+class PairGeometry:
+    """Support triangles of every pair j (rows): ``hind`` (IF, CF, CH) while the hind leg swings,
+    ``front`` (IH', CF, CH) while the front leg swings, ``double`` (X, CF, CH) their intersection
+    (X = IF-CH x IH'-CF); ``incentre``/``inradius`` of the double support triangle."""
+
+    hind: np.ndarray
+    front: np.ndarray
+    double: np.ndarray
+    incentre: np.ndarray
+    inradius: np.ndarray
+
+
+def pair_geometry(s_before: np.ndarray, s_mid: np.ndarray, ih, if_, ch, cf) -> PairGeometry:
+    """The triangles of ``PairGeometry`` from the foothold sets before / after each hind step."""
+    k = np.arange(s_before.shape[0])
+    hind = np.stack([s_before[k, if_, :2], s_before[k, cf, :2], s_before[k, ch, :2]], axis=1)
+    front = np.stack([s_mid[k, ih, :2], s_mid[k, cf, :2], s_mid[k, ch, :2]], axis=1)
+    x = intersect(hind[:, 0], hind[:, 2], front[:, 0], front[:, 1])
+    double = np.stack([x, front[:, 1], front[:, 2]], axis=1)
+    side = np.stack([np.linalg.norm(double[:, (i + 1) % 3] - double[:, (i + 2) % 3], axis=1) for i in range(3)], 1)
+    perimeter = np.sum(side, axis=1)
+    u, v = double[:, 1] - double[:, 0], double[:, 2] - double[:, 0]
+    area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    incentre = np.einsum("ni,nij->nj", side, double) / perimeter[:, None]
+    return PairGeometry(hind, front, double, incentre, 2.0 * area / perimeter)
+@dataclass(frozen=True)
+class PairKnots:
+    """Knots of every pair j (rows): SI -> H (hind swing) -> F (four-leg, if H != F) -> SO (front swing).
+
+    ``t_in``/``t_out``: time from DCO(j-1) to SI and from SO to DCO(j) (four-leg support);
+    ``t_hind``, ``t_four``, ``t_front`` the segment durations; ``v_*``/``a_h`` knot derivatives
+    (``a_h`` also at F: H = F whenever ``t_four`` is 0).
+    """
+
+    si: np.ndarray
+    h: np.ndarray
+    f: np.ndarray
+    so: np.ndarray
+    v_si: np.ndarray
+    v_h: np.ndarray
+    a_h: np.ndarray
+    v_so: np.ndarray
+    t_in: np.ndarray
+    t_hind: np.ndarray
+    t_four: np.ndarray
+    t_front: np.ndarray
+    t_out: np.ndarray
+
+
+def adapted_switch(j: int, geo: PairGeometry, mid: np.ndarray, m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Step 7 where the paper's midpoint fails: the hind touch-down point H and front lift-off point F.
+
+    If the double support triangle holds a circle of radius m (inradius r > m), its points at
+    least m from every edge form the triangle shrunk about the incentre by (r - m) / r; H = F =
+    the point of it closest to ``mid``. Otherwise no instant can have both swings' margins: the
+    hind swing ends at H = rear limit x side edge (both shifted by m) and, after a four-leg
+    shift, the front swing starts at F = forward limit x side edge (shifted by m).
+    """
+    r, c = float(geo.inradius[j]), geo.incentre[j]
+    if r > m + PARALLEL_EPS:
+        w = closest_in_triangle(mid, c + (r - m) / r * (geo.double[j] - c))
+        return w, w.copy()
+    hind, front = geo.hind[j][None], geo.front[j][None]
+    h = shifted_intersection(hind[:, 0], hind[:, 2], hind[:, 1], hind[:, 1], hind[:, 2], hind[:, 0], m)[0]
+    f = shifted_intersection(front[:, 0], front[:, 1], front[:, 2], front[:, 1], front[:, 2], front[:, 0], m)[0]
+    return h, f
+
+
+def pair_knots(adapted: np.ndarray, dco: np.ndarray, si: np.ndarray, so: np.ndarray, d: np.ndarray,
+               geo: PairGeometry, params: CogParams) -> PairKnots:
+    """Steps 2, 5 and 7 for every pair: the paper's knots, or the adapted ones where ``adapted``.
+
+    Paper pair: SI, SO of step 5, velocity d at both, the pair time T = |DCO(j) - DCO(j-1)| / v_x
+    spread over the chords; H = F = the swing segment's time midpoint (filled in by
+    ``paper_midpoints`` once the knot speeds are known). Adapted pair: the COG runs straight
+    DCO(j-1) -> H, H -> F, F -> DCO(j); SI / SO are where these lines cross the margin-shifted
+    rear / forward limit; the COG halts at H and F (v = 0), so every swing segment is straight and
+    its margin exact (convexity); T is spread over the chords DCO(j-1) -> SI -> H and F -> SO ->
+    DCO(j), swings at least ``min_swing_time``; an H -> F shift takes
+    ``transfer_factor * |F - H| / v_x`` (at least ``min_transfer_time``).
+    """
+    m, vx = params.margin, params.v_x
+    J = si.shape[0]
+    T = np.linalg.norm(dco[1:] - dco[:-1], axis=1) / vx
+    a = np.linalg.norm(si - dco[:-1], axis=1)
+    b = np.linalg.norm(so - si, axis=1)
+    c = np.linalg.norm(dco[1:] - so, axis=1)
+    total = np.maximum(a + b + c, PARALLEL_EPS)
+    t_swing = np.maximum(T * b / total, 2.0 * params.min_swing_time)
+    si, so = si.copy(), so.copy()
+    h, f = 0.5 * (si + so), 0.5 * (si + so)
+    v_si, v_so = d[:-1].copy(), d[1:].copy()
+    t_in, t_out = T * a / total, T * c / total
+    t_hind, t_front, t_four = 0.5 * t_swing, 0.5 * t_swing, np.zeros(J)
+    for j in np.flatnonzero(adapted):
+        h[j], f[j] = adapted_switch(int(j), geo, 0.5 * (si[j] + so[j]), m)
+        rear = edge_distance(np.array([dco[j], h[j]]), geo.hind[j, [0, 0]], geo.hind[j, [2, 2]], geo.hind[j, [1, 1]])
+        fwd = edge_distance(np.array([f[j], dco[j + 1]]), geo.front[j, [0, 0]], geo.front[j, [1, 1]],
+                            geo.front[j, [2, 2]])
+        if rear[1] < m - PARALLEL_EPS or fwd[0] < m - PARALLEL_EPS or rear[0] >= m or fwd[1] >= m:
+            raise PlanningError(f"steps {2 * j}, {2 * j + 1}: the DCOs do not lie on the pair's diagonals "
+                                "(degenerate footholds)")
+        si[j] = dco[j] + (m - rear[0]) / (rear[1] - rear[0]) * (h[j] - dco[j])
+        so[j] = f[j] + (fwd[0] - m) / (fwd[0] - fwd[1]) * (dco[j + 1] - f[j])
+        v_si[j] = np.linalg.norm(d[j]) * (h[j] - dco[j]) / max(float(np.linalg.norm(h[j] - dco[j])), PARALLEL_EPS)
+        v_so[j] = np.linalg.norm(d[j + 1]) * (dco[j + 1] - f[j]) / max(float(np.linalg.norm(dco[j + 1] - f[j])),
+                                                                       PARALLEL_EPS)
+        chords = np.linalg.norm(np.array([si[j] - dco[j], h[j] - si[j], so[j] - f[j], dco[j + 1] - so[j]]), axis=1)
+        share = T[j] * chords / max(float(np.sum(chords)), PARALLEL_EPS)
+        t_in[j], t_out[j] = share[0], share[3]
+        t_hind[j], t_front[j] = max(params.min_swing_time, share[1]), max(params.min_swing_time, share[2])
+        shift = float(np.linalg.norm(f[j] - h[j]))
+        t_four[j] = 0.0 if shift < PARALLEL_EPS else max(params.min_transfer_time, params.transfer_factor * shift / vx)
+    return PairKnots(si, h, f, so, v_si, np.zeros((J, 2)), np.zeros((J, 2)), v_so, t_in, t_hind, t_four, t_front,
+                     t_out)
+
+
+def clamp_knot_speeds(k: PairKnots, adapted: np.ndarray, start: np.ndarray, end: np.ndarray, t_start: float,
+                      t_end: float) -> PairKnots:
+    """[choice] knot speed at SI / SO scaled down to the slower adjacent segment's mean speed
+    (chord / duration), so that stretched swings do not overshoot and come back; the adjacent
+    segment on the pair side is SI -> SO (paper pair) or SI -> H / F -> SO (adapted pair)."""
+    prev_end = np.vstack([start[None, :2], k.so[:-1]])
+    next_start = np.vstack([k.si[1:], end[None, :2]])
+    t_before = np.concatenate([[t_start], k.t_out[:-1] + k.t_in[1:]])
+    t_after = np.concatenate([k.t_out[:-1] + k.t_in[1:], [t_end]])
+    four_in = np.linalg.norm(k.si - prev_end, axis=1) / t_before
+    four_out = np.linalg.norm(next_start - k.so, axis=1) / t_after
+    swing_chord = np.where(adapted, np.linalg.norm(k.h - k.si, axis=1), np.linalg.norm(k.so - k.si, axis=1))
+    swing_in = swing_chord / np.where(adapted, k.t_hind, k.t_hind + k.t_front)
+    swing_chord = np.where(adapted, np.linalg.norm(k.so - k.f, axis=1), swing_chord)
+    swing_out = swing_chord / np.where(adapted, k.t_front, k.t_hind + k.t_front)
+
+    def scale(v: np.ndarray, limit: np.ndarray) -> np.ndarray:
+        speed = np.linalg.norm(v, axis=1)
+        return v * np.minimum(1.0, limit / np.maximum(speed, PARALLEL_EPS))[:, None]
+
+    return replace(k, v_si=scale(k.v_si, np.minimum(four_in, swing_in)),
+                   v_so=scale(k.v_so, np.minimum(four_out, swing_out)))
+
+
+def paper_midpoints(k: PairKnots, adapted: np.ndarray) -> PairKnots:
+    """Step 7 for paper pairs: H = F = the state (p, v, a) of the quintic SI -> SO (zero knot
+    accelerations, duration D) at its time midpoint, so that splitting it there leaves the curve
+    unchanged: quintic Hermite basis at 1/2 gives p = (p0 + p1) / 2 + 5 D (v0 - v1) / 32,
+    v = 15 (p1 - p0) / (8 D) - 7 (v0 + v1) / 16, a = 3 (v1 - v0) / (2 D)."""
+    paper = ~adapted
+    dur = (k.t_hind + k.t_front)[paper, None]
+    p0, p1, v0, v1 = k.si[paper], k.so[paper], k.v_si[paper], k.v_so[paper]
+    h, v_h, a_h = k.h.copy(), k.v_h.copy(), k.a_h.copy()
+    h[paper] = 0.5 * (p0 + p1) + MID_P_GAIN * dur * (v0 - v1)
+    v_h[paper] = MID_V_GAIN * (p1 - p0) / dur - MID_VV_GAIN * (v0 + v1)
+    a_h[paper] = MID_A_GAIN * (v1 - v0) / dur
+    return replace(k, h=h, f=np.where(paper[:, None], h, k.f), v_h=v_h, a_h=a_h)
+
+
+def swing_margins(cog: PiecewisePolynomial, swing: np.ndarray, geo: PairGeometry) -> np.ndarray:
+    """Smallest sampled margin (J, 2) of the hind / front swing of every pair to its support triangle."""
+    s = np.linspace(0.0, 1.0, CHECK_SAMPLES)
+    out = np.empty((geo.hind.shape[0], 2))
+    for col, tris in ((0, geo.hind), (1, geo.front)):
+        t0, t1 = swing[col::2, 0], swing[col::2, 1]
+        ts = t0[:, None] + s[None, :] * (t1 - t0)[:, None]
+        p = cog.evaluate(ts.ravel())[:, :2]
+        tri = np.repeat(tris, CHECK_SAMPLES, axis=0)
+        out[:, col] = triangle_margin(p, tri).reshape(-1, CHECK_SAMPLES).min(axis=1)
+    return out
+
+
 def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry) -> CogPlan:
-    """Steps 1-7 of the line-based planner (see module docstring)."""
+    """Steps 1-7 of the line-based planner (see module docstring), step 7 checked and adapted."""
     pairs = pair_structure(fplan)
     J = pairs.hind.size
     F = extended_states(fplan, pairs)  # F[k + 2] = F(k)
@@ -241,49 +476,61 @@ def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry)
     # step 5: SO(j) behind DCO(j) on the shifted forward limit, SI(j+1) ahead of it
     so = dco[1:] - lam[1:, None] * d[1:]
     si = dco[:-1] + lam[:-1, None] * d[:-1]
-    # step 2: pair times, spread over the chords DCO(j-1) -> SI(j) -> SO(j) -> DCO(j)
-    T = np.linalg.norm(dco[1:] - dco[:-1], axis=1) / params.v_x
-    a = np.linalg.norm(si - dco[:-1], axis=1)
-    b = np.linalg.norm(so - si, axis=1)
-    c = np.linalg.norm(dco[1:] - so, axis=1)
-    total = np.maximum(a + b + c, PARALLEL_EPS)
-    t_swing = np.maximum(T * b / total, 2.0 * params.min_swing_time)
-    t_in, t_out = T * a / total, T * c / total
-    t_four = t_out[:-1] + t_in[1:]  # SO(j) -> SI(j+1)
+    real = slice(1, J + 1)
+    geo = pair_geometry(s_before[real], s_mid[real], ih[real], if_[real], ch[real], cf[real])
     start, _ = start_end_points(fplan, params, geometry)
     end = np.array([*dco[-1], cog_height(F[-2], params, geometry)])  # rest on the last DCO
-    t_start = max(params.min_transfer_time, params.transfer_factor * np.linalg.norm(si[0] - start[:2]) / params.v_x)
-    t_end = max(params.min_transfer_time, params.transfer_factor * np.linalg.norm(end[:2] - so[-1]) / params.v_x)
-    # knots: start, SI0, SO0, SI1, SO1, ..., SO(J-1), end
-    seg = np.empty(2 * J + 1)
-    seg[0], seg[-1] = t_start, t_end
-    seg[1:-1:2] = t_swing
-    seg[2:-1:2] = t_four
-    times = np.concatenate([[0.0], np.cumsum(seg)])
     z_si = cog_height(F[2 * np.arange(J) + 2], params, geometry)
+    z_hf = cog_height(F[2 * np.arange(J) + 3], params, geometry)
     z_so = cog_height(F[2 * np.arange(J) + 4], params, geometry)
-    P = np.empty((2 * J + 2, 3))
-    V = np.zeros((2 * J + 2, 2))
-    P[0], P[-1] = start, end
-    P[1:-1:2, :2], P[1:-1:2, 2] = si, z_si
-    P[2:-1:2, :2], P[2:-1:2, 2] = so, z_so
-    V[1:-1:2] = d[:-1]
-    V[2:-1:2] = d[1:]
-    # [choice] knot speed: d scaled down to the slower adjacent segment's mean speed (chord / duration),
-    # so that stretched swings do not overshoot and come back
-    chord = np.linalg.norm(np.diff(P[:, :2], axis=0), axis=1)
-    mean_speed = chord / np.maximum(seg, MIN_SEGMENT_TIME)
-    mean_speed[seg <= MIN_SEGMENT_TIME] = np.inf
-    adjacent = np.minimum(mean_speed[:-1], mean_speed[1:])
-    speed = np.linalg.norm(V[1:-1], axis=1)
-    V[1:-1] *= np.minimum(1.0, adjacent / np.maximum(speed, PARALLEL_EPS))[:, None]
-    keep = np.concatenate([[True], np.diff(times) > MIN_SEGMENT_TIME])  # merge SO = SI knots (m = 0)
-    cog = assemble(times[keep], P[keep], np.column_stack([V, np.zeros(len(V))])[keep])
-    t_si = times[1:-1:2]
-    t_mid = t_si + 0.5 * t_swing  # step 7
-    swing = np.empty((2 * J, 2))
-    swing[0::2, 0], swing[0::2, 1] = t_si, t_mid
-    swing[1::2, 0], swing[1::2, 1] = t_mid, t_si + t_swing
-    z_dco = cog_height(F[2 * np.arange(-1, J) + 3], params, geometry)
-    return CogPlan("line", cog, swing, np.column_stack([dco, z_dco]), P[1:-1:2].copy(), P[2:-1:2].copy(), m)
+    # step 7, checked: pairs whose midpoint split leaves a swing short of the margin are adapted
+    adapted = np.zeros(J, dtype=bool)
+    for _ in range(J + 1):
+        kn = pair_knots(adapted, dco, si, so, d, geo, params)
+        t_start = max(params.min_transfer_time,
+                      params.transfer_factor * np.linalg.norm(kn.si[0] - start[:2]) / params.v_x)
+        t_end = max(params.min_transfer_time,
+                    params.transfer_factor * np.linalg.norm(end[:2] - kn.so[-1]) / params.v_x)
+        kn = paper_midpoints(clamp_knot_speeds(kn, adapted, start, end, t_start, t_end), adapted)
+        # knots: start, (SI, H, F, SO) per pair, end
+        seg = np.empty(4 * J + 1)
+        seg[0], seg[-1] = t_start, t_end
+        seg[1:-1:4], seg[2:-1:4], seg[3:-1:4] = kn.t_hind, kn.t_four, kn.t_front
+        seg[4:-1:4] = kn.t_out[:-1] + kn.t_in[1:]
+        times = np.concatenate([[0.0], np.cumsum(seg)])
+        P = np.empty((4 * J + 2, 3))
+        V = np.zeros((4 * J + 2, 3))
+        A = np.zeros((4 * J + 2, 2))
+        P[0], P[-1] = start, end
+        for col, (xy, z) in enumerate(((kn.si, z_si), (kn.h, z_hf), (kn.f, z_hf), (kn.so, z_so))):
+            P[1 + col:-1:4, :2], P[1 + col:-1:4, 2] = xy, z
+        V[1:-1:4, :2], V[2:-1:4, :2], V[3:-1:4, :2], V[4:-1:4, :2] = kn.v_si, kn.v_h, kn.v_h, kn.v_so
+        A[2:-1:4], A[3:-1:4] = kn.a_h, kn.a_h
+        keep = np.concatenate([[True], np.diff(times) > MIN_SEGMENT_TIME])  # H = F, and SO = SI when m = 0
+        cog = assemble(times[keep], P[keep], V[keep], A[keep])
+        swing = np.empty((2 * J, 2))
+        swing[0::2, 0], swing[0::2, 1] = times[1:-1:4], times[2:-1:4]
+        swing[1::2, 0], swing[1::2, 1] = times[3:-1:4], times[4:-1:4]
+        short = swing_margins(cog, swing, geo).min(axis=1) < m - MARGIN_CHECK_TOL
+        if not np.any(short & ~adapted):
+            break
+        adapted |= short
+    margins = swing_margins(cog, swing, geo)
+    if np.any(margins < m - MARGIN_CHECK_TOL):
+        j, col = np.unravel_index(int(np.argmin(margins)), margins.shape)
+        step = 2 * int(j) + int(col)
+        tri = (geo.hind if col == 0 else geo.front)[j]
+        raise PlanningError(
+            f"step {step} ({contract.LEGS[fplan.legs[step]]} swing): its support triangle (inscribed circle "
+            f"{inradius(tri) * 1e3:.1f} mm) cannot hold the design margin m = {m * 1e3:.1f} mm (the adapted COG "
+            f"keeps {margins[j, col] * 1e3:.1f} mm); lower m_s or raise v_x (m = m_s - g v_x), or change the footholds")
+    return CogPlan("line", cog, swing, np.column_stack([dco, cog_height(F[2 * np.arange(-1, J) + 3], params,
+                                                                        geometry)]),
+                   P[1:-1:4].copy(), P[4:-1:4].copy(), m)
 
+
+def inradius(tri: np.ndarray) -> float:
+    """Radius of the circle inscribed in the triangle tri (3, 2)."""
+    u, v = tri[1] - tri[0], tri[2] - tri[0]
+    perimeter = sum(float(np.linalg.norm(tri[(i + 1) % 3] - tri[i])) for i in range(3))
+    return abs(float(u[0] * v[1] - u[1] * v[0])) / perimeter

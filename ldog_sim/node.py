@@ -140,7 +140,8 @@ class SimNode(Node):
         imu.linear_acceleration = convert.vec3(s.imu_accel)
         mocap = convert.pose(s.mocap_position, s.mocap_quat)
         self.pub_state.publish(convert.robot_state_msg(s.tick, s.t, s.q, s.v, s.tau_measured, s.foot_forces,
-                                                       s.contact, imu, mocap))
+                                                       s.contact, s.imu_quat, s.imu_gyro, s.imu_accel,
+                                                       s.mocap_position, s.mocap_quat))
         self.pub_clock.publish(Clock(clock=stamp))
         js = JointState()
         js.header.stamp = stamp

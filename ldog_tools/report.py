@@ -67,9 +67,9 @@ def load_run(bag: Path) -> RunData:
     for m in reader.messages([t for t in wanted if t in types]):
         msg = deserialize_message(m.data, classes[m.topic])
         if m.topic == contract.TOPICS.robot_state:
-            ff = msg.foot_forces.forces
+            ff = np.array(msg.foot_forces)
             state_rows.append((msg.tick, convert.seconds(msg.header.stamp), np.array(msg.q), np.array(msg.v),
-                               np.array([convert.xyz(f) for f in ff]) if len(ff) == 4 else np.zeros((4, 3))))
+                               ff.reshape(4, 3) if ff.size == 12 else np.zeros((4, 3))))
         elif m.topic == contract.TOPICS.sim_status:
             p, o = msg.base_pose_truth.position, msg.base_pose_truth.orientation
             truth_rows.append((convert.seconds(msg.header.stamp), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)))
@@ -79,7 +79,7 @@ def load_run(bag: Path) -> RunData:
             if len(msg.tau_feedforward) != len(contract.JOINT_NAMES):
                 continue  # a safety-state tick (damping only): no terms to plot
             diag_rows[msg.tick] = (np.array(msg.stance, dtype=bool),
-                                   np.array([convert.xyz(f) for f in msg.contact_forces_predicted]),
+                                   np.array(msg.contact_forces_predicted).reshape(4, 3),
                                    *(np.array(getattr(msg, f)) for f in DIAG_FIELDS))
         else:
             plan, plan_start = plan_from_msg(msg)

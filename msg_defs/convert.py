@@ -21,6 +21,8 @@ from msg_defs.errors import MessageError
 from msg_defs.height_map import HeightMap
 
 NS_PER_S = 1_000_000_000
+JOINT_NAME_LIST = list(contract.JOINT_NAMES)
+FOOT_NAME_LIST = list(contract.FOOT_FRAMES)
 QUAT_NORM_TOLERANCE = 0.05
 """A received base quaternion may deviate this much from unit norm before it is refused."""
 
@@ -130,18 +132,23 @@ def foot_forces_msg(t: float, forces: np.ndarray, contact: np.ndarray) -> FootFo
     return msg
 
 
-def robot_state_msg(tick: int, t: float, q, v, tau, forces, contact, imu, base_pose: Pose) -> RobotState:
+def robot_state_msg(tick: int, t: float, q, v, tau, forces, contact, imu_quat, imu_gyro, imu_accel,
+                    mocap_position, mocap_quat) -> RobotState:
     msg = RobotState()
     msg.header.stamp = stamp(t)
     msg.header.frame_id = contract.WORLD_FRAME
     msg.tick = int(tick)
-    msg.joint_names = list(contract.JOINT_NAMES)
+    msg.joint_names = JOINT_NAME_LIST
     msg.q = f64(q)
     msg.v = f64(v)
     msg.tau_measured = f64(tau)
-    msg.foot_forces = foot_forces_msg(t, forces, contact)
-    msg.imu = imu
-    msg.base_pose = base_pose
+    msg.foot_names = FOOT_NAME_LIST
+    msg.foot_forces = f64(forces)
+    msg.contact = [bool(c) for c in contact]
+    msg.imu_orientation = f64(imu_quat)
+    msg.imu_angular_velocity = f64(imu_gyro)
+    msg.imu_linear_acceleration = f64(imu_accel)
+    msg.mocap_pose = f64(np.concatenate([mocap_position, mocap_quat]))
     return msg
 
 
@@ -158,11 +165,10 @@ def state_from_msg(msg: RobotState) -> MeasuredState:
     q[3:7] /= norm
     if order is not None:
         q[7:], v[6:], tau = q[7:][order], v[6:][order], tau[order]
-    ff = msg.foot_forces
-    if tuple(ff.foot_names) != contract.FOOT_FRAMES or len(ff.forces) != len(contract.FOOT_FRAMES):
-        raise MessageError(f"foot forces must name {contract.FOOT_FRAMES}, got {tuple(ff.foot_names)}")
-    forces = _finite("foot_forces", np.array([xyz(f) for f in ff.forces]))
-    contact = np.array(ff.contact, dtype=bool) if len(ff.contact) == len(contract.LEGS) else forces[:, 2] > 0
+    if tuple(msg.foot_names) != contract.FOOT_FRAMES:
+        raise MessageError(f"foot_names must be {contract.FOOT_FRAMES}, got {tuple(msg.foot_names)}")
+    forces = _sized("foot_forces", msg.foot_forces, 3 * len(contract.LEGS)).reshape(len(contract.LEGS), 3)
+    contact = np.array(msg.contact, dtype=bool) if len(msg.contact) == len(contract.LEGS) else forces[:, 2] > 0
     return MeasuredState(int(msg.tick), seconds(msg.header.stamp), q, v, tau, forces, contact)
 
 

@@ -20,9 +20,8 @@ T0 = 1_700_000_000_000_000_000
 STEP_NS = 5_000_000
 N_STREAM = 20
 SEPARATOR = "=" * 80
-ROBOT_STATE_DEPS = ("geometry_msgs/msg/Pose", "geometry_msgs/msg/Point", "geometry_msgs/msg/Quaternion",
-                    "ldog_msgs/msg/FootForces", "geometry_msgs/msg/Vector3", "std_msgs/msg/Header",
-                    "builtin_interfaces/msg/Time", "sensor_msgs/msg/Imu")
+WALK_PLAN_DEPS = {"std_msgs/msg/Header", "builtin_interfaces/msg/Time", "geometry_msgs/msg/Point",
+                  "ldog_msgs/msg/Footstep", "ldog_msgs/msg/PolynomialSegment", "geometry_msgs/msg/Vector3"}
 
 
 def _robot_state(i: int):
@@ -34,9 +33,9 @@ def _robot_state(i: int):
     msg.joint_names = list(JOINT_NAMES)
     msg.q = [0.1 * i] * 19
     msg.v = [0.01 * i] * 18
-    msg.imu.linear_acceleration.z = 9.81
-    msg.foot_forces.foot_names = ["lf", "lh", "rf", "rh"]
-    msg.foot_forces.contact = [True, False, True, False]
+    msg.imu_linear_acceleration = [0.0, 0.0, 9.81]
+    msg.foot_names = ["lf", "lh", "rf", "rh"]
+    msg.contact = [True, False, True, False]
     return msg
 
 
@@ -92,15 +91,15 @@ def written(tmp_path: Path) -> tuple[Path, dict[str, list[tuple[int, object]]]]:
 
 
 def test_definition_of_nested_type_lists_each_dependency_once() -> None:
-    text = message_definition_text("ldog_msgs/msg/RobotState")
-    own = (Path(bag.sys.prefix) / "share/ldog_msgs/msg/RobotState.msg").read_text()
+    text = message_definition_text("ldog_msgs/msg/WalkPlan")
+    own = (Path(bag.sys.prefix) / "share/ldog_msgs/msg/WalkPlan.msg").read_text()
     assert text.startswith(own)
     names = [line[len("MSG: "):] for line in text.splitlines() if line.startswith("MSG: ")]
-    assert names == list(ROBOT_STATE_DEPS)  # depth first, sorted, each once
-    assert text.count(SEPARATOR) == len(ROBOT_STATE_DEPS)
-    for name in ROBOT_STATE_DEPS:
+    assert sorted(names) == sorted(WALK_PLAN_DEPS)  # every dependency (also nested ones), each once
+    assert text.count(SEPARATOR) == len(WALK_PLAN_DEPS)
+    for name in WALK_PLAN_DEPS:
         assert f"\n{SEPARATOR}\nMSG: {name}\n" in text
-    assert message_definition_text("ldog_msgs/RobotState") == text
+    assert message_definition_text("ldog_msgs/WalkPlan") == text
 
 
 def test_relative_names_arrays_bounds_and_header_shorthand() -> None:
@@ -151,9 +150,9 @@ def test_independent_reader_decodes_every_message(written) -> None:
         for (t_sent, msg), (t_got, decoded) in zip(sorted(items, key=lambda x: x[0]), got[topic], strict=True):
             assert t_got == t_sent
             if topic == TOPICS.robot_state:
-                assert (decoded.tick, list(decoded.q), decoded.imu.linear_acceleration.z) == \
+                assert (decoded.tick, list(decoded.q), decoded.imu_linear_acceleration[2]) == \
                     (msg.tick, list(msg.q), 9.81)
-                assert list(decoded.foot_forces.contact) == [True, False, True, False]
+                assert list(decoded.contact) == [True, False, True, False]
             elif topic == TOPICS.joint_states:
                 assert list(decoded.position) == list(msg.position) and decoded.name == list(JOINT_NAMES)
             elif topic == TOPICS.plan:

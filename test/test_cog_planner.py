@@ -14,7 +14,7 @@ from ldog_planner.footholds import FootholdParams, plan_footholds
 from ldog_planner.kinematics import leg_geometry
 from ldog_planner.plan import start_feet
 from ldog_planner.polygon_planner import plan_cog_polygon
-from msg_defs.errors import ConfigError
+from msg_defs.errors import ConfigError, PlanningError
 from msg_defs.height_map import HeightMap
 
 FLAT = HeightMap(-0.5, -0.5, 0.01, np.zeros((260, 100)))
@@ -24,6 +24,7 @@ SAMPLES_PER_SWING = 60
 VX_SWEEP = (0.01, 0.02, 0.04, 0.06, 0.08)
 NORMAL_STEPS = (0.08, 0.1)  # 0.06 m with v_x <= 0.02 (m >= 16 mm) already gives figure-eights
 SHORT_STEP = 0.03
+LARGE_MARGINS = (0.035, 0.04)  # m_s of config/planner.yaml and one above
 
 
 def _footholds(step_length: float):
@@ -77,14 +78,36 @@ def test_cog_inside_support_triangle_with_margin(step_length, planner):
         assert np.all(np.diff(cplan.swing_times.ravel()) >= -1e-12)  # one leg at a time, in order
 
 
-@pytest.mark.parametrize("step_length", NORMAL_STEPS)
-def test_cog_never_moves_back_for_normal_steps(step_length):
+@pytest.mark.parametrize("m_s", LARGE_MARGINS)
+@pytest.mark.parametrize("step_length", (SHORT_STEP, *NORMAL_STEPS))
+def test_line_planner_holds_large_margins(step_length, m_s):
+    """m close to (or above) the double support inradius (31-35 mm at 8-10 cm steps): the midpoint
+    split of step 7 alone left 3-10 mm short (m_s = 0.035: 23.8 mm for m = 27 mm); now every
+    swing keeps m, measured on the actual stance triangle."""
     fplan, geo = _footholds(step_length)
     for vx in VX_SWEEP:
-        cplan = plan_cog_line(fplan, CogParams(v_x=vx), geo)
-        t = np.linspace(0, cplan.cog.end, 20000)
-        assert cplan.cog.evaluate(t, 1)[:, 0].min() >= -1e-9, vx
-        assert np.all(np.diff(cplan.cog.evaluate(t)[:, 0]) >= -1e-9)
+        params = CogParams(v_x=vx, m_s=m_s)
+        cplan = plan_cog_line(fplan, params, geo)
+        assert min_swing_margin(fplan, cplan) >= params.margin - MARGIN_TOL, (step_length, m_s, vx)
+        assert np.all(np.diff(cplan.swing_times.ravel()) >= -1e-12)
+
+
+def test_too_large_margin_is_a_planning_error():
+    """A margin no support triangle can hold (m = 98 mm) is refused, naming the step."""
+    fplan, geo = _footholds(0.08)
+    with pytest.raises(PlanningError, match=r"step \d+ \(\w\w swing\).*inscribed circle"):
+        plan_cog_line(fplan, CogParams(v_x=0.01, m_s=0.1), geo)
+
+
+@pytest.mark.parametrize("step_length", NORMAL_STEPS)
+def test_cog_never_moves_back_for_normal_steps(step_length):
+    for m_s, sweep in ((CogParams().m_s, VX_SWEEP), (LARGE_MARGINS[0], VX_SWEEP[1:])):
+        fplan, geo = _footholds(step_length)
+        for vx in sweep:
+            cplan = plan_cog_line(fplan, CogParams(v_x=vx, m_s=m_s), geo)
+            t = np.linspace(0, cplan.cog.end, 20000)
+            assert cplan.cog.evaluate(t, 1)[:, 0].min() >= -1e-9, (m_s, vx)
+            assert np.all(np.diff(cplan.cog.evaluate(t)[:, 0]) >= -1e-9)
 
 
 def test_faster_is_straighter():
@@ -96,17 +119,25 @@ def test_faster_is_straighter():
 
 
 def test_short_steps_make_a_figure_eight():
-    """Fig. 3d: very short steps force the COG to halt or move back."""
+    """Fig. 3d: very short steps force the COG to halt or move back. At m_s = 0.02 the COG halts
+    (v = 0) between the hind and the front swing (the paper's spline went back, but 2 mm inside
+    the margin); with m_s = 0.035 the double support triangle cannot hold m and the COG moves
+    back in a four-leg shift: the figure-eight. Normal steps at the same speed never halt."""
     fplan, geo = _footholds(SHORT_STEP)
-    cplan = plan_cog_line(fplan, CogParams(v_x=0.02), geo)
-    t = np.linspace(0, cplan.cog.end, 20000)
-    vx = cplan.cog.evaluate(t, 1)[:, 0]
-    interior = (t > cplan.swing_times[0, 0]) & (t < cplan.swing_times[-1, 1])
-    assert vx[interior].min() < -0.01  # measured about -0.05 m/s: it goes back
-    # ...and the normal-step plan at the same speed does not
+
+    def forward_speed(cplan, fp):
+        t = np.linspace(0, cplan.cog.end, 20000)
+        interior = (t > cplan.swing_times[0, 0]) & (t < cplan.swing_times[-1, 1])
+        assert min_swing_margin(fp, cplan) >= cplan.margin - MARGIN_TOL
+        return cplan.cog.evaluate(t, 1)[interior, 0]
+
+    vx = forward_speed(plan_cog_line(fplan, CogParams(v_x=0.02), geo), fplan)
+    assert vx.min() < 1e-6  # halts
+    vx = forward_speed(plan_cog_line(fplan, CogParams(v_x=0.02, m_s=LARGE_MARGINS[0]), geo), fplan)
+    assert vx.min() < -0.01  # measured about -0.019 m/s: it goes back
     fplan_n, _ = _footholds(0.08)
-    vxn = plan_cog_line(fplan_n, CogParams(v_x=0.02), geo).cog.evaluate(t, 1)[:, 0]
-    assert vxn.min() >= -1e-9
+    vxn = forward_speed(plan_cog_line(fplan_n, CogParams(v_x=0.02), geo), fplan_n)
+    assert vxn.min() > 0.002  # measured 0.0075 m/s: never halts
 
 
 def test_dco_on_diagonal_and_si_so_on_shifted_lines():

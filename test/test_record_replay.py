@@ -19,6 +19,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from ldog_tools.bag import BagReader, BagWriter, message_class
 from msg_defs.contract import TOPICS, latched_qos, sensor_qos
+from msg_defs.errors import ConfigError
 
 pytestmark = pytest.mark.ros
 
@@ -37,6 +38,7 @@ from ldog_msgs.msg import RobotState, WalkPlan
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from msg_defs.contract import TOPICS, latched_qos, sensor_qos
+from msg_defs.errors import ConfigError
 
 n, rate = int(sys.argv[1]), float(sys.argv[2])
 ctx = Context()
@@ -170,6 +172,13 @@ def test_sigkill_leaves_bag_readable_up_to_last_flush(tmp_path: Path) -> None:
     assert [m.tick for m in seen[TOPICS.robot_state]] == list(range(counts[TOPICS.robot_state]))
     lenient = BagReader(out, require_metadata=False)
     assert lenient.message_count == reader.message_count and lenient.warnings
+    print(f"sigkill: safely sent {sent_safely} per topic, recorded {counts}")
+    # The replayer warns about the cut bag and replays what it holds.
+    replay = subprocess.run([str(ros_util.VENV_BIN / "ldog_replay"), str(out), "--rate", "20"],
+                            env=ros_util.ros_env(domain), capture_output=True, text=True, timeout=60)
+    assert replay.returncode == 0, replay.stdout + replay.stderr
+    assert "TRUNCATED" in replay.stdout and "no metadata.yaml" in replay.stdout + replay.stderr
+    assert f"published {reader.message_count} messages" in replay.stdout
 
 
 def _make_bag(path: Path, per_topic: int, period_ns: int) -> tuple[dict[str, list[bytes]], int, int]:
@@ -268,3 +277,88 @@ def test_replay_of_missing_bag_is_a_clear_error(tmp_path: Path) -> None:
                             env=ros_util.ros_env(ros_util.fresh_domain_id()), capture_output=True, text=True,
                             timeout=60)
     assert result.returncode == 1 and "does not exist" in result.stderr and "Traceback" not in result.stderr
+
+
+def _own_context(monkeypatch: pytest.MonkeyPatch):
+    import rclpy
+    from rclpy.context import Context
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_util.fresh_domain_id())
+    return context
+
+
+def test_recorder_composed_in_one_process(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from std_msgs.msg import String
+
+    from ldog_tools.record import Recorder, RecordOptions
+
+    n = 50
+    context = _own_context(monkeypatch)
+    try:
+        talker = rclpy.create_node("ldog_test_talker", context=context)
+        pub = talker.create_publisher(String, "/chatter", sensor_qos())
+        talker.create_publisher(String, "/ignored", sensor_qos())
+        recorder = Recorder(context, RecordOptions(out=tmp_path / "bag", topics=("/chatter",),
+                                                   flush_period_s=FLUSH_PERIOD_S))
+        executor = EventsExecutor(context=context)
+        for node in (talker, recorder.node):
+            executor.add_node(node)
+        spin = lambda: executor.spin_once(timeout_sec=0.01)  # noqa: E731
+        ros_util.wait_for(lambda: pub.get_subscription_count() > 0, START_TIMEOUT_S, "recorder subscribed", spin)
+        for i in range(n):
+            pub.publish(String(data=f"c{i}"))
+        ros_util.wait_for(lambda: recorder.stats.written["/chatter"] == n, 10.0, "all recorded", spin)
+        stats = recorder.close()
+        executor.shutdown()
+        talker.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert recorder.topics == ["/chatter"] and sum(stats.dropped.values()) == 0
+    assert [deserialize_message(m.data, String).data for m in BagReader(tmp_path / "bag").messages()] == \
+        [f"c{i}" for i in range(n)]
+
+
+def test_player_window_topics_and_rate(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import rclpy
+
+    from ldog_tools.record import StopFlag
+    from ldog_tools.replay import Player, ReplayOptions
+
+    per_topic, period_ns = 40, int(1e9 / RATE_HZ)  # 0.2 s of bag
+    _make_bag(tmp_path / "bag", per_topic, period_ns)
+    context = _own_context(monkeypatch)
+    try:
+        node = rclpy.create_node("ldog_test_player", context=context)
+        options = ReplayOptions(path=tmp_path / "bag", rate=0.5, start_s=0.05, end_s=0.15,
+                                topics=(TOPICS.robot_state, "/absent"))
+        player = Player(node, BagReader(options.path), options)
+        started = time.monotonic()
+        stats = player.play(StopFlag())
+        elapsed = time.monotonic() - started
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert list(player.publishers) == [TOPICS.robot_state]
+    assert any("/absent is not in the bag" in w for w in player.warnings)
+    assert stats.published[TOPICS.robot_state] == 21  # messages at 50, 55, ..., 150 ms
+    assert elapsed >= 0.9 * 0.1 / 0.5  # 0.1 s of bag at half speed
+    with pytest.raises(ConfigError):
+        ReplayOptions(path=tmp_path, rate=0.0)
+    with pytest.raises(ConfigError):
+        ReplayOptions(path=tmp_path, start_s=2.0, end_s=1.0)
+
+
+def test_max_duration_stops_and_closes_the_bag(tmp_path: Path) -> None:
+    out = tmp_path / "bag"
+    result = subprocess.run([str(ros_util.VENV_BIN / "ldog_record"), "--out", str(out), "--max-duration", "0.5"],
+                            env=ros_util.ros_env(ros_util.fresh_domain_id()), capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "stats topics=0 received=0 written=0 dropped=0" in result.stdout
+    reader = BagReader(out)
+    assert reader.message_count == 0 and not reader.truncated
+    assert json.loads((out / "record_stats.json").read_text())["duration_s"] >= 0.5

@@ -15,8 +15,10 @@ float64[] q_desired
 float64[] q_error
 float64[] v_error
 bool[] stance
-geometry_msgs/Vector3[] contact_forces_predicted
-geometry_msgs/Vector3[] contact_forces_measured
+# Ground-on-foot forces (4 x 3, row-major, N, world frame, contract foot order):
+# predicted by eq. (7) (zero rows for swing feet) and measured by the foot sensors.
+float64[] contact_forces_predicted
+float64[] contact_forces_measured
 # False when the assumptions of the QR inverse dynamics are violated (rank-deficient J_c).
 bool id_assumptions_ok
 float64 plan_time

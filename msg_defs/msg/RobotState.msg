@@ -1,5 +1,6 @@
-# Everything the simulator measured in one control tick, so that a controller
-# never mixes readings from different ticks.
+# Everything the simulator measured in one control tick, so that a controller never mixes
+# readings from different ticks. Flat arrays (no nested messages): cheap to (de)serialize
+# at 500 Hz in Python; the layouts are fixed here and in msg_defs/convert.py.
 std_msgs/Header header
 # Control tick index; the TorqueCommand answering this state carries the same tick.
 uint64 tick
@@ -11,7 +12,15 @@ float64[] q
 float64[] v
 # Joint torques actually applied in the last step (N m), after clamping.
 float64[] tau_measured
-FootForces foot_forces
-sensor_msgs/Imu imu
-# Motion-capture base pose in the world frame.
-geometry_msgs/Pose base_pose
+# Feet in the contract order; foot_forces (4 x 3, row-major, N): force of the ground on each
+# foot in the world frame; contact (4): normal force above the simulator's threshold.
+string[] foot_names
+float64[] foot_forces
+bool[] contact
+# IMU in the body frame: orientation quaternion x y z w (4), angular velocity (3, rad/s),
+# specific force (3, m/s^2; +9.81 up at rest).
+float64[] imu_orientation
+float64[] imu_angular_velocity
+float64[] imu_linear_acceleration
+# Motion-capture base pose in the world frame: position (3, m), quaternion x y z w (4).
+float64[] mocap_pose
