@@ -74,7 +74,7 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
         delay = node_parameters("planner", "ldog_planner")["start_delay"] if start_delay is None else start_delay
         try:
             plan = make_plan(sim.perceived_height_map(), feet, goal, planner_params or default_planner_params())
-        except Exception as exc:  # noqa: BLE001 - a planning failure is an outcome of the trial
+        except Exception as exc:
             return WalkRecord("plan_failed", None, 0.0, *(np.zeros((0,)) for _ in range(8)), error=str(exc))
         params = default_controller_params() | {"variant": variant} | (controller_overrides or {})
         ctrl = WholeBodyController(controller_robot or robot, ControllerConfig.from_params(params))

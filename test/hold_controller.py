@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 from ldog_msgs.msg import RobotState, TorqueCommand
 from rclpy.node import Node
 

@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import rclpy
+import ros_util
 from ldog_msgs.msg import ControllerDiagnostics, SimStatus
 from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 
-import ros_util
 from msg_defs import contract
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

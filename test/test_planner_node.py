@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import rclpy
+import ros_util
 from geometry_msgs.msg import PoseStamped
 from ldog_msgs.msg import WalkPlan
 from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from visualization_msgs.msg import MarkerArray
 
-import ros_util
 from ldog_planner.plan_msg import plan_from_msg
 from msg_defs import contract
 

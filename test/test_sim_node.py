@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+import ros_util
 from ldog_msgs.msg import SimStatus, TorqueCommand
 from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 
-import ros_util
 from msg_defs import contract, convert
 
 pytestmark = pytest.mark.ros
