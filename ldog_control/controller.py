@@ -53,8 +53,9 @@ class TickOutput:
 
 class WholeBodyController:
     def __init__(self, robot: RobotModel, config: ControllerConfig, sway_amplitude: float = 0.0,
-                 sway_period: float = 1.0) -> None:
+                 sway_period: float = 1.0, anchor_stance: bool = True) -> None:
         self.robot = robot
+        self.anchor_stance = anchor_stance
         self.config = config
         self.law = ControlLaw(robot, config)
         self.data = robot.data()
@@ -82,6 +83,25 @@ class WholeBodyController:
             self.hold = TaskTarget.standing(q[:3], foot_positions(self.robot, self.data, q), t)
         return sway_target(self.hold, t - self.hold.t, self.sway_amplitude, self.sway_period)
 
+    def anchor_stance_feet(self, target: TaskTarget, q: np.ndarray) -> TaskTarget:
+        """The target with each stance foot where it really is (still, at its measured position).
+
+        [choice] The paper derives stance-leg joint trajectories from the COG path and the
+        fixed stance feet by IK. Taking "fixed" as the planned footholds makes joint-space
+        tracking blind to where the body is in the world: when stance feet creep (PyBullet's
+        friction lets them, ~1 mm per step here), body and footholds drift off the plan
+        together (measured: 76 mm after 1.2 m on flat). Using the measured stance-foot
+        positions keeps the body on its world-frame path; the constraint stays consistent
+        (a fixed foot, zero velocity and acceleration). Swing feet still aim at the planned footholds.
+        """
+        if not self.anchor_stance:
+            return target
+        feet = target.p_W_feet.copy()
+        feet[target.stance] = foot_positions(self.robot, self.data, q)[target.stance]
+        return TaskTarget.trusted(target.t, target.p_W_body, target.v_W_body, target.a_W_body, target.quat_WB,
+                                  target.omega_W, target.alpha_W, feet, target.v_W_feet, target.a_W_feet,
+                                  target.stance)
+
     def step(self, t: float, q: np.ndarray, v: np.ndarray, foot_forces: np.ndarray) -> TickOutput:
         plan_time = t - self.plan_start if self.plan is not None else 0.0
         tilt = float(np.arccos(np.clip(quat_to_matrix(q[3:7])[2, 2], -1.0, 1.0)))
@@ -90,7 +110,7 @@ class WholeBodyController:
         if self.safety_state != SAFETY_OK:
             return TickOutput(self.damping(v), None, None, None, None, self.safety_state, self.safety_reason,
                               plan_time)
-        target = self.target(t, q)
+        target = self.anchor_stance_feet(self.target(t, q), q)
         try:
             q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess)
         except LdogError as exc:

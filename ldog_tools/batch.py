@@ -21,6 +21,7 @@ from ldog_planner.plan import PlannerParams, WalkPlan, make_plan
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
 from ldog_tools.metrics import foothold_errors, kinematics, stability_margins
+from msg_defs import contract
 from msg_defs.resources import node_parameters
 
 PLAN_END_MARGIN = 2.0
@@ -95,7 +96,7 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
             if s.fallen:
                 outcome = "fell"
                 break
-            if s.truth_q[0] >= goal[0]:
+            if s.truth_q[0] >= goal[0] - contract.GOAL_TOLERANCE:
                 outcome = "goal"
                 break
         cols = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0,))] * 8

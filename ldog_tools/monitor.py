@@ -94,7 +94,7 @@ class WalkMonitor(Node):
             return
         if msg.fallen:
             self.outcome = "fell"
-        elif pos.x >= self.goal_x:
+        elif pos.x >= self.goal_x - contract.GOAL_TOLERANCE:
             self.outcome = "goal"
         elif p.sim_time >= self.time_limit:
             self.outcome = "time_limit"

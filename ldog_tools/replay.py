@@ -3,6 +3,13 @@
 Messages are published as the recorded CDR bytes (``Publisher.publish`` takes ``bytes`` in
 Jazzy), with the QoS the original publishers offered. ``--clock`` publishes ``/clock`` from bag
 time so ``use_sim_time`` nodes follow the replay. A damaged bag is replayed as far as it reads.
+
+``--check-controller`` publishes nothing: it feeds the recorded robot states to a fresh
+controller in this process and compares its torques with the recorded commands
+(``ldog_tools/check_controller.py``). The same code and parameters give bit-identical
+commands, hence the default ``--tolerance 0``; another machine's numpy/BLAS may round
+differently and need a small tolerance (e.g. 1e-9 N m). Exit 0 on pass, 1 on fail, 2 on
+bad input.
 """
 
 from __future__ import annotations
@@ -31,6 +38,8 @@ SLEEP_SLICE_S = 0.05
 ACK_TIMEOUT_S = 2.0
 """How long to wait at the end for reliable subscribers to acknowledge the last messages."""
 DISCOVERY_POLL_S = 0.01
+DEFAULT_CHECK_TOLERANCE = 0.0
+"""``--check-controller`` default (N m): the same code and parameters reproduce the commands exactly."""
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
@@ -198,7 +207,7 @@ class Player:
         return self.stats
 
 
-def parse_args(argv: list[str] | None) -> ReplayOptions:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ldog_replay", description=__doc__.splitlines()[0])
     parser.add_argument("bag", help="bag directory or .mcap file")
     parser.add_argument("--rate", "-r", type=float, default=1.0, help="playback speed factor")
@@ -210,10 +219,43 @@ def parse_args(argv: list[str] | None) -> ReplayOptions:
     parser.add_argument("--clock-hz", type=float, default=DEFAULT_CLOCK_HZ, metavar="HZ")
     parser.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                         help="wait up to S seconds for a subscriber on every topic before playing")
-    args, _ros_args = parser.parse_known_args(argv)
+    check = parser.add_argument_group("controller check (no ROS graph, nothing published)")
+    check.add_argument("--check-controller", action="store_true",
+                       help="re-run the controller on the recorded states and compare with the recorded commands")
+    check.add_argument("--variant", default=None, metavar="V",
+                       help="controller variant (default: the one the recorded diagnostics name)")
+    check.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                       help="controller parameter override, e.g. kp_knee=20 (repeatable)")
+    check.add_argument("--tolerance", type=float, default=DEFAULT_CHECK_TOLERANCE, metavar="NM",
+                       help="largest torque deviation (N m) that still passes; 0 = bit-identical required "
+                            "(another machine's numpy/BLAS may need a small one)")
+    return parser
+
+
+def _options(args: argparse.Namespace) -> ReplayOptions:
     return ReplayOptions(path=Path(args.bag), rate=args.rate, start_s=args.start, end_s=args.end,
                          topics=tuple(args.topics), loop=args.loop, clock=args.clock, clock_hz=args.clock_hz,
                          wait_for_subscribers_s=args.wait_for_subscribers)
+
+
+def parse_args(argv: list[str] | None) -> ReplayOptions:
+    args, _ros_args = _parser().parse_known_args(argv)
+    return _options(args)
+
+
+def check_main(args: argparse.Namespace) -> int:
+    """``--check-controller``: compare a fresh controller with the bag; prints the report."""
+    from ldog_tools.check_controller import check_controller, parse_overrides
+
+    label = f"{NODE_NAME} --check-controller"
+    try:
+        check_range("tolerance", args.tolerance, 0.0)
+        result = check_controller(Path(args.bag), args.variant, parse_overrides(args.param))
+    except LdogError as exc:
+        print(f"{label}: error: {exc}", file=sys.stderr, flush=True)
+        return EXIT_USAGE
+    print("\n".join(result.report_lines(args.tolerance)), flush=True)
+    return EXIT_OK if result.passed(args.tolerance) else EXIT_FAILURE
 
 
 def run(options: ReplayOptions, reader: BagReader) -> int:
@@ -252,8 +294,11 @@ def run(options: ReplayOptions, reader: BagReader) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ldog_replay``."""
+    args, _ros_args = _parser().parse_known_args(sys.argv[1:] if argv is None else argv)
+    if args.check_controller:
+        return check_main(args)
     try:
-        options = parse_args(sys.argv[1:] if argv is None else argv)
+        options = _options(args)
     except ConfigError as exc:
         print(f"{NODE_NAME}: error: {exc}", file=sys.stderr, flush=True)
         return EXIT_USAGE

@@ -31,6 +31,10 @@ NV = 6 + NUM_JOINTS
 SWING_ORDER: tuple[str, ...] = ("lh", "lf", "rh", "rf")
 """Steady-state crawl order (paper Sec. IV): on each side hind then front."""
 
+GOAL_TOLERANCE = 0.05
+"""A walk has reached its goal when the body is within this distance (m) short of goal x:
+the planner stops within half a step of the goal rather than squaring up."""
+
 
 @dataclass(frozen=True)
 class Topics:
