@@ -6,7 +6,8 @@ walk runner (``ldog_tools/batch.py``) calls it directly, so both run the same co
 
 Targets: with a plan, ``plan.sample(t - plan_start)``; without one, the stance the robot
 stood in at its first tick, optionally swaying sideways. Safety: a body tilted past
-``tilt_limit`` (or a target that cannot be tracked) latches a damping-only command.
+``tilt_limit``, or a target that cannot be tracked for ``MAX_BAD_TARGET_TICKS`` ticks in a
+row, latches a damping-only command; shorter spells hold the last trackable posture.
 """
 
 from __future__ import annotations
@@ -23,6 +24,11 @@ from ldog_sim.conversions import quat_to_matrix
 from msg_defs.errors import LdogError
 
 SAFETY_OK = "ok"
+ANCHOR_MIN_FORCE = 1.0
+"""A stance foot counts as on the ground for anchoring when its measured force exceeds this (N)."""
+MAX_BAD_TARGET_TICKS = 50
+"""Consecutive ticks (0.1 s at 500 Hz) of an untrackable target before the safety state;
+shorter spells hold the last trackable posture."""
 
 
 def sway_target(base: TaskTarget, t: float, amplitude: float, period: float) -> TaskTarget:
@@ -66,6 +72,12 @@ class WholeBodyController:
         self.safety_state, self.safety_reason = SAFETY_OK, ""
         self._q_guess: np.ndarray | None = None
         """Last tick's desired joints: warm start of the IK (1-2 Newton steps instead of ~5)."""
+        self._last_desired: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._anchors = np.zeros((len(robot.foot_frames), 3))
+        self._anchored = np.zeros(len(robot.foot_frames), dtype=bool)
+        self._bad_targets = 0
+        self.bad_target_ticks = 0
+        """Ticks on which the target could not be tracked and the last posture was held."""
 
     def set_plan(self, plan, plan_start: float) -> None:
         self.plan, self.plan_start = plan, plan_start
@@ -83,8 +95,8 @@ class WholeBodyController:
             self.hold = TaskTarget.standing(q[:3], foot_positions(self.robot, self.data, q), t)
         return sway_target(self.hold, t - self.hold.t, self.sway_amplitude, self.sway_period)
 
-    def anchor_stance_feet(self, target: TaskTarget, q: np.ndarray) -> TaskTarget:
-        """The target with each stance foot where it really is (still, at its measured position).
+    def anchor_stance_feet(self, target: TaskTarget, q: np.ndarray, foot_forces: np.ndarray) -> TaskTarget:
+        """The target with each loaded stance foot where it really is (still, at its measured position).
 
         [choice] The paper derives stance-leg joint trajectories from the COG path and the
         fixed stance feet by IK. Taking "fixed" as the planned footholds makes joint-space
@@ -92,12 +104,23 @@ class WholeBodyController:
         friction lets them, ~1 mm per step here), body and footholds drift off the plan
         together (measured: 76 mm after 1.2 m on flat). Using the measured stance-foot
         positions keeps the body on its world-frame path; the constraint stays consistent
-        (a fixed foot, zero velocity and acceleration). Swing feet still aim at the planned footholds.
+        (a fixed foot, zero velocity and acceleration). Swing feet still aim at the planned
+        footholds, and so does a stance foot that is not loaded yet (a late touch-down): it
+        must be driven down to the ground, not held where it hangs.
         """
         if not self.anchor_stance:
             return target
+        loaded = target.stance & (np.linalg.norm(foot_forces, axis=1) > ANCHOR_MIN_FORCE)
+        self._anchored &= target.stance  # a swing ends the foot's anchor
+        if loaded.any():
+            self._anchors[loaded] = foot_positions(self.robot, self.data, q)[loaded]
+            self._anchored |= loaded
+        if not self._anchored.any():
+            return target
+        # a stance foot that unloads for a moment keeps its last anchor: snapping its target
+        # back to the planned foothold (centimetres away after a slip) would yank the leg
         feet = target.p_W_feet.copy()
-        feet[target.stance] = foot_positions(self.robot, self.data, q)[target.stance]
+        feet[self._anchored] = self._anchors[self._anchored]
         return TaskTarget.trusted(target.t, target.p_W_body, target.v_W_body, target.a_W_body, target.quat_WB,
                                   target.omega_W, target.alpha_W, feet, target.v_W_feet, target.a_W_feet,
                                   target.stance)
@@ -110,13 +133,19 @@ class WholeBodyController:
         if self.safety_state != SAFETY_OK:
             return TickOutput(self.damping(v), None, None, None, None, self.safety_state, self.safety_reason,
                               plan_time)
-        target = self.anchor_stance_feet(self.target(t, q), q)
+        target = self.anchor_stance_feet(self.target(t, q), q, foot_forces)
         try:
             q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess)
+            self._bad_targets = 0
         except LdogError as exc:
-            self.set_safety("bad_plan", f"cannot track the target at t={t:.3f}: {exc}")
-            return TickOutput(self.damping(v), None, None, None, None, self.safety_state, self.safety_reason,
-                              plan_time)
+            self._bad_targets += 1
+            if self._last_desired is None or self._bad_targets > MAX_BAD_TARGET_TICKS:
+                self.set_safety("bad_plan", f"cannot track the target at t={t:.3f}: {exc}")
+                return TickOutput(self.damping(v), None, None, None, None, self.safety_state, self.safety_reason,
+                                  plan_time)
+            self.bad_target_ticks += 1  # ride it out: hold the last trackable posture, at rest
+            q_d, v_d, a_d = self._last_desired[0], np.zeros_like(v), np.zeros_like(v)
+        self._last_desired = (q_d, v_d, a_d)
         self._q_guess = q_d[7:]
         terms = self.law.compute(q, v, q_d, v_d, a_d, target.stance, foot_forces)
         return TickOutput(terms.tau_total, terms, target, q_d, v_d, SAFETY_OK, "", plan_time)

@@ -30,6 +30,10 @@ from msg_defs.errors import MessageError
 IK_TOL = 1e-10
 """Newton stops when every foot is this close (m) to its target."""
 IK_MAX_ITER = 50
+IK_ACCEPT_ERROR = 0.005
+"""A target at most this far (m) out of reach gives the nearest configuration within the
+joint limits instead of an error: a foot that landed a little long (and is anchored where
+it landed) must not stop the controller."""
 IK_MAX_STEP = 0.3
 """Largest joint step (rad) per Newton iteration, so a far target does not overshoot."""
 IK_DAMPING = 1e-6
@@ -73,6 +77,8 @@ def leg_inverse_kinematics(robot: RobotModel, data: pin.Data, p_B_feet: np.ndarr
         scale = min(1.0, IK_MAX_STEP / max(np.abs(step).max(), IK_MAX_STEP * 1e-12))
         q[NB_Q:] = np.clip(q[NB_Q:] + scale * step.reshape(-1), lower, upper)
     worst = int(np.argmax(np.linalg.norm(err, axis=1)))
+    if np.linalg.norm(err[worst]) <= IK_ACCEPT_ERROR:
+        return q[NB_Q:].copy()  # the nearest configuration within the limits: close enough
     raise UnreachableTargetError(
         f"foot {contract.FOOT_FRAMES[worst]} target {target[worst]} (in B) is out of reach within the joint "
         f"limits: {np.linalg.norm(err[worst]):.3g} m short after {IK_MAX_ITER} Newton steps")

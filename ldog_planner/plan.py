@@ -31,6 +31,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from ldog_control.fastmath import cross3
 from ldog_control.task_space import TaskTarget
 from ldog_planner.body_pose import BodyParams, plan_body
 from ldog_planner.cog_planner import CogParams, CogPlan, plan_cog_line
@@ -250,11 +251,6 @@ class WalkPlan:
             return WalkPlan.from_dict(json.loads(text))
         except json.JSONDecodeError as exc:
             raise ConfigError(f"plan JSON is malformed: {exc}") from exc
-
-
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for 3-vectors (numpy.cross costs ~20 µs of argument handling per call)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def plan_cog(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry, planner: str = "line") -> CogPlan:

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ldog_control.fastmath import cross3
+
 
 def quat_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion (x, y, z, w)."""
@@ -48,7 +50,7 @@ def bullet_to_pin(base: BulletBaseState, joint_q: np.ndarray, joint_v: np.ndarra
     r_W_com = R_WB @ np.asarray(r_B_com, dtype=float)
     p_W_B = np.asarray(base.p_W_com, dtype=float) - r_W_com
     omega_W = np.asarray(base.omega_W, dtype=float)
-    v_W_B = np.asarray(base.v_W_com, dtype=float) - np.cross(omega_W, r_W_com)
+    v_W_B = np.asarray(base.v_W_com, dtype=float) - cross3(omega_W, r_W_com)
     quat = np.asarray(base.quat_WB, dtype=float)
     q = np.concatenate([p_W_B, quat / np.linalg.norm(quat), np.asarray(joint_q, dtype=float)])
     v = np.concatenate([R_WB.T @ v_W_B, R_WB.T @ omega_W, np.asarray(joint_v, dtype=float)])
@@ -64,6 +66,6 @@ def pin_to_bullet(q: np.ndarray, v: np.ndarray, r_B_com: np.ndarray
     R_WB = quat_to_matrix(quat)
     r_W_com = R_WB @ np.asarray(r_B_com, dtype=float)
     omega_W = R_WB @ v[3:6]
-    v_W_com = R_WB @ v[0:3] + np.cross(omega_W, r_W_com)
+    v_W_com = R_WB @ v[0:3] + cross3(omega_W, r_W_com)
     base = BulletBaseState(p_W_com=q[0:3] + r_W_com, quat_WB=quat, v_W_com=v_W_com, omega_W=omega_W)
     return base, q[7:].copy(), v[6:].copy()

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ldog_control.fastmath import cross3
 from ldog_control.task_space import TRUSTED_FIELDS, TaskTarget
-from ldog_planner.plan import cross3, make_plan
+from ldog_planner.plan import make_plan
 from ldog_sim.terrain import course_height_map
 from ldog_tools.batch import default_planner_params
 
