@@ -31,8 +31,15 @@ $(VENV)/.ldog-installed: $(VENV)/.msgs-installed setup.py setup.cfg package.xml
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $@
 
+# The demo walk; override e.g. `make demo COURSE=round_rocks OBSTACLE=0.02 CONTROLLER=HG-PD`.
+COURSE     ?= flat
+OBSTACLE   ?= 0.0
+CONTROLLER ?= LG-F/ID
+DEMO_TIME  ?= 80
+
 demo: setup
-	$(VENV)/bin/ldog_walk --out runs/$$(date +%Y%m%d-%H%M%S)
+	$(VENV)/bin/ldog_walk --course $(COURSE) --obstacle-height $(OBSTACLE) --controller $(CONTROLLER) \
+	  --duration $(DEMO_TIME) --out runs/$$(date +%Y%m%d-%H%M%S)
 
 test: setup
 	$(PY) -m pytest -q test

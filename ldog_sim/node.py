@@ -72,9 +72,9 @@ class SimNode(Node):
         self.state: SimState = self.sim.reset()
         self._published_at = time.monotonic()
         self._publish(self.state)
+        self.create_timer(WAITING_REPUBLISH_PERIOD, self._republish_while_waiting)
         if self.config.mode == "lockstep":
-            period = self.config.command_timeout / WATCHDOG_DIVISIONS
-            self.create_timer(min(period, WAITING_REPUBLISH_PERIOD), self._watchdog)
+            self.create_timer(self.config.command_timeout / WATCHDOG_DIVISIONS, self._watchdog)
         else:
             self.create_timer(self.config.control_period, self._realtime_tick)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
@@ -102,11 +102,12 @@ class SimNode(Node):
         self._running = True
         self._advance()
 
+    def _republish_while_waiting(self) -> None:
+        if not self._running and not self.done:
+            self._publish(self.state)  # a controller may join late: it needs a state to answer
+
     def _watchdog(self) -> None:
-        if self.done:
-            return
-        if not self._running:
-            self._publish(self.state)  # a controller may have joined late
+        if self.done or not self._running:
             return
         if time.monotonic() - self._published_at > self.config.command_timeout:
             self.missed += 1

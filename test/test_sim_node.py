@@ -20,6 +20,9 @@ HOLD_SECONDS = 2.0
 CONTROL_PERIOD = 0.002
 STARTUP_TIMEOUT = 60.0
 HERE = Path(__file__).parent
+REALTIME_WINDOW = 2.0
+REALTIME_MIN_FRACTION, REALTIME_MAX_FRACTION = 0.3, 1.1
+"""A loaded 2-core machine may not keep up with 500 Hz; it must never run faster than real time."""
 
 
 class Observer:
@@ -100,3 +103,26 @@ def test_bad_commands_are_refused_and_counted(domain, tmp_path):
     finally:
         obs.close()
         assert ros_util.stop(sim) == 0
+
+
+def test_realtime_mode_steps_on_wall_clock_with_the_latest_command(domain, tmp_path):
+    """Real-time: the sim does not wait; sim time follows wall time and the robot stands."""
+    import time
+
+    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", "mode:=realtime"], domain, tmp_path, "sim_rt")
+    ctrl = ros_util.start([sys.executable, str(HERE / "hold_controller.py")], domain, tmp_path, "controller_rt")
+    obs = Observer(domain)
+    try:
+        ros_util.wait_for(lambda: obs.status is not None and obs.status.tick > 0, STARTUP_TIMEOUT,
+                          "the first real-time tick", poll=obs.spin, procs=(sim, ctrl))
+        tick0, wall0 = obs.status.tick, time.monotonic()
+        ros_util.wait_for(lambda: time.monotonic() - wall0 > REALTIME_WINDOW, REALTIME_WINDOW * 3,
+                          "a real-time window", poll=obs.spin, procs=(sim, ctrl))
+        rate = (obs.status.tick - tick0) / (time.monotonic() - wall0)
+        print(f"real-time: {rate:.0f} ticks/s of wall time (nominal {1 / CONTROL_PERIOD:.0f})")
+        assert REALTIME_MIN_FRACTION / CONTROL_PERIOD < rate < REALTIME_MAX_FRACTION / CONTROL_PERIOD
+        assert not obs.status.fallen and obs.status.base_pose_truth.position.z > 0.14
+    finally:
+        obs.close()
+        ros_util.stop(ctrl)
+        ros_util.stop(sim)

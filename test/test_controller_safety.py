@@ -1,0 +1,106 @@
+"""Controller safety: tilt latches damping, brief untrackable targets are ridden out, bad states refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy
+import ros_util
+from ldog_msgs.msg import ControllerDiagnostics, RobotState, TorqueCommand
+from rclpy.context import Context
+from rclpy.experimental import EventsExecutor
+
+from ldog_control.control_law import ControllerConfig
+from ldog_control.controller import MAX_BAD_TARGET_TICKS, WholeBodyController
+from ldog_control.robot_model import foot_positions
+from ldog_control.task_space import TaskTarget
+from msg_defs import contract, convert
+
+TIMEOUT = 60.0
+
+
+def _state(robot):
+    q = robot.q_nominal.copy()
+    return q, np.zeros(contract.NV), np.tile([0.0, 0.0, robot.total_mass * 9.81 / 4], (4, 1))
+
+
+def test_tilt_latches_a_damping_command(robot):
+    ctrl = WholeBodyController(robot, ControllerConfig())
+    q, v, f = _state(robot)
+    assert ctrl.step(0.0, q, v, f).safety_state == "ok"
+    tilted = q.copy()
+    tilted[3:7] = [np.sin(0.5), 0.0, 0.0, np.cos(0.5)]  # 1 rad roll
+    v = np.zeros(contract.NV)
+    v[6:] = 1.0
+    out = ctrl.step(0.002, tilted, v, f)
+    assert out.safety_state == "tilt" and "tilt_limit" in out.safety_reason
+    np.testing.assert_allclose(out.tau, -ctrl.config.damping_kd * v[6:])
+    assert ctrl.step(0.004, q, v, f).safety_state == "tilt"  # latched, even when level again
+
+
+def test_brief_untrackable_targets_hold_the_last_posture_then_stop(robot):
+    ctrl = WholeBodyController(robot, ControllerConfig(), anchor_stance=False)
+    q, v, f = _state(robot)
+    good = ctrl.step(0.0, q, v, f)
+    far = TaskTarget.standing(q[:3], foot_positions(robot, robot.data(), q) + [0.5, 0.0, 0.0])
+    ctrl.target = lambda t, q: far  # a target no leg can reach
+    for k in range(MAX_BAD_TARGET_TICKS):
+        out = ctrl.step(0.002 * (k + 1), q, v, f)
+        assert out.safety_state == "ok"
+        np.testing.assert_array_equal(out.q_d, good.q_d)
+    assert ctrl.step(1.0, q, v, f).safety_state == "bad_plan"
+    assert ctrl.bad_target_ticks == MAX_BAD_TARGET_TICKS
+
+
+@pytest.mark.ros
+def test_controller_process_refuses_bad_states_and_keeps_answering(robot, tmp_path):
+    domain = ros_util.fresh_domain_id()
+    ctrl = ros_util.start(["ldog_controller"], domain, tmp_path, "controller")
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node("bad_state_source", context=ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(node)
+    commands: list[TorqueCommand] = []
+    diags: list[ControllerDiagnostics] = []
+    node.create_subscription(TorqueCommand, contract.TOPICS.torque_command, commands.append, contract.sensor_qos())
+    node.create_subscription(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, diags.append,
+                             contract.sensor_qos())
+    pub = node.create_publisher(RobotState, contract.TOPICS.robot_state, contract.sensor_qos())
+    q, v, f = _state(robot)
+    good = convert.robot_state_msg(7, 0.014, q, v, np.zeros(12), f, np.ones(4, bool), q[3:7], np.zeros(3),
+                                   [0, 0, 9.81], q[:3], q[3:7])
+    nan_q = q.copy()
+    nan_q[9] = np.nan
+    bad = convert.robot_state_msg(5, 0.010, nan_q, v, np.zeros(12), f, np.ones(4, bool), q[3:7], np.zeros(3),
+                                  [0, 0, 9.81], q[:3], q[3:7])
+    short = convert.robot_state_msg(6, 0.012, q, v, np.zeros(12), f, np.ones(4, bool), q[3:7], np.zeros(3),
+                                    [0, 0, 9.81], q[:3], q[3:7])
+    short.q = short.q[:10]
+    try:
+        def spin() -> None:
+            ex.spin_once(0.05)
+
+        def refused_nan() -> bool:
+            pub.publish(bad)
+            return "NaN/inf" in ros_util.log_text(ctrl)
+
+        ros_util.wait_for(refused_nan, TIMEOUT, "the NaN state refused in the log", poll=spin, procs=(ctrl,))
+
+        def answered_good() -> bool:
+            pub.publish(short)
+            pub.publish(good)
+            return any(c.tick == 7 for c in commands)
+
+        ros_util.wait_for(answered_good, TIMEOUT, "a command for the good state", poll=spin, procs=(ctrl,))
+        assert {c.tick for c in commands} == {7}  # the NaN (5) and the short (6) state got no command
+        assert all(np.all(np.isfinite(c.effort)) for c in commands)
+        assert ctrl.poll() is None
+        assert "refused robot state" in ros_util.log_text(ctrl)
+        ros_util.wait_for(lambda: bool(diags), TIMEOUT, "the diagnostics of the good tick", poll=spin, procs=(ctrl,))
+        assert diags[-1].tick == 7 and diags[-1].safety_state == "ok"
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        assert ros_util.stop(ctrl) == 0

@@ -1,0 +1,125 @@
+"""The whole system: sim, planner, controller and recorder walk flat ground, recorded.
+
+One walk with separate processes and the same walk composed in one process (module
+fixtures, each about a minute or two on this machine); the bag is then checked with the
+independent ``mcap`` / ``mcap_ros2`` readers and against its ``metadata.yaml``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from ldog_tools.report import load_run, write_report
+from ldog_tools.walk import BAG_DIR, WalkOptions, walk
+from msg_defs import contract
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+WALK_DISTANCE = 1.0
+"""The issue's floor: at least 1 m of flat ground without a fall."""
+GOAL_X = WALK_DISTANCE + contract.GOAL_TOLERANCE
+TIME_LIMIT = 70.0
+MODE_TOLERANCE = 0.0
+"""Separate processes and composed must agree exactly: lockstep makes the same messages flow."""
+
+
+def _walk(tmp_path_factory, composed: bool):
+    out = tmp_path_factory.mktemp("composed" if composed else "separate") / "run"
+    result = walk(WalkOptions(course="flat", goal_x=GOAL_X, duration=TIME_LIMIT, out=out, composed=composed))
+    return result, out
+
+
+@pytest.fixture(scope="module")
+def separate(tmp_path_factory):
+    return _walk(tmp_path_factory, composed=False)
+
+
+@pytest.fixture(scope="module")
+def composed(tmp_path_factory):
+    return _walk(tmp_path_factory, composed=True)
+
+
+def test_walks_a_metre_on_flat_without_falling(separate):
+    result, out = separate
+    print(f"separate: {result.outcome}, {result.distance:.3f} m in {result.sim_time:.1f} s, "
+          f"{result.ticks_per_second:.0f} ticks/s, {result.record_stats.get('written')} messages")
+    assert result.outcome == "goal", result.error
+    assert result.distance >= WALK_DISTANCE
+    assert result.missed_ticks == 0 and result.rejected_commands == 0
+    assert result.record_stats["dropped"] == 0 and result.record_stats["lost"] == 0
+    saved = json.loads((out / "result.json").read_text())
+    assert saved["outcome"] == "goal"
+
+
+def test_bag_decodes_with_independent_readers_and_matches_metadata(separate):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    _, out = separate
+    bag = out / BAG_DIR
+    mcap_files = sorted(bag.glob("*.mcap"))
+    assert len(mcap_files) == 1
+    counts: dict[str, int] = {}
+    with open(mcap_files[0], "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        for _schema, channel, _message, decoded in reader.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == contract.TOPICS.robot_state:
+                assert len(decoded.q) == contract.NQ
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["storage_identifier"] == "mcap"
+    assert meta["message_count"] == sum(counts.values())
+    meta_counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert {t: c for t, c in meta_counts.items() if c} == counts
+    for topic in (contract.TOPICS.robot_state, contract.TOPICS.torque_command, contract.TOPICS.clock,
+                  contract.TOPICS.plan, contract.TOPICS.controller_diagnostics, contract.TOPICS.sim_status):
+        assert counts.get(topic, 0) > 0, topic
+    # one command per control tick (tick 0 answered once), one diagnostics message per command
+    assert counts[contract.TOPICS.torque_command] == counts[contract.TOPICS.controller_diagnostics]
+
+
+def test_report_from_the_bag(separate):
+    _, out = separate
+    report = write_report(out)
+    n = report.numbers
+    assert n["distance_m"] >= WALK_DISTANCE and not n["fell"]
+    assert n["steps_evaluated"] > 0 and n["foothold_error_mm_mean"] < n["foothold_error_mm_max"] + 1e-9
+    assert n["feedforward_share"] > 0.5  # the paper: the command is mostly feed-forward
+    for name in ("top_view.png", "knee_tracking.png", "foot_forces.png", "base.png", "summary.md"):
+        assert (out / name).stat().st_size > 0, name
+
+
+def test_composed_run_equals_separate_processes(separate, composed):
+    (r_sep, out_sep), (r_com, out_com) = separate, composed
+    assert r_com.outcome == r_sep.outcome == "goal"
+    a, b = load_run(out_sep / BAG_DIR), load_run(out_com / BAG_DIR)
+    np.testing.assert_array_equal(a.plan.initial_footholds, b.plan.initial_footholds)
+    np.testing.assert_array_equal(np.array([s.target for s in a.plan.steps]), np.array([s.target for s in b.plan.steps]))
+    n = min(len(a.tick), len(b.tick))
+    assert n > 0.9 * max(len(a.tick), len(b.tick))
+    np.testing.assert_allclose(a.q[:n], b.q[:n], atol=MODE_TOLERANCE, rtol=0)
+    np.testing.assert_allclose(np.array(r_com.final_position), np.array(r_sep.final_position), atol=MODE_TOLERANCE)
+    print(f"composed: {r_com.ticks_per_second:.0f} ticks/s vs separate {r_sep.ticks_per_second:.0f}")
+
+
+def test_walk_refuses_a_used_output_directory(tmp_path):
+    (tmp_path / "old.txt").write_text("keep me")
+    from ldog_tools.walk import main
+
+    assert main(["--out", str(tmp_path), "--duration", "1"]) == 2
+    assert (tmp_path / "old.txt").read_text() == "keep me"
+
+
+def test_bad_options_name_the_value(tmp_path, capsys):
+    from ldog_tools.walk import main
+
+    assert main(["--course", "moon", "--out", str(tmp_path / "x")]) == 2
+    assert "course='moon'" in capsys.readouterr().err
+    assert main(["--controller", "XX-PD", "--out", str(tmp_path / "y")]) == 2
+    assert "LG-F/ID" in capsys.readouterr().err
+    assert not Path(tmp_path / "x").exists()
