@@ -99,7 +99,8 @@ def test_composed_run_equals_separate_processes(separate, composed):
     assert r_com.outcome == r_sep.outcome == "goal"
     a, b = load_run(out_sep / BAG_DIR), load_run(out_com / BAG_DIR)
     np.testing.assert_array_equal(a.plan.initial_footholds, b.plan.initial_footholds)
-    np.testing.assert_array_equal(np.array([s.target for s in a.plan.steps]), np.array([s.target for s in b.plan.steps]))
+    targets = [np.array([s.target for s in run.plan.steps]) for run in (a, b)]
+    np.testing.assert_array_equal(*targets)
     n = min(len(a.tick), len(b.tick))
     assert n > 0.9 * max(len(a.tick), len(b.tick))
     np.testing.assert_allclose(a.q[:n], b.q[:n], atol=MODE_TOLERANCE, rtol=0)
