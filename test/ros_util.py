@@ -51,3 +51,39 @@ def wait_for(condition: Callable[[], bool], timeout: float, what: str, poll: Cal
             poll()
         else:
             time.sleep(0.01)
+
+
+class GraphProbe:
+    """A node of the test's own on a run's domain: subscribe, publish, spin once, close.
+
+    Each probe has its own rclpy Context, so several runs (domains) never mix.
+    """
+
+    SPIN_TIMEOUT = 0.05
+
+    def __init__(self, domain_id: int, name: str = "test_probe") -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.experimental import EventsExecutor
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def subscribe(self, msg_type, topic: str, qos, callback) -> None:
+        self.node.create_subscription(msg_type, topic, callback, qos)
+
+    def publisher(self, msg_type, topic: str, qos):
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=self.SPIN_TIMEOUT)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)

@@ -9,11 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import rclpy
 import ros_util
 from ldog_msgs.msg import ControllerDiagnostics, SimStatus
-from rclpy.context import Context
-from rclpy.experimental import EventsExecutor
 
 from msg_defs import contract
 
@@ -33,29 +30,19 @@ PD_WORSE_FACTOR = 2.0
 """LG-PD's RMS error must be at least this many times LG-F/ID's."""
 
 
-class Recorder:
+class Recorder(ros_util.GraphProbe):
+    """Keeps the ground-truth body y/z of every tick and the controller diagnostics."""
+
     def __init__(self, domain_id: int) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node("sway_observer", context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain_id, "sway_observer")
         self.truth: dict[int, tuple[float, float]] = {}
         self.diag: list[ControllerDiagnostics] = []
-        self.node.create_subscription(SimStatus, contract.TOPICS.sim_status, self._on_status, contract.sensor_qos())
-        self.node.create_subscription(ControllerDiagnostics, contract.TOPICS.controller_diagnostics,
-                                      self.diag.append, contract.sensor_qos())
+        self.subscribe(SimStatus, contract.TOPICS.sim_status, contract.sensor_qos(), self._on_status)
+        self.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, contract.sensor_qos(),
+                       self.diag.append)
 
     def _on_status(self, msg: SimStatus) -> None:
         self.truth[msg.tick] = (msg.base_pose_truth.position.y, msg.base_pose_truth.position.z)
-
-    def spin(self) -> None:
-        self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 def _sway_run(variant: str, tmp_path) -> tuple[float, float, int, list]:

@@ -4,11 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import rclpy
 import ros_util
 from ldog_msgs.msg import ControllerDiagnostics, RobotState, TorqueCommand
-from rclpy.context import Context
-from rclpy.experimental import EventsExecutor
 
 from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import MAX_BAD_TARGET_TICKS, WholeBodyController
@@ -56,17 +53,12 @@ def test_brief_untrackable_targets_hold_the_last_posture_then_stop(robot):
 def test_controller_process_refuses_bad_states_and_keeps_answering(robot, tmp_path):
     domain = ros_util.fresh_domain_id()
     ctrl = ros_util.start(["ldog_controller"], domain, tmp_path, "controller")
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    node = rclpy.create_node("bad_state_source", context=ctx)
-    ex = EventsExecutor(context=ctx)
-    ex.add_node(node)
+    probe = ros_util.GraphProbe(domain, "bad_state_source")
     commands: list[TorqueCommand] = []
     diags: list[ControllerDiagnostics] = []
-    node.create_subscription(TorqueCommand, contract.TOPICS.torque_command, commands.append, contract.sensor_qos())
-    node.create_subscription(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, diags.append,
-                             contract.sensor_qos())
-    pub = node.create_publisher(RobotState, contract.TOPICS.robot_state, contract.sensor_qos())
+    probe.subscribe(TorqueCommand, contract.TOPICS.torque_command, contract.sensor_qos(), commands.append)
+    probe.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, contract.sensor_qos(), diags.append)
+    pub = probe.publisher(RobotState, contract.TOPICS.robot_state, contract.sensor_qos())
     q, v, f = _state(robot)
     good = convert.robot_state_msg(7, 0.014, q, v, np.zeros(12), f, np.ones(4, bool), q[3:7], np.zeros(3),
                                    [0, 0, 9.81], q[:3], q[3:7])
@@ -78,8 +70,7 @@ def test_controller_process_refuses_bad_states_and_keeps_answering(robot, tmp_pa
                                     [0, 0, 9.81], q[:3], q[3:7])
     short.q = short.q[:10]
     try:
-        def spin() -> None:
-            ex.spin_once(0.05)
+        spin = probe.spin
 
         def refused_nan() -> bool:
             pub.publish(bad)
@@ -100,7 +91,5 @@ def test_controller_process_refuses_bad_states_and_keeps_answering(robot, tmp_pa
         ros_util.wait_for(lambda: bool(diags), TIMEOUT, "the diagnostics of the good tick", poll=spin, procs=(ctrl,))
         assert diags[-1].tick == 7 and diags[-1].safety_state == "ok"
     finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+        probe.close()
         assert ros_util.stop(ctrl) == 0

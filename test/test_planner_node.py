@@ -4,12 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import rclpy
 import ros_util
 from geometry_msgs.msg import PoseStamped
 from ldog_msgs.msg import WalkPlan
-from rclpy.context import Context
-from rclpy.experimental import EventsExecutor
 from visualization_msgs.msg import MarkerArray
 
 from ldog_planner.plan_msg import plan_from_msg
@@ -19,29 +16,16 @@ pytestmark = pytest.mark.ros
 TIMEOUT = 60.0
 
 
-class LateListener:
+class LateListener(ros_util.GraphProbe):
     """Joins after the plan was published: the latched QoS must still deliver it."""
 
     def __init__(self, domain_id: int) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node("late_listener", context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain_id, "late_listener")
         self.plans: list[WalkPlan] = []
         self.markers: list[MarkerArray] = []
-        self.node.create_subscription(WalkPlan, contract.TOPICS.plan, self.plans.append, contract.latched_qos())
-        self.node.create_subscription(MarkerArray, contract.TOPICS.plan_markers, self.markers.append,
-                                      contract.latched_qos())
-        self.goal_pub = self.node.create_publisher(PoseStamped, contract.TOPICS.goal, contract.sensor_qos())
-
-    def spin(self) -> None:
-        self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
+        self.subscribe(WalkPlan, contract.TOPICS.plan, contract.latched_qos(), self.plans.append)
+        self.subscribe(MarkerArray, contract.TOPICS.plan_markers, contract.latched_qos(), self.markers.append)
+        self.goal_pub = self.publisher(PoseStamped, contract.TOPICS.goal, contract.sensor_qos())
 
 
 def test_plan_is_latched_and_replanned_on_a_new_goal(tmp_path):

@@ -7,11 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 import ros_util
 from ldog_msgs.msg import SimStatus, TorqueCommand
-from rclpy.context import Context
-from rclpy.experimental import EventsExecutor
 
 from msg_defs import contract, convert
 
@@ -25,30 +22,17 @@ REALTIME_MIN_FRACTION, REALTIME_MAX_FRACTION = 0.3, 1.1
 """A loaded 2-core machine may not keep up with 500 Hz; it must never run faster than real time."""
 
 
-class Observer:
-    """An in-test node on the run's domain that keeps the latest SimStatus."""
+class Observer(ros_util.GraphProbe):
+    """Keeps the latest SimStatus; can send torque commands."""
 
     def __init__(self, domain_id: int) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node("observer", context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain_id, "observer")
         self.status: SimStatus | None = None
-        self.node.create_subscription(SimStatus, contract.TOPICS.sim_status, self._on_status, contract.sensor_qos())
-        self.cmd_pub = self.node.create_publisher(TorqueCommand, contract.TOPICS.torque_command,
-                                                  contract.sensor_qos())
+        self.subscribe(SimStatus, contract.TOPICS.sim_status, contract.sensor_qos(), self._on_status)
+        self.cmd_pub = self.publisher(TorqueCommand, contract.TOPICS.torque_command, contract.sensor_qos())
 
     def _on_status(self, msg: SimStatus) -> None:
         self.status = msg
-
-    def spin(self) -> None:
-        self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture
