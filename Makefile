@@ -19,6 +19,7 @@ $(VENV)/.deps-installed: requirements.lock
 	touch $@
 
 $(VENV)/.msgs-installed: $(VENV)/.deps-installed $(MSG_SOURCES)
+	mkdir -p $(BUILD)
 	AMENT_PREFIX_PATH=$(abspath $(VENV)) CMAKE_PREFIX_PATH=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH \
 	  cmake -S msg_defs -B $(BUILD) -DCMAKE_INSTALL_PREFIX=$(abspath $(VENV)) \
 	    -DPython3_EXECUTABLE=$(abspath $(PY)) -DBUILD_TESTING=OFF > $(BUILD).configure.log 2>&1 \

@@ -145,6 +145,14 @@ class _Graph:
             self.spin()
 
 
+def _await_end(graph: _Graph, monitor, opts: WalkOptions, procs=()) -> tuple[str, float]:
+    """Wait until the monitor ends the walk: (outcome, wall seconds the walk took)."""
+    t0 = time.monotonic()
+    graph.wait(lambda: monitor.done, "the end of the walk", procs,
+               timeout=READY_TIMEOUT + WALL_TIMEOUT_FACTOR * opts.duration)
+    return monitor.outcome, time.monotonic() - t0
+
+
 def _record_argv(bag: Path) -> list[str]:
     argv = ["ldog_record", "--out", str(bag)]
     for topic, type_spec in expected_topics().items():
@@ -176,8 +184,7 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
     executor.add_node(monitor)
     graph = _Graph(monitor, executor)
     procs: list = []
-    outcome, error = "error", ""
-    t0 = time.monotonic()
+    outcome, error, wall = "error", "", 0.0
     try:
         if opts.record:
             procs.append(NodeProcess("record", _record_argv(opts.out / BAG_DIR), domain, logs))
@@ -188,15 +195,11 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
         graph.wait(lambda: monitor.progress.plan_id > 0, "the walk plan", procs)
         procs.append(NodeProcess("controller", ["ldog_controller", *ros_args(opts.controller_params())],
                                  domain, logs))
-        wall_limit = READY_TIMEOUT + WALL_TIMEOUT_FACTOR * opts.duration
-        t0 = time.monotonic()
-        graph.wait(lambda: monitor.done, "the end of the walk", procs, timeout=wall_limit)
-        outcome = monitor.outcome
+        outcome, wall = _await_end(graph, monitor, opts, procs)
     except KeyboardInterrupt:
         outcome = "interrupted"
     except LdogError as exc:
         error = str(exc)
-    wall = time.monotonic() - t0
     for p in reversed(procs):  # controller, planner, sim, then the recorder last
         p.stop()
     result = _result(monitor, outcome, wall, False, domain, error)
@@ -225,12 +228,11 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
 
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
-    nodes, recorder, outcome, error = [], None, "error", ""
+    nodes, recorder, outcome, error, wall = [], None, "error", "", 0.0
     monitor = WalkMonitor(opts.goal[0], opts.duration, SimConfig().control_period, context=ctx)
     executor = EventsExecutor(context=ctx)
     executor.add_node(monitor)
     graph = _Graph(monitor, executor)
-    t0 = time.monotonic()
     try:
         if opts.record:
             rec_node = rclpy.create_node("ldog_record", context=ctx)
@@ -246,15 +248,11 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
         ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(opts.controller_params()))
         nodes.append(ctrl)
         executor.add_node(ctrl)
-        t0 = time.monotonic()
-        graph.wait(lambda: monitor.done, "the end of the walk",
-                   timeout=READY_TIMEOUT + WALL_TIMEOUT_FACTOR * opts.duration)
-        outcome = monitor.outcome
+        outcome, wall = _await_end(graph, monitor, opts)
     except KeyboardInterrupt:
         outcome = "interrupted"
     except LdogError as exc:
         error = str(exc)
-    wall = time.monotonic() - t0
     result = _result(monitor, outcome, wall, True, domain, error)
     for node in reversed(nodes):
         close = getattr(node, "close", None)
