@@ -30,7 +30,8 @@ WALL_TIMEOUT_FACTOR = 20.0
 DEFAULT_TIME_LIMIT = 60.0
 POLL_TIMEOUT = 0.05
 BAG_DIR = "bag"
-SETTLE_TICKS = 1
+SIM_DURATION_MARGIN = 1.0
+"""The sim runs this much longer (s) than the walk's limit, so the monitor, not a stopped sim, ends it."""
 
 
 @dataclass(frozen=True)
@@ -75,7 +76,8 @@ class WalkOptions:
 
     def sim_params(self) -> dict:
         params = {"course": self.course, "seed": self.seed, "mode": self.mode, "gui": self.gui,
-                  "obstacle_height": float(self.obstacle_height), "duration": float(self.duration)}
+                  "obstacle_height": float(self.obstacle_height),
+                  "duration": float(self.duration + SIM_DURATION_MARGIN)}
         if self.obstacle_x is not None:
             params["obstacle_x"] = float(self.obstacle_x)
         if self.obstacle_y is not None:

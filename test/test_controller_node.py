@@ -36,6 +36,7 @@ class Recorder(ros_util.GraphProbe):
     def __init__(self, domain_id: int) -> None:
         super().__init__(domain_id, "sway_observer")
         self.truth: dict[int, tuple[float, float]] = {}
+        self.missed = 0
         self.diag: list[ControllerDiagnostics] = []
         self.subscribe(SimStatus, contract.TOPICS.sim_status, contract.sensor_qos(), self._on_status)
         self.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, contract.sensor_qos(),
@@ -43,6 +44,7 @@ class Recorder(ros_util.GraphProbe):
 
     def _on_status(self, msg: SimStatus) -> None:
         self.truth[msg.tick] = (msg.base_pose_truth.position.y, msg.base_pose_truth.position.z)
+        self.missed = msg.missed_commands
 
 
 def _sway_run(variant: str, tmp_path) -> tuple[float, float, int, list]:
@@ -50,21 +52,19 @@ def _sway_run(variant: str, tmp_path) -> tuple[float, float, int, list]:
     domain = ros_util.fresh_domain_id()
     ticks = round(DURATION / CONTROL_PERIOD)
     rec = Recorder(domain)
-    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", f"duration:={DURATION}"], domain, tmp_path,
-                         f"sim_{variant.replace('/', '')}")
+    sim = ros_util.start(["ldog_sim"], domain, tmp_path, f"sim_{variant.replace('/', '')}")
     ctrl = ros_util.start(["ldog_controller", "--ros-args", "-p", f"variant:={variant}", "-p",
                            f"sway_amplitude:={SWAY_AMPLITUDE}", "-p", f"sway_period:={SWAY_PERIOD}"],
                           domain, tmp_path, f"ctrl_{variant.replace('/', '')}")
     try:
         ros_util.wait_for(lambda: ticks in rec.truth, TIMEOUT, f"{ticks} ticks of {variant}", poll=rec.spin,
                           procs=(sim, ctrl))
-        assert sim.wait(timeout=30) == 0
-        missed = 0 if "0 missed" in ros_util.log_text(sim) else 1
+        missed = rec.missed
     finally:
         ros_util.stop(ctrl)
         ros_util.stop(sim)
         rec.close()
-    k = np.array(sorted(rec.truth))
+    k = np.array([i for i in sorted(rec.truth) if i <= ticks])
     y = np.array([rec.truth[i][0] for i in k])
     z = np.array([rec.truth[i][1] for i in k])
     t = k * CONTROL_PERIOD

@@ -42,7 +42,7 @@ def domain():
 
 def test_sim_stands_in_lockstep_with_a_controller_process(domain, tmp_path):
     ticks = round(HOLD_SECONDS / CONTROL_PERIOD)
-    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", f"duration:={HOLD_SECONDS}"], domain, tmp_path, "sim")
+    sim = ros_util.start(["ldog_sim"], domain, tmp_path, "sim")
     ctrl = ros_util.start([sys.executable, str(HERE / "hold_controller.py")], domain, tmp_path, "controller")
     obs = Observer(domain)
     try:
@@ -53,9 +53,20 @@ def test_sim_stands_in_lockstep_with_a_controller_process(domain, tmp_path):
         assert status.rejected_commands == 0
         assert not status.fallen
         assert status.base_pose_truth.position.z > 0.14
-        assert sim.wait(timeout=30) == 0  # duration reached: the sim exits by itself
     finally:
         obs.close()
+        ros_util.stop(ctrl)
+        assert ros_util.stop(sim) == 0
+
+
+def test_sim_exits_by_itself_when_its_duration_has_run(domain, tmp_path):
+    duration = 0.2
+    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", f"duration:={duration}"], domain, tmp_path, "sim")
+    ctrl = ros_util.start([sys.executable, str(HERE / "hold_controller.py")], domain, tmp_path, "controller")
+    try:
+        assert sim.wait(timeout=STARTUP_TIMEOUT) == 0
+        assert f"stopping at tick {round(duration / CONTROL_PERIOD)} " in ros_util.log_text(sim)
+    finally:
         ros_util.stop(ctrl)
         ros_util.stop(sim)
 
