@@ -26,13 +26,14 @@ the body pose has to follow the footholds:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from ldog_planner.kinematics import LegGeometry, rotation_zyx, yaw_matrix
 from ldog_planner.splines import PiecewisePolynomial, hermite_quintic, stack
 from msg_defs.errors import PlanningError, check_range
+from msg_defs.params import FromParams
 
 DENSE_PERIOD = 0.02
 """Sampling period (s) of the height bounds along the plan."""
@@ -42,7 +43,7 @@ SINGULAR_EPS = 1e-12
 
 
 @dataclass(frozen=True)
-class BodyParams:
+class BodyParams(FromParams):
     """Body pose parameters: attitude gain (1), pitch/roll limits (rad), reach fraction (1), lowest body (m)."""
 
     attitude_gain: float = 1.0
@@ -57,11 +58,6 @@ class BodyParams:
         check_range("max_roll", self.max_roll, 0.0, 0.8)
         check_range("height_reach_fraction", self.height_reach_fraction, 0.5, 1.0, low_open=True)
         check_range("min_body_height", self.min_body_height, 0.03, 0.3)
-
-    @classmethod
-    def from_params(cls, params: dict) -> BodyParams:
-        """Build from a ROS-parameter mapping (keys not of this class are ignored)."""
-        return cls(**{f.name: params[f.name] for f in fields(cls) if f.name in params})
 
 
 @dataclass(frozen=True)

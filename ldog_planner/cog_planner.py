@@ -61,7 +61,7 @@ Steps (all vectorised over pairs):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -70,6 +70,7 @@ from ldog_planner.kinematics import LegGeometry, yaw_matrix
 from ldog_planner.splines import PiecewisePolynomial, hermite_quintic, knot_derivatives
 from msg_defs import contract
 from msg_defs.errors import PlanningError, check_range
+from msg_defs.params import FromParams
 
 PARALLEL_EPS = 1e-9
 """Determinant below which two lines count as parallel."""
@@ -84,7 +85,7 @@ MID_P_GAIN, MID_V_GAIN, MID_VV_GAIN, MID_A_GAIN = 5.0 / 32.0, 15.0 / 8.0, 7.0 / 
 
 
 @dataclass(frozen=True)
-class CogParams:
+class CogParams(FromParams):
     """COG planner parameters (paper Sec. IV.B): v_x (m/s), m_s (m), g (s), heights (m), times (s)."""
 
     v_x: float = 0.04
@@ -104,10 +105,6 @@ class CogParams:
         check_range("transfer_factor", self.transfer_factor, 0.5, 10.0)
         check_range("min_transfer_time", self.min_transfer_time, 0.0, 10.0, low_open=True)
 
-    @classmethod
-    def from_params(cls, params: dict) -> CogParams:
-        """Build from a ROS-parameter mapping (keys not of this class are ignored)."""
-        return cls(**{f.name: params[f.name] for f in fields(cls) if f.name in params})
 
     @property
     def margin(self) -> float:

@@ -36,7 +36,7 @@ spot): the search then reports what blocks the way instead of running to ``max_s
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,6 +45,7 @@ from ldog_planner.kinematics import LegGeometry, rotation_zyx, yaw_matrix
 from msg_defs import contract
 from msg_defs.errors import ConfigError, PlanningError, check_range
 from msg_defs.height_map import HeightMap
+from msg_defs.params import FromParams
 
 STEADY_FOOT_LAG = 1.0 / 8.0
 """Mean lag of the 4 stance feet behind their hips, in step lengths (steady crawl)."""
@@ -57,7 +58,7 @@ STALL_CYCLES = 2
 
 
 @dataclass(frozen=True)
-class FootholdParams:
+class FootholdParams(FromParams):
     """Foothold search parameters (SI units; weights are per unit of their term)."""
 
     step_length: float = 0.08
@@ -99,11 +100,6 @@ class FootholdParams:
         check_range("max_steps", self.max_steps, 4, 100000)
         for name in ("w_slope", "w_roughness", "w_edge", "w_nominal", "w_step"):
             check_range(name, getattr(self, name), 0.0)
-
-    @classmethod
-    def from_params(cls, params: dict) -> FootholdParams:
-        """Build from a ROS-parameter mapping (keys not of this class are ignored)."""
-        return cls(**{f.name: params[f.name] for f in fields(cls) if f.name in params})
 
 
 @dataclass(frozen=True)

@@ -18,20 +18,21 @@ no known cell uses the two endpoints.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from ldog_planner.splines import PiecewisePolynomial, constant, quintic, stack
 from msg_defs.errors import check_range
 from msg_defs.height_map import HeightMap
+from msg_defs.params import FromParams
 
 CHECK_SAMPLES = 60
 """Samples of the swing used to verify clearance of an overlapped profile."""
 
 
 @dataclass(frozen=True)
-class SwingParams:
+class SwingParams(FromParams):
     """Clearance (m) above the terrain hull (plus the foot radius); phase shares of the swing time."""
 
     clearance: float = 0.025
@@ -44,11 +45,6 @@ class SwingParams:
         check_range("lift_fraction", self.lift_fraction, 0.0, 0.45, low_open=True)
         check_range("overlap", self.overlap, 0.0, 1.0)
         check_range("profile_spacing", self.profile_spacing, 0.0, 0.05, low_open=True)
-
-    @classmethod
-    def from_params(cls, params: dict) -> SwingParams:
-        """Build from a ROS-parameter mapping (keys not of this class are ignored)."""
-        return cls(**{f.name: params[f.name] for f in fields(cls) if f.name in params})
 
 
 def upper_hull(s: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
