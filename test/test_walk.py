@@ -23,6 +23,7 @@ WALK_DISTANCE = 1.0
 """The issue's floor: at least 1 m of flat ground without a fall."""
 GOAL_X = WALK_DISTANCE + contract.GOAL_TOLERANCE
 TIME_LIMIT = 70.0
+SHUTDOWN_CUT_TICKS = 1
 MODE_TOLERANCE = 0.0
 """Separate processes and composed must agree exactly: lockstep makes the same messages flow."""
 
@@ -79,8 +80,10 @@ def test_bag_decodes_with_independent_readers_and_matches_metadata(separate):
     for topic in (contract.TOPICS.robot_state, contract.TOPICS.torque_command, contract.TOPICS.clock,
                   contract.TOPICS.plan, contract.TOPICS.controller_diagnostics, contract.TOPICS.sim_status):
         assert counts.get(topic, 0) > 0, topic
-    # one command per control tick (tick 0 answered once), one diagnostics message per command
-    assert counts[contract.TOPICS.torque_command] == counts[contract.TOPICS.controller_diagnostics]
+    # one diagnostics message per command; the controller is stopped first, and its SIGINT may
+    # fall between the command and the diagnostics of its very last tick
+    surplus = counts[contract.TOPICS.torque_command] - counts[contract.TOPICS.controller_diagnostics]
+    assert 0 <= surplus <= SHUTDOWN_CUT_TICKS
 
 
 def test_report_from_the_bag(separate):
