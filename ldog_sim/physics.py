@@ -13,7 +13,7 @@ by default, so a run is reproducible from its config.
 from __future__ import annotations
 
 import collections
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
@@ -270,9 +270,6 @@ class LittleDogSim:
     def perceived_height_map(self, resolution: float | None = None) -> HeightMap:
         """The map handed to the planner: the course without unperceived obstacles."""
         return self.course.height_map(resolution or self.config.map_resolution)
-
-    def with_config(self, **changes) -> SimConfig:
-        return replace(self.config, **changes)
 
     def close(self) -> None:
         if self.client >= 0 and pb.isConnected(physicsClientId=self.client):

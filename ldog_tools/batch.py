@@ -20,7 +20,7 @@ from ldog_planner.node_keys import planner_section
 from ldog_planner.plan import PlannerParams, WalkPlan, make_plan
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.metrics import foothold_errors, kinematics, stability_margins
+from ldog_tools.metrics import feedforward_share, kinematics, plan_tracking_numbers
 from msg_defs import contract
 from msg_defs.resources import node_parameters
 
@@ -100,7 +100,7 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
                 outcome = "goal"
                 break
         cols = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0,))] * 8
-        rec = WalkRecord(outcome, plan, s.t * 0 + delay, *cols)
+        rec = WalkRecord(outcome, plan, delay, *cols)
         rec.numbers = walk_numbers(rec, robot)
         return rec
     finally:
@@ -114,14 +114,6 @@ def walk_numbers(rec: WalkRecord, robot: RobotModel) -> dict:
     if rec.plan is None or not len(rec.q):
         return out
     feet, com = kinematics(robot, rec.q)
-    t_plan = rec.t - rec.plan_start
-    errs = foothold_errors(rec.plan, t_plan, feet)
-    margins = stability_margins(rec.plan, t_plan, com)
-    fb = np.abs(rec.tau - rec.tau_ff).sum()
-    ff = np.abs(rec.tau_ff).sum()
-    out.update({"steps_evaluated": int(errs.error_3d.size), "foothold_error_mm_mean": errs.mean_mm,
-                "foothold_error_mm_max": errs.max_mm,
-                "min_stability_margin_mm": float(1000 * np.nanmin(margins)) if np.any(np.isfinite(margins))
-                else float("nan"),
-                "feedforward_share": float(ff / (ff + fb)) if ff + fb > 0 else float("nan")})
+    out.update(plan_tracking_numbers(rec.plan, rec.t - rec.plan_start, feet, com))
+    out["feedforward_share"] = feedforward_share(rec.tau_ff, rec.tau - rec.tau_ff)
     return out

@@ -104,3 +104,23 @@ def kinematics(robot: RobotModel, qs: np.ndarray) -> tuple[np.ndarray, np.ndarra
         feet[k] = foot_positions(robot, data, q)
         com[k] = pin.centerOfMass(robot.model, data, q)
     return feet, com
+
+
+def plan_tracking_numbers(plan: WalkPlan, t_plan: np.ndarray, feet_W: np.ndarray, cog_W: np.ndarray) -> dict:
+    """The summary's plan-tracking figures: foothold errors at touch-down and the minimum margin."""
+    errs = foothold_errors(plan, t_plan, feet_W)
+    margins = stability_margins(plan, t_plan, cog_W)
+    return {
+        "steps_planned": len(plan.steps), "steps_evaluated": int(errs.error_3d.size),
+        "foothold_error_mm_mean": errs.mean_mm, "foothold_error_mm_max": errs.max_mm,
+        "foothold_error_xy_mm_mean": float(1000 * errs.error_xy.mean()) if errs.error_xy.size else float("nan"),
+        "min_stability_margin_mm": float(1000 * np.nanmin(margins)) if np.any(np.isfinite(margins))
+        else float("nan"),
+    }
+
+
+def feedforward_share(tau_feedforward: np.ndarray, tau_feedback: np.ndarray) -> float:
+    """Share of the motor command that is feed-forward: Σ|u_ff| / (Σ|u_ff| + Σ|u_fb|) (paper Fig. 5)."""
+    ff = float(np.abs(tau_feedforward).sum())
+    fb = float(np.abs(tau_feedback).sum())
+    return ff / (ff + fb) if ff + fb > 0 else float("nan")

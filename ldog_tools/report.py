@@ -124,7 +124,7 @@ def _rpy(quat: np.ndarray) -> np.ndarray:
 
 def compute_numbers(run: RunData) -> dict:
     from ldog_control.robot_model import load_robot
-    from ldog_tools.metrics import foothold_errors, kinematics, stability_margins
+    from ldog_tools.metrics import feedforward_share, kinematics, plan_tracking_numbers
 
     robot = load_robot()
     feet, com = kinematics(robot, run.q)
@@ -135,20 +135,11 @@ def compute_numbers(run: RunData) -> dict:
         "messages": int(sum(run.counts.values())), "bag_truncated": run.truncated,
     }
     if run.plan is not None:
-        t_plan = run.t - run.plan_start
-        errs = foothold_errors(run.plan, t_plan, feet)
-        margins = stability_margins(run.plan, t_plan, com)
-        out.update({
-            "steps_planned": len(run.plan.steps), "steps_evaluated": int(errs.error_3d.size),
-            "foothold_error_mm_mean": errs.mean_mm, "foothold_error_mm_max": errs.max_mm,
-            "foothold_error_xy_mm_mean": float(1000 * errs.error_xy.mean()) if errs.error_xy.size else float("nan"),
-            "min_stability_margin_mm": float(1000 * np.nanmin(margins)) if np.any(np.isfinite(margins))
-            else float("nan"),
-        })
+        out.update(plan_tracking_numbers(run.plan, run.t - run.plan_start, feet, com))
     if "tau_feedforward" in run.diag:
-        ff = np.abs(run.diag["tau_feedforward"]).sum()
-        fb = np.abs(run.diag["tau_feedback_p"] + run.diag["tau_feedback_d"] + run.diag["tau_force"]).sum()
-        out["feedforward_share"] = float(ff / (ff + fb)) if ff + fb > 0 else float("nan")
+        d = run.diag
+        out["feedforward_share"] = feedforward_share(d["tau_feedforward"],
+                                                     d["tau_feedback_p"] + d["tau_feedback_d"] + d["tau_force"])
     return out, feet, com
 
 
