@@ -18,14 +18,14 @@ import numpy as np
 
 from ldog_control.control_law import CommandTerms, ControlLaw, ControllerConfig, damping_command
 from ldog_control.desired_state import whole_body_desired
+from ldog_control.foot_targets import FootTargets
 from ldog_control.robot_model import RobotModel, foot_positions
 from ldog_control.task_space import TaskTarget
 from ldog_sim.conversions import quat_to_matrix
+from msg_defs import contract
 from msg_defs.errors import LdogError
 
 SAFETY_OK = "ok"
-ANCHOR_MIN_FORCE = 1.0
-"""A stance foot counts as on the ground for anchoring when its measured force exceeds this (N)."""
 MAX_BAD_TARGET_TICKS = 50
 """Consecutive ticks (0.1 s at 500 Hz) of an untrackable target before the safety state;
 shorter spells hold the last trackable posture."""
@@ -73,8 +73,7 @@ class WholeBodyController:
         self._q_guess: np.ndarray | None = None
         """Last tick's desired joints: warm start of the IK (1-2 Newton steps instead of ~5)."""
         self._last_desired: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._anchors = np.zeros((len(robot.foot_frames), 3))
-        self._anchored = np.zeros(len(robot.foot_frames), dtype=bool)
+        self.feet = FootTargets(len(robot.foot_frames))
         self._bad_targets = 0
         self.bad_target_ticks = 0
         """Ticks on which the target could not be tracked and the last posture was held."""
@@ -95,35 +94,22 @@ class WholeBodyController:
             self.hold = TaskTarget.standing(q[:3], foot_positions(self.robot, self.data, q), t)
         return sway_target(self.hold, t - self.hold.t, self.sway_amplitude, self.sway_period)
 
-    def anchor_stance_feet(self, target: TaskTarget, q: np.ndarray, foot_forces: np.ndarray) -> TaskTarget:
-        """The target with each loaded stance foot where it really is (still, at its measured position).
+    def swing_window(self, i: int, t: float) -> tuple[float, float]:
+        """(t_liftoff, t_touchdown) of foot i's planned swing at plan time t; (t - 1, t) if none (no blend)."""
+        leg = contract.LEGS[i]
+        for st in self.plan.steps if self.plan is not None else ():
+            if st.leg == leg and st.t_liftoff <= t < st.t_touchdown:
+                return st.t_liftoff, st.t_touchdown
+        return t - 1.0, t
 
-        [choice] The paper derives stance-leg joint trajectories from the COG path and the
-        fixed stance feet by IK. Taking "fixed" as the planned footholds makes joint-space
-        tracking blind to where the body is in the world: when stance feet creep (PyBullet's
-        friction lets them, ~1 mm per step here), body and footholds drift off the plan
-        together (measured: 76 mm after 1.2 m on flat). Using the measured stance-foot
-        positions keeps the body on its world-frame path; the constraint stays consistent
-        (a fixed foot, zero velocity and acceleration). Swing feet still aim at the planned
-        footholds, and so does a stance foot that is not loaded yet (a late touch-down): it
-        must be driven down to the ground, not held where it hangs.
-        """
+    def adapt_feet(self, target: TaskTarget, t: float, q: np.ndarray, foot_forces: np.ndarray) -> TaskTarget:
+        """The target with stance feet anchored where they are and swings starting where the foot is
+        (``ldog_control.foot_targets``); ``anchor_stance=False`` keeps the plan's feet."""
         if not self.anchor_stance:
             return target
-        loaded = target.stance & (np.linalg.norm(foot_forces, axis=1) > ANCHOR_MIN_FORCE)
-        self._anchored &= target.stance  # a swing ends the foot's anchor
-        if loaded.any():
-            self._anchors[loaded] = foot_positions(self.robot, self.data, q)[loaded]
-            self._anchored |= loaded
-        if not self._anchored.any():
-            return target
-        # a stance foot that unloads for a moment keeps its last anchor: snapping its target
-        # back to the planned foothold (centimetres away after a slip) would yank the leg
-        feet = target.p_W_feet.copy()
-        feet[self._anchored] = self._anchors[self._anchored]
-        return TaskTarget.trusted(target.t, target.p_W_body, target.v_W_body, target.a_W_body, target.quat_WB,
-                                  target.omega_W, target.alpha_W, feet, target.v_W_feet, target.a_W_feet,
-                                  target.stance)
+        plan_time = t - self.plan_start if self.plan is not None else t
+        return self.feet.adapt(target, foot_positions(self.robot, self.data, q), foot_forces, plan_time,
+                               self.swing_window)
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, foot_forces: np.ndarray) -> TickOutput:
         plan_time = t - self.plan_start if self.plan is not None else 0.0
@@ -133,7 +119,7 @@ class WholeBodyController:
         if self.safety_state != SAFETY_OK:
             return TickOutput(self.damping(v), None, None, None, None, self.safety_state, self.safety_reason,
                               plan_time)
-        target = self.anchor_stance_feet(self.target(t, q), q, foot_forces)
+        target = self.adapt_feet(self.target(t, q), t, q, foot_forces)
         try:
             q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess)
             self._bad_targets = 0

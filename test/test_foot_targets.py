@@ -1,0 +1,105 @@
+"""Foot targets: stance anchoring gated by foot speed, lift-off offsets fading out smoothly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ldog_control.foot_targets import ANCHOR_MAX_SPEED, ANCHOR_MIN_FORCE, FootTargets, quintic_fade
+from ldog_control.task_space import TaskTarget
+
+DT = 0.002
+LOADED = 5.0 * ANCHOR_MIN_FORCE
+FD_STEP = 1e-6
+FD_TOL = 1e-5
+SWING = (1.0, 1.4)
+PLANNED = np.array([[0.1, 0.06, 0.01], [-0.1, 0.06, 0.01], [0.1, -0.06, 0.01], [-0.1, -0.06, 0.01]])
+
+
+def _target(t: float, stance, feet=PLANNED, v=None, a=None) -> TaskTarget:
+    z3, z43 = np.zeros(3), np.zeros((4, 3))
+    return TaskTarget(t, np.array([0.0, 0.0, 0.16]), z3, z3, np.array([0.0, 0.0, 0.0, 1.0]), z3, z3,
+                      np.array(feet, dtype=float), z43 if v is None else v, z43 if a is None else a,
+                      np.array(stance, dtype=bool))
+
+
+def _forces(loaded=(True, True, True, True)) -> np.ndarray:
+    f = np.zeros((4, 3))
+    f[:, 2] = np.where(loaded, LOADED, 0.0)
+    return f
+
+
+@pytest.mark.parametrize("s", [0.0, 0.2, 0.5, 0.77, 0.99])
+def test_quintic_fade_derivatives_match_finite_differences(s):
+    duration = 0.4
+    w = lambda x: quintic_fade(x / duration, duration)  # noqa: E731
+    t = s * duration + 2 * FD_STEP
+    _, dw, ddw = w(t)
+    fd1 = (w(t + FD_STEP)[0] - w(t - FD_STEP)[0]) / (2 * FD_STEP)
+    fd2 = (w(t + FD_STEP)[0] - 2 * w(t)[0] + w(t - FD_STEP)[0]) / FD_STEP ** 2
+    assert dw == pytest.approx(fd1, abs=FD_TOL)
+    assert ddw == pytest.approx(fd2, rel=1e-3, abs=1e-2)
+
+
+def test_quintic_fade_ends():
+    assert quintic_fade(0.0, 0.4) == (1.0, 0.0, 0.0)
+    assert quintic_fade(1.0, 0.4) == (0.0, 0.0, 0.0)
+
+
+def test_a_still_loaded_foot_is_anchored_where_it_is():
+    ft = FootTargets(4)
+    actual = PLANNED + np.array([0.003, -0.002, 0.0])
+    for k in range(3):
+        out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), actual, _forces(), k * DT, None)
+    np.testing.assert_allclose(out.p_W_feet, actual)
+
+
+def test_a_sliding_foot_keeps_its_anchor():
+    """A loaded foot that slides faster than ANCHOR_MAX_SPEED is pulled back, not chased."""
+    ft = FootTargets(4)
+    feet = PLANNED.copy()
+    for k in range(3):
+        ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
+    anchor = feet[3].copy()
+    slide = 5.0 * ANCHOR_MAX_SPEED * DT
+    for k in range(3, 30):
+        feet = feet.copy()
+        feet[3, 0] += slide
+        out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
+    np.testing.assert_allclose(out.p_W_feet[3], anchor)
+    assert feet[3, 0] - anchor[0] == pytest.approx(27 * slide)
+
+
+def test_an_unloaded_stance_foot_aims_at_its_planned_foothold():
+    ft = FootTargets(4)
+    hanging = PLANNED + np.array([0.0, 0.0, 0.02])
+    for k in range(3):
+        out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), hanging, _forces((True, True, True, False)), k * DT, None)
+    np.testing.assert_allclose(out.p_W_feet[3], PLANNED[3])
+    np.testing.assert_allclose(out.p_W_feet[:3], hanging[:3])
+
+
+def test_a_swing_starts_at_the_real_foot_and_lands_on_the_plan():
+    """The lift-off offset is added in full on the first swing tick and is gone at touch-down,
+    with the velocity of the blend consistent with its position (finite differences)."""
+    ft = FootTargets(4)
+    actual = PLANNED.copy()
+    actual[0] += np.array([0.02, 0.01, 0.0])  # the lf foot crept 2.2 cm before its swing
+    window = lambda i, t: SWING  # noqa: E731
+    t = SWING[0] - 3 * DT
+    for _ in range(3):
+        ft.adapt(_target(t, [1, 1, 1, 1]), actual, _forces(), t, window)
+        t += DT
+    first = ft.adapt(_target(SWING[0], [0, 1, 1, 1]), actual, _forces((False, True, True, True)), SWING[0], window)
+    np.testing.assert_allclose(first.p_W_feet[0], actual[0])
+    positions, velocities = [], []
+    times = np.arange(SWING[0] + DT, SWING[1], DT)
+    for t in times:
+        out = ft.adapt(_target(t, [0, 1, 1, 1]), actual, _forces((False, True, True, True)), t, window)
+        positions.append(out.p_W_feet[0].copy())
+        velocities.append(out.v_W_feet[0].copy())
+    positions, velocities = np.array(positions), np.array(velocities)
+    fd = np.gradient(positions, DT, axis=0)
+    np.testing.assert_allclose(velocities[2:-2], fd[2:-2], atol=2e-3)
+    np.testing.assert_allclose(positions[-1], PLANNED[0], atol=1e-6)
+    assert np.abs(velocities).max() > 0.01  # the blend really moves the foot
