@@ -26,7 +26,8 @@ ldog_planner:
     min_body_height: 0.09   # body origin at least this high above the ground under it (m)
     # --- footholds (footholds.FootholdParams, method 4.1) ---
     step_length: 0.08       # nominal step length L of every foot per 4-step cycle (m)
-    search_half_length: 0.12  # candidate window around the nominal target, along the heading (m)
+    search_half_length: 0.16  # candidate window around the nominal target, along the heading (m):
+                              # reaches a 16 cm gap's far side from a nominal target inside it
     search_half_width: 0.025  # ... and sideways (m)
     candidate_spacing: 0.005  # candidate grid spacing (m)
     patch_radius: 0.012     # foot support patch for the roughness test (m)

@@ -55,6 +55,16 @@ STALL_FRACTION = 0.25
 """A 4-step cycle that advances the body reference by less than this many step lengths stalls."""
 STALL_CYCLES = 2
 """After this many stalled cycles in a row every step must advance its foot by STALL_FRACTION * L."""
+TRIANGLE_DIVISIONS = 4
+"""Support-triangle reach test: barycentric grid with this many divisions per edge (15 points)."""
+BARYCENTRIC = np.array([(i, j, TRIANGLE_DIVISIONS - i - j) for i in range(TRIANGLE_DIVISIONS + 1)
+                        for j in range(TRIANGLE_DIVISIONS + 1 - i)], dtype=float) / TRIANGLE_DIVISIONS
+MIN_PERIMETER = 1e-9
+"""Degenerate-triangle guard (m)."""
+TERRAIN_CHECKS = ("unknown/off-map", "slope", "rough/crack", "near edge", "height difference")
+"""The checks of a cell's ground alone (no reach, no progress)."""
+REACH_CHUNK = 48
+"""Candidates are tested for support reach in cost order, this many at a time (the cheapest admissible wins)."""
 
 
 @dataclass(frozen=True)
@@ -179,10 +189,12 @@ def nominal_footholds(hm: HeightMap, geometry: LegGeometry, x: float, y: float, 
 
 def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, float], geometry: LegGeometry,
                    params: FootholdParams, features: TerrainFeatures | None = None,
-                   body: BodyParams | None = None) -> FootholdPlan:
+                   body: BodyParams | None = None, margin: float = 0.0) -> FootholdPlan:
     """Footholds from ``start_feet`` (4, 3) to the goal, whole 4-step cycles in swing order.
 
-    ``body`` gives the body-pose parameters the reach test assumes (default ``BodyParams()``).
+    ``body`` gives the body-pose parameters the reach test assumes (default ``BodyParams()``);
+    ``margin`` the COG planner's design stability margin (``CogParams.margin``) the support-reach
+    tests shrink the support triangles by.
     """
     pose = body if body is not None else BodyParams()
     feet = np.asarray(start_feet, dtype=float).reshape(4, 3).copy()
@@ -222,8 +234,8 @@ def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, flo
             body = np.mean(feet[:, :2] - foot_B_W[:, :2], axis=0) + STEADY_FOOT_LAG * L * e
             body = start_xy + ((body - start_xy) @ e) * e  # project onto the start-goal line
             nominal = body + foot_B_W[leg, :2] + LEAD_OF_PLACEMENT * L * e
-            p = _choose(hm, feat, feet, leg, nominal, nominal + offsets, body, body + L * e, geometry,
-                        params, pose, e, len(legs), STALL_FRACTION * L if stalled >= STALL_CYCLES else -np.inf)
+            p = _choose(hm, feat, feet, leg, nominal, nominal + offsets, body + L * e, geometry,
+                        params, pose, e, len(legs), margin, STALL_FRACTION * L if stalled >= STALL_CYCLES else -np.inf)
             feet[leg] = p
             legs.append(leg)
             targets.append(p)
@@ -233,8 +245,8 @@ def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, flo
     return FootholdPlan(np.asarray(start_feet, dtype=float), np.array(legs), np.array(targets), heading)
 
 
-def _reach_violation(feet, leg, p3, cand, nominal, b0, b1, geometry, body, params, e) -> np.ndarray:
-    """> 0 where no body pose reaches the candidate (with the other feet) at b0, or it alone at b1.
+def _reach_violation(feet, leg, p3, cand, nominal, b1, geometry, body, params, e) -> np.ndarray:
+    """> 0 where no body pose at the estimated end of its stance (b1) reaches the candidate alone.
 
     The pose is that of ``body_pose``: attitude from the four feet, any height between the
     reach bounds (``LegGeometry.height_bounds``) and above ``min_body_height``.
@@ -245,23 +257,58 @@ def _reach_violation(feet, leg, p3, cand, nominal, b0, b1, geometry, body, param
     heading = float(np.arctan2(e[1], e[0]))
     pitch, roll = attitude(state, heading, body)
     R = rotation_zyx(heading, pitch, roll)
-    viol = np.zeros(n)
     # [choice] a foot placed du off nominal (along psi) shifts the body's advance over its stance by du
     du = np.maximum((cand - nominal) @ e, -params.step_length)
     own = np.zeros((n, 4), dtype=bool)
     own[:, leg] = True
-    for b, stance in ((np.broadcast_to(b0, cand.shape), np.ones((n, 4), dtype=bool)),
-                      (b1[None, :] + du[:, None] * e, own)):
-        z_lo, z_hi = geometry.height_bounds(state, stance, b, R, params.reach_min_fraction,
-                                            params.reach_max_fraction)
-        z_lo = np.maximum(z_lo, lowest_body_z(state, heading, b, body, geometry))
-        viol = np.maximum(viol, np.nan_to_num(z_lo - z_hi, posinf=1.0))
-    return viol
+    b = b1[None, :] + du[:, None] * e
+    z_lo, z_hi = geometry.height_bounds(state, own, b, R, params.reach_min_fraction, params.reach_max_fraction)
+    z_lo = np.maximum(z_lo, lowest_body_z(state, heading, b, body, geometry))
+    return np.nan_to_num(z_lo - z_hi, posinf=1.0)
 
 
-def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, geometry, params, body, e, k,
+def shrunk_triangle_points(tri: np.ndarray, margin: float) -> np.ndarray:
+    """Points (..., P, 2) spread over triangles tri (..., 3, 2) shrunk by ``margin`` (empty: NaN).
+
+    The points at least ``margin`` from every edge form the triangle scaled about its incentre
+    by (r - margin) / r (r the inradius); ``TRIANGLE_SAMPLES`` barycentric points cover it,
+    its corners included.
+    """
+    side = np.stack([np.linalg.norm(tri[..., (i + 1) % 3, :] - tri[..., (i + 2) % 3, :], axis=-1)
+                     for i in range(3)], axis=-1)
+    perimeter = np.maximum(np.sum(side, axis=-1), MIN_PERIMETER)
+    u, v = tri[..., 1, :] - tri[..., 0, :], tri[..., 2, :] - tri[..., 0, :]
+    r = np.abs(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]) / perimeter
+    centre = np.einsum("...i,...ij->...j", side, tri) / perimeter[..., None]
+    scale = np.where(r > margin, (r - margin) / np.maximum(r, MIN_PERIMETER), np.nan)
+    shrunk = centre[..., None, :] + scale[..., None, None] * (tri - centre[..., None, :])
+    return np.einsum("pk,...kj->...pj", BARYCENTRIC, shrunk)
+
+
+def _support_reach_ok(state: np.ndarray, tri_legs: np.ndarray, heading: float, geometry: LegGeometry,
+                      params: FootholdParams, body: BodyParams, margin: float) -> np.ndarray:
+    """(n,) True where some COG point of the support triangle (legs ``tri_legs``, shrunk by the
+    design margin) lets a body (attitude of ``body_pose``, any admissible height) reach all four
+    feet of ``state`` (n, 4, 3). The COG planner keeps the COG in that region during the swing."""
+    pts = shrunk_triangle_points(state[:, tri_legs, :2], margin)  # (n, P, 2); COG = body xy (com_B xy ~ 0)
+    pitch, roll = attitude(state, heading, body)
+    R = rotation_zyx(heading, pitch, roll)[:, None]
+    st = state[:, None]
+    b = pts - (R @ geometry.com_B)[..., :2]
+    z_lo, z_hi = geometry.height_bounds(st, np.ones(4, dtype=bool), b, R, params.reach_min_fraction,
+                                        params.reach_max_fraction)
+    z_lo = np.maximum(z_lo, lowest_body_z(st, heading, b, body, geometry))
+    return np.any(z_lo <= z_hi, axis=1)
+
+
+def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k, margin: float,
             min_advance: float = -np.inf) -> np.ndarray:
-    """Cheapest admissible candidate for one step; PlanningError with the rejection counts."""
+    """Cheapest admissible candidate for one step; PlanningError with the rejection counts.
+
+    The support-reach tests (touch-down in this swing's triangle, next lift-off in the next
+    swing's) are the costly ones: they run on the otherwise admissible cells in cost order,
+    ``REACH_CHUNK`` at a time, until one passes.
+    """
     z = np.asarray(hm.height(cand[:, 0], cand[:, 1]), dtype=float)
     res = hm.resolution
     i = np.clip(np.round((cand[:, 0] - hm.x0) / res).astype(int), 0, hm.shape[0] - 1)
@@ -273,7 +320,7 @@ def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, geometry, params, body, 
     pz = z + geometry.foot_radius
     others = np.delete(feet, leg, axis=0)
     p3 = np.column_stack([cand, pz])
-    viol = _reach_violation(feet, leg, p3, cand, nominal, b0, b1, geometry, body, params, e)
+    viol = _reach_violation(feet, leg, p3, cand, nominal, b1, geometry, body, params, e)
     checks = {
         "unknown/off-map": known,
         "slope": np.nan_to_num(slope, nan=np.inf) <= params.max_slope,
@@ -284,15 +331,36 @@ def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, geometry, params, body, 
         "no progress (stalled)": (cand - feet[leg, :2]) @ e >= min_advance,
     }
     ok = np.logical_and.reduce(list(checks.values()))
-    if not np.any(ok):
-        counts = ", ".join(f"{name}: {int(np.sum(~mask))}" for name, mask in checks.items())
-        raise PlanningError(f"step {k} ({contract.LEGS[leg]}): no admissible foothold among {len(cand)} cells "
-                            f"around ({nominal[0]:.3f}, {nominal[1]:.3f}); rejected by {counts}")
     step = (cand - feet[leg, :2]) @ e
     cost = (params.w_slope * slope + params.w_roughness * rng
             + params.w_edge * np.maximum(0.0, params.edge_preferred - edge_d)
             + params.w_nominal * np.sum((cand - nominal) ** 2, axis=1)
             + params.w_step * (step - params.step_length) ** 2)
-    cost = np.where(ok, cost, np.inf)
-    best = int(np.argmin(cost))
-    return p3[best]
+    # [choice] step over, not up to, an obstacle: if the nominal target itself is on bad ground
+    # (a gap, an edge, a crack), admissible cells beyond it along psi come first
+    terrain = np.logical_and.reduce([checks[name] for name in TERRAIN_CHECKS])
+    at_nominal = int(np.argmin(np.sum((cand - nominal) ** 2, axis=1)))
+    beyond = ~terrain[at_nominal] & ((cand - nominal) @ e > 0.0)
+    order = np.flatnonzero(ok)
+    order = order[np.lexsort((cost[order], ~beyond[order]))]
+    heading = float(np.arctan2(e[1], e[0]))
+    this_tri = np.delete(np.arange(4), leg)
+    nxt = contract.LEGS.index(contract.SWING_ORDER[(contract.SWING_ORDER.index(contract.LEGS[leg]) + 1) % 4])
+    next_tri = np.delete(np.arange(4), nxt)
+    fails = {"touch-down unreachable from its support triangle": 0,
+             "next lift-off unreachable from its support triangle": 0}
+    for c0 in range(0, order.size, REACH_CHUNK):
+        idx = order[c0:c0 + REACH_CHUNK]
+        state = np.repeat(feet[None], idx.size, axis=0)
+        state[:, leg] = p3[idx]
+        touch = _support_reach_ok(state, this_tri, heading, geometry, params, body, margin)
+        lift = _support_reach_ok(state, next_tri, heading, geometry, params, body, margin)
+        fails["touch-down unreachable from its support triangle"] += int(np.sum(~touch))
+        fails["next lift-off unreachable from its support triangle"] += int(np.sum(touch & ~lift))
+        good = np.flatnonzero(touch & lift)
+        if good.size:
+            return p3[idx[good[0]]]
+    counts = ", ".join([f"{name}: {int(np.sum(~mask))}" for name, mask in checks.items()]
+                       + [f"{name}: {n}" for name, n in fails.items()])
+    raise PlanningError(f"step {k} ({contract.LEGS[leg]}): no admissible foothold among {len(cand)} cells "
+                        f"around ({nominal[0]:.3f}, {nominal[1]:.3f}); rejected by {counts}")

@@ -279,7 +279,8 @@ def make_plan(height_map: HeightMap, start, goal: tuple[float, float], params: P
         params = PlannerParams.from_params(params)
     geometry = geometry or leg_geometry()
     feet0 = start_feet(height_map, start, geometry)
-    fplan = plan_footholds(height_map, feet0, goal, geometry, params.footholds, body=params.body)
+    fplan = plan_footholds(height_map, feet0, goal, geometry, params.footholds, body=params.body,
+                           margin=params.cog.margin)
     cplan = plan_cog(fplan, params.cog, geometry, planner)
     states = fplan.states()
     steps = []

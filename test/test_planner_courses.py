@@ -29,7 +29,7 @@ SAMPLES_PER_SWING = 40
 MARGIN_TOL = 2e-3  # m: SI/SO are on the shifted diagonals; stretched swings may bulge by < 2 mm
 CLEARANCE_TOL = 2e-3  # m: the planner's 5 mm profile vs the 1 cm map cells
 END_COLUMN = 0.02  # m: no clearance asked this close (horizontally) to lift-off / touch-down
-COURSES = ("flat", "steps", "slope", "barrier", "rocks", "round_rocks", "logs")
+COURSES = ("flat", "steps", "gap", "slope", "barrier", "rocks", "round_rocks", "logs")
 WIDE_GAP = 0.26  # m: wider than a static crawl with a 0.177 m leg can cross
 
 
@@ -77,12 +77,7 @@ def _triangle_margin(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return best
 
 
-GAP = pytest.param("gap", marks=pytest.mark.xfail(
-    reason="16 cm gap: the hind legs cross last and the COG, pushed ahead by the front triangle, leaves them "
-           "a 0.16 m reach back: the body dips below the knee's folding limit (see report)", strict=False))
-
-
-@pytest.mark.parametrize("name", [*COURSES, GAP])
+@pytest.mark.parametrize("name", COURSES)
 def test_course_plan_is_valid(name, robot):
     plan, hm = _planned(name)
     goal_x = load_course(name).goal_x
