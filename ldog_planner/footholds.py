@@ -17,18 +17,26 @@ Admissible ([choice] thresholds in :class:`FootholdParams`): finite height; loca
 below ``max_slope``; height range in a foot-sized patch below ``max_patch_range``
 (rough cells, cracks); distance to the nearest edge (height jump > ``edge_height`` or an
 unknown cell) at least ``min_edge_distance``; height within ``max_height_diff`` of the
-other stance feet; reachable from its hip (``kinematics``) at the start and at the end of
-its stance (the body's advance over the stance shifts with the foot's offset from nominal,
+other stance feet; reachable from its hip (``kinematics``) at touch-down, at the next
+lift-off and at the end of its stance (see below; the body's advance over the stance shifts
+with the foot's offset from nominal,
 so short steps slow the body and long steps speed it up). Cost ([choice] weights): ``w_slope*slope + w_roughness*range +
 w_edge*max(0, edge_preferred - edge_distance) + w_nominal*|p - p_nom|^2 +
 w_step*(step - L)^2``. Step length adapts because the window reaches past gaps and
 edges; nothing admissible → :class:`PlanningError` saying where and why.
 
-Step length adaptation ([choice]): the window reaches ``search_half_length`` (12 cm) past
-the nominal target, so feet step long over gaps and cracks or short before edges; the
-reach test is that of the planned body pose (``body_pose``: attitude from the four feet,
-any height in the reach bounds above ``min_body_height``), at the body reference of the
-step (all four feet) and at its estimated end of stance (the new foot). If the body
+Step length adaptation ([choice]): the window reaches ``search_half_length`` (16 cm in
+config) past the nominal target, so feet step long over gaps and cracks or short before
+edges; when the nominal target itself is on bad ground (fails a terrain check: a gap, an
+edge, a crack) the admissible cells beyond it come first (step over, not up to, an
+obstacle: a hind foot that waits at a gap's near edge lets the front feet run ahead and
+strands it out of reach). The reach tests use the planned body pose (``body_pose``:
+attitude from the four feet, any height in the reach bounds above ``min_body_height``)
+where the COG can be: at touch-down some point of this swing's support triangle and at
+the next lift-off some point of the next swing's, both shrunk by the COG planner's design
+margin (``plan_footholds(margin=...)``), must reach all four feet; at the estimated end of
+its stance the new foot must still be in reach. The body reference alone is not enough:
+at a gap the COG is held in the support triangles far from it. If the body
 reference advances less than ``STALL_FRACTION`` L per cycle for ``STALL_CYCLES`` cycles,
 every further step must advance its foot by ``STALL_FRACTION`` L (no shuffling on the
 spot): the search then reports what blocks the way instead of running to ``max_steps``.
