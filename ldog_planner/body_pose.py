@@ -88,14 +88,24 @@ def feet_plane(feet: np.ndarray, heading: float) -> tuple[np.ndarray, np.ndarray
 
 def plane_height(feet: np.ndarray, heading: float, xy: np.ndarray) -> np.ndarray:
     """Height of the feet plane (foot centres) at xy (..., 2)."""
-    cxy, zc, b, c = feet_plane(feet, heading)
+    return plane_height_of(feet_plane(feet, heading), heading, xy)
+
+
+def plane_height_of(plane: tuple, heading: float, xy: np.ndarray) -> np.ndarray:
+    """Height at xy (..., 2) of a plane from ``feet_plane`` (centroid xy and z broadcast like xy)."""
+    cxy, zc, b, c = plane
     uw = (np.asarray(xy, dtype=float) - cxy) @ yaw_matrix(heading)[:2, :2]
     return zc + b * uw[..., 0] + c * uw[..., 1]
 
 
 def attitude(feet: np.ndarray, heading: float, params: BodyParams) -> tuple[np.ndarray, np.ndarray]:
     """(pitch, roll) of the body over foot sets (..., 4, 3), see the module docstring."""
-    _, _, b, c = feet_plane(feet, heading)
+    return attitude_of(feet_plane(feet, heading), params)
+
+
+def attitude_of(plane: tuple, params: BodyParams) -> tuple[np.ndarray, np.ndarray]:
+    """(pitch, roll) from a plane of ``feet_plane``."""
+    _, _, b, c = plane
     pitch = np.clip(-params.attitude_gain * np.arctan(b), -params.max_pitch, params.max_pitch)
     roll = np.clip(params.attitude_gain * np.arctan(c), -params.max_roll, params.max_roll)
     return pitch, roll

@@ -45,10 +45,11 @@ spot): the search then reports what blocks the way instead of running to ``max_s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
-from ldog_planner.body_pose import BodyParams, attitude, lowest_body_z
+from ldog_planner.body_pose import BodyParams, attitude_of, feet_plane, plane_height_of
 from ldog_planner.kinematics import LegGeometry, rotation_zyx, yaw_matrix
 from msg_defs import contract
 from msg_defs.errors import ConfigError, PlanningError, check_range
@@ -69,10 +70,12 @@ BARYCENTRIC = np.array([(i, j, TRIANGLE_DIVISIONS - i - j) for i in range(TRIANG
                         for j in range(TRIANGLE_DIVISIONS + 1 - i)], dtype=float) / TRIANGLE_DIVISIONS
 MIN_PERIMETER = 1e-9
 """Degenerate-triangle guard (m)."""
-TERRAIN_CHECKS = ("unknown/off-map", "slope", "rough/crack", "near edge", "height difference")
-"""The checks of a cell's ground alone (no reach, no progress)."""
-REACH_CHUNK = 48
-"""Candidates are tested for support reach in cost order, this many at a time (the cheapest admissible wins)."""
+REACH_CHECKS = ("out of reach at the end of its stance", "touch-down out of reach from its support triangle",
+                "next lift-off out of reach from its support triangle")
+"""The reach tests of a candidate, in the order they are counted in a PlanningError."""
+REACH_FIRST_CHUNK, REACH_CHUNK = 8, 64
+"""Candidates are tested for reach in cost order, the first this many, then that many at a time
+(the cheapest admissible wins; usually one of the first few)."""
 
 
 @dataclass(frozen=True)
@@ -156,9 +159,17 @@ class TerrainFeatures:
 
 
 def _window_reduce(h: np.ndarray, radius: int, fn) -> np.ndarray:
+    """``fn`` (np.maximum or np.minimum, NaN-propagating) over the (2 radius + 1)^2 window of every cell
+    (outside the map: NaN), separably: rows first, then columns."""
     pad = np.pad(h, radius, mode="constant", constant_values=np.nan)
-    win = np.lib.stride_tricks.sliding_window_view(pad, (2 * radius + 1, 2 * radius + 1))
-    return fn(win, axis=(-2, -1))
+    nx, ny = h.shape
+    rows = pad[:nx]
+    for d in range(1, 2 * radius + 1):
+        rows = fn(rows, pad[d:d + nx])
+    out = rows[:, :ny]
+    for d in range(1, 2 * radius + 1):
+        out = fn(out, rows[:, d:d + ny])
+    return out
 
 
 def terrain_features(hm: HeightMap, params: FootholdParams) -> TerrainFeatures:
@@ -168,8 +179,8 @@ def terrain_features(hm: HeightMap, params: FootholdParams) -> TerrainFeatures:
     gx, gy = np.gradient(h, res)
     slope = np.arctan(np.hypot(gx, gy))
     k = max(1, round(params.patch_radius / res))
-    patch_range = _window_reduce(h, k, np.max) - _window_reduce(h, k, np.min)
-    local = _window_reduce(h, 1, np.max) - _window_reduce(h, 1, np.min)
+    patch_range = _window_reduce(h, k, np.maximum) - _window_reduce(h, k, np.minimum)
+    local = _window_reduce(h, 1, np.maximum) - _window_reduce(h, 1, np.minimum)
     edge = ~(local <= params.edge_height)  # NaN counts as an edge
     r = int(np.ceil(params.edge_preferred / res))
     dist = np.full(h.shape, np.inf)
@@ -253,28 +264,6 @@ def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, flo
     return FootholdPlan(np.asarray(start_feet, dtype=float), np.array(legs), np.array(targets), heading)
 
 
-def _reach_violation(feet, leg, p3, cand, nominal, b1, geometry, body, params, e) -> np.ndarray:
-    """> 0 where no body pose at the estimated end of its stance (b1) reaches the candidate alone.
-
-    The pose is that of ``body_pose``: attitude from the four feet, any height between the
-    reach bounds (``LegGeometry.height_bounds``) and above ``min_body_height``.
-    """
-    n = len(cand)
-    state = np.repeat(feet[None], n, axis=0)
-    state[:, leg] = p3
-    heading = float(np.arctan2(e[1], e[0]))
-    pitch, roll = attitude(state, heading, body)
-    R = rotation_zyx(heading, pitch, roll)
-    # [choice] a foot placed du off nominal (along psi) shifts the body's advance over its stance by du
-    du = np.maximum((cand - nominal) @ e, -params.step_length)
-    own = np.zeros((n, 4), dtype=bool)
-    own[:, leg] = True
-    b = b1[None, :] + du[:, None] * e
-    z_lo, z_hi = geometry.height_bounds(state, own, b, R, params.reach_min_fraction, params.reach_max_fraction)
-    z_lo = np.maximum(z_lo, lowest_body_z(state, heading, b, body, geometry))
-    return np.nan_to_num(z_lo - z_hi, posinf=1.0)
-
-
 def shrunk_triangle_points(tri: np.ndarray, margin: float) -> np.ndarray:
     """Points (..., P, 2) spread over triangles tri (..., 3, 2) shrunk by ``margin`` (empty: NaN).
 
@@ -293,29 +282,42 @@ def shrunk_triangle_points(tri: np.ndarray, margin: float) -> np.ndarray:
     return np.einsum("pk,...kj->...pj", BARYCENTRIC, shrunk)
 
 
-def _support_reach_ok(state: np.ndarray, tri_legs: np.ndarray, heading: float, geometry: LegGeometry,
-                      params: FootholdParams, body: BodyParams, margin: float) -> np.ndarray:
-    """(n,) True where some COG point of the support triangle (legs ``tri_legs``, shrunk by the
-    design margin) lets a body (attitude of ``body_pose``, any admissible height) reach all four
-    feet of ``state`` (n, 4, 3). The COG planner keeps the COG in that region during the swing."""
-    pts = shrunk_triangle_points(state[:, tri_legs, :2], margin)  # (n, P, 2); COG = body xy (com_B xy ~ 0)
-    pitch, roll = attitude(state, heading, body)
-    R = rotation_zyx(heading, pitch, roll)[:, None]
-    st = state[:, None]
-    b = pts - (R @ geometry.com_B)[..., :2]
-    z_lo, z_hi = geometry.height_bounds(st, np.ones(4, dtype=bool), b, R, params.reach_min_fraction,
+def _reach_tests(state: np.ndarray, leg: int, b_own: np.ndarray, next_leg: int, heading: float,
+                 geometry: LegGeometry, params: FootholdParams, body: BodyParams,
+                 margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three reach tests of candidate foot sets ``state`` (n, 4, 3) (``leg`` the new foot), each (n,) bool.
+
+    A body in the pose of ``body_pose`` (attitude from the four feet, any height between the
+    reach bounds of ``LegGeometry.height_bounds`` and above ``min_body_height``) reaches:
+    1. the new foot alone from the body at ``b_own`` (n, 2), its estimated end of stance;
+    2. all four feet from some COG point of this swing's support triangle (the other three
+       feet), shrunk by the design ``margin`` (touch-down);
+    3. all four feet from some COG point of the next swing's (``next_leg`` lifts off) likewise.
+    The COG planner keeps the COG in those regions during the swings; COG xy = body xy + (R com_B)xy.
+    """
+    plane = feet_plane(state, heading)
+    R = rotation_zyx(heading, *attitude_of(plane, body))[:, None]  # (n, 1, 3, 3)
+    pts = np.concatenate([shrunk_triangle_points(state[:, np.delete(np.arange(4), i), :2], margin)
+                          for i in (leg, next_leg)], axis=1)  # (n, 2P, 2)
+    xy = np.concatenate([pts - (R @ geometry.com_B)[..., :2], b_own[:, None, :]], axis=1)  # (n, 2P + 1, 2)
+    stance = np.ones((1, xy.shape[1], 4), dtype=bool)
+    stance[0, -1] = np.arange(4) == leg
+    z_lo, z_hi = geometry.height_bounds(state[:, None], stance, xy, R, params.reach_min_fraction,
                                         params.reach_max_fraction)
-    z_lo = np.maximum(z_lo, lowest_body_z(st, heading, b, body, geometry))
-    return np.any(z_lo <= z_hi, axis=1)
+    lowest = plane_height_of(tuple(x[:, None] for x in plane), heading, xy) - geometry.foot_radius \
+        + body.min_body_height
+    ok = np.maximum(z_lo, lowest) <= z_hi  # NaN points (empty shrunk triangle) compare False
+    P = BARYCENTRIC.shape[0]
+    return ok[:, -1], np.any(ok[:, :P], axis=1), np.any(ok[:, P:2 * P], axis=1)
 
 
 def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k, margin: float,
             min_advance: float = -np.inf) -> np.ndarray:
     """Cheapest admissible candidate for one step; PlanningError with the rejection counts.
 
-    The support-reach tests (touch-down in this swing's triangle, next lift-off in the next
-    swing's) are the costly ones: they run on the otherwise admissible cells in cost order,
-    ``REACH_CHUNK`` at a time, until one passes.
+    The reach tests (end of stance, touch-down in this swing's support triangle, next lift-off
+    in the next swing's) are the costly ones: they run on the cells that pass the ground and
+    progress checks, in cost order, ``REACH_CHUNK`` at a time, until one passes.
     """
     z = np.asarray(hm.height(cand[:, 0], cand[:, 1]), dtype=float)
     res = hm.resolution
@@ -328,47 +330,45 @@ def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k
     pz = z + geometry.foot_radius
     others = np.delete(feet, leg, axis=0)
     p3 = np.column_stack([cand, pz])
-    viol = _reach_violation(feet, leg, p3, cand, nominal, b1, geometry, body, params, e)
+    step = (cand - feet[leg, :2]) @ e
     checks = {
         "unknown/off-map": known,
         "slope": np.nan_to_num(slope, nan=np.inf) <= params.max_slope,
         "rough/crack": np.nan_to_num(rng, nan=np.inf) <= params.max_patch_range,
         "near edge": edge_d >= params.min_edge_distance,
         "height difference": np.abs(np.where(known, pz, np.inf) - np.mean(others[:, 2])) <= params.max_height_diff,
-        "out of reach": viol <= 0.0,
-        "no progress (stalled)": (cand - feet[leg, :2]) @ e >= min_advance,
     }
-    ok = np.logical_and.reduce(list(checks.values()))
-    step = (cand - feet[leg, :2]) @ e
+    terrain = np.logical_and.reduce(list(checks.values()))
+    checks["no progress (stalled)"] = step >= min_advance
+    ok = terrain & checks["no progress (stalled)"]
     cost = (params.w_slope * slope + params.w_roughness * rng
             + params.w_edge * np.maximum(0.0, params.edge_preferred - edge_d)
             + params.w_nominal * np.sum((cand - nominal) ** 2, axis=1)
             + params.w_step * (step - params.step_length) ** 2)
     # [choice] step over, not up to, an obstacle: if the nominal target itself is on bad ground
     # (a gap, an edge, a crack), admissible cells beyond it along psi come first
-    terrain = np.logical_and.reduce([checks[name] for name in TERRAIN_CHECKS])
     at_nominal = int(np.argmin(np.sum((cand - nominal) ** 2, axis=1)))
     beyond = ~terrain[at_nominal] & ((cand - nominal) @ e > 0.0)
     order = np.flatnonzero(ok)
     order = order[np.lexsort((cost[order], ~beyond[order]))]
     heading = float(np.arctan2(e[1], e[0]))
-    this_tri = np.delete(np.arange(4), leg)
     nxt = contract.LEGS.index(contract.SWING_ORDER[(contract.SWING_ORDER.index(contract.LEGS[leg]) + 1) % 4])
-    next_tri = np.delete(np.arange(4), nxt)
-    fails = {"touch-down unreachable from its support triangle": 0,
-             "next lift-off unreachable from its support triangle": 0}
-    for c0 in range(0, order.size, REACH_CHUNK):
-        idx = order[c0:c0 + REACH_CHUNK]
+    fails = dict.fromkeys(REACH_CHECKS, 0)
+    # [choice] a foot placed du off nominal (along psi) shifts the body's advance over its stance by du
+    du = np.maximum((cand - nominal) @ e, -params.step_length)
+    bounds = np.minimum(order.size, np.r_[0, REACH_FIRST_CHUNK:order.size + REACH_CHUNK:REACH_CHUNK])
+    for c0, c1 in pairwise(np.unique(bounds)):
+        idx = order[c0:c1]
         state = np.repeat(feet[None], idx.size, axis=0)
         state[:, leg] = p3[idx]
-        touch = _support_reach_ok(state, this_tri, heading, geometry, params, body, margin)
-        lift = _support_reach_ok(state, next_tri, heading, geometry, params, body, margin)
-        fails["touch-down unreachable from its support triangle"] += int(np.sum(~touch))
-        fails["next lift-off unreachable from its support triangle"] += int(np.sum(touch & ~lift))
-        good = np.flatnonzero(touch & lift)
+        own, touch, lift = _reach_tests(state, leg, b1[None, :] + du[idx, None] * e, nxt, heading, geometry,
+                                        params, body, margin)
+        for name, passed, before in zip(REACH_CHECKS, (own, touch, lift), (True, own, own & touch), strict=True):
+            fails[name] += int(np.sum(before & ~passed))
+        good = np.flatnonzero(own & touch & lift)
         if good.size:
             return p3[idx[good[0]]]
     counts = ", ".join([f"{name}: {int(np.sum(~mask))}" for name, mask in checks.items()]
-                       + [f"{name}: {n}" for name, n in fails.items()])
+                       + [f"{name}: {n} of the {order.size} left" if n else f"{name}: 0" for name, n in fails.items()])
     raise PlanningError(f"step {k} ({contract.LEGS[leg]}): no admissible foothold among {len(cand)} cells "
                         f"around ({nominal[0]:.3f}, {nominal[1]:.3f}); rejected by {counts}")

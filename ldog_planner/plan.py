@@ -148,6 +148,24 @@ class WalkPlan:
                 out[i] = mine[k].target if t >= mine[k].t_touchdown else mine[k].start
         return out
 
+    def contacts_at(self, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised ``footholds_at`` and ``stance_at`` over times ts (n,): (n, 4, 3) and (n, 4) bool."""
+        ts = np.asarray(ts, dtype=float).reshape(-1)
+        feet = np.repeat(self.initial_footholds[None], ts.size, axis=0)
+        stance = np.ones((ts.size, 4), dtype=bool)
+        for i, (t_lift, mine) in enumerate(self._legs):
+            if not mine:
+                continue
+            k = np.searchsorted(t_lift, ts, side="right") - 1
+            started = k >= 0
+            kk = np.maximum(k, 0)
+            down = np.array([s.t_touchdown for s in mine])[kk]
+            pos = np.where((ts >= down)[:, None], np.array([s.target for s in mine])[kk],
+                           np.array([s.start for s in mine])[kk])
+            feet[started, i] = pos[started]
+            stance[:, i] = ~started | (ts >= down)
+        return feet, stance
+
     def attitude_at(self, t) -> tuple[np.ndarray, np.ndarray]:
         """(pitch, roll) at times t (arrays shaped like t); zeros for a level plan."""
         ts = np.asarray(t, dtype=float)
@@ -302,9 +320,11 @@ def check_reach(plan: WalkPlan, geometry: LegGeometry, fraction: float = REACH_C
     ts = np.arange(0.0, plan.duration, REACH_CHECK_PERIOD)
     body, R = plan.body_at(ts)
     hips = body[:, None, :] + np.einsum("nij,kj->nki", R, geometry.hip_B)
-    for t, hip in zip(ts, hips, strict=True):
-        viol = geometry.reach_violation(plan.footholds_at(t), hip, 0.0, fraction) * plan.stance_at(t)
-        if np.any(viol > REACH_TOL):
-            i = int(np.argmax(viol))
-            raise PlanningError(f"at t={t:.2f} s the {contract.LEGS[i]} foot is {viol[i]:.3f} m beyond reach "
-                                f"of its hip (body at {body[np.searchsorted(ts, t)][:2].round(3).tolist()})")
+    feet, stance = plan.contacts_at(ts)
+    viol = geometry.reach_violation(feet, hips, 0.0, fraction) * stance
+    bad = np.flatnonzero(np.any(viol > REACH_TOL, axis=1))
+    if bad.size:
+        n = int(bad[0])
+        i = int(np.argmax(viol[n]))
+        raise PlanningError(f"at t={ts[n]:.2f} s the {contract.LEGS[i]} foot is {viol[n, i]:.3f} m beyond reach "
+                            f"of its hip (body at {body[n, :2].round(3).tolist()})")

@@ -28,14 +28,14 @@ _D2 = _POWERS * (_POWERS - 1)
 """k (k - 1): the factor of tau^(k-2) in the 2nd derivative."""
 
 
-def _shift_coefficients(coeffs: np.ndarray, delta: float) -> np.ndarray:
-    """Re-express ``sum c_k tau^k`` in ``sigma = tau - delta`` (binomial expansion), shape (dim, n)."""
-    n = coeffs.shape[-1]
-    out = np.zeros_like(coeffs)
-    for k in range(n):
-        for j in range(k + 1):
-            out[..., j] += coeffs[..., k] * comb(k, j) * delta ** (k - j)
-    return out
+_BINOMIAL = np.array([[comb(k, j) for j in range(_MAX_ORDER)] for k in range(_MAX_ORDER)], dtype=float)
+_EXPONENT = np.maximum(np.subtract.outer(np.arange(_MAX_ORDER), np.arange(_MAX_ORDER)), 0)
+
+
+def _shift_matrices(delta: np.ndarray, n: int) -> np.ndarray:
+    """M (m, n, n) with M[k, j] = C(k, j) delta^(k - j) for j <= k: c_shifted = c @ M."""
+    d = np.asarray(delta, dtype=float).reshape(-1, 1, 1)
+    return _BINOMIAL[:n, :n] * d ** _EXPONENT[:n, :n]
 
 
 @dataclass(frozen=True)
@@ -153,12 +153,10 @@ class PiecewisePolynomial:
         keep = np.concatenate([[True], np.diff(cuts) > MIN_DURATION])
         cuts = cuts[keep]
         cuts[-1] = self.end
-        starts, durs, coeffs = cuts[:-1], np.diff(cuts), []
-        for t0 in starts:
-            i = int(np.clip(np.searchsorted(self.t_start, t0 + MIN_DURATION, side="right") - 1, 0,
-                            self.t_start.size - 1))
-            coeffs.append(_shift_coefficients(self.coefficients[i], t0 - self.t_start[i]))
-        return PiecewisePolynomial(starts, durs, np.array(coeffs))
+        starts, durs = cuts[:-1], np.diff(cuts)
+        i = np.clip(np.searchsorted(self.t_start, starts + MIN_DURATION, side="right") - 1, 0, self.t_start.size - 1)
+        M = _shift_matrices(starts - self.t_start[i], self.coefficients.shape[-1])
+        return PiecewisePolynomial(starts, durs, self.coefficients[i] @ M)
 
 
 def quintic_coefficients(p0, v0, a0, p1, v1, a1, duration: float) -> np.ndarray:
@@ -168,8 +166,12 @@ def quintic_coefficients(p0, v0, a0, p1, v1, a1, duration: float) -> np.ndarray:
     """
     if not duration > 0:
         raise ConfigError(f"quintic duration={duration!r} must be > 0")
-    p0, v0, a0, p1, v1, a1 = (np.atleast_1d(np.asarray(x, dtype=float)) for x in (p0, v0, a0, p1, v1, a1))
-    T = float(duration)
+    return _quintic_coefficients(*(np.atleast_1d(np.asarray(x, dtype=float)) for x in (p0, v0, a0, p1, v1, a1)),
+                                 float(duration))
+
+
+def _quintic_coefficients(p0, v0, a0, p1, v1, a1, T) -> np.ndarray:
+    """``quintic_coefficients`` for arrays (..., dim) and durations T broadcast to them: (..., dim, 6)."""
     h = p1 - p0
     c3 = (20 * h - (8 * v1 + 12 * v0) * T - (3 * a0 - a1) * T**2) / (2 * T**3)
     c4 = (-30 * h + (14 * v1 + 16 * v0) * T + (3 * a0 - 2 * a1) * T**2) / (2 * T**4)
@@ -193,8 +195,7 @@ def hermite_quintic(times, P, V, A) -> PiecewisePolynomial:
     dt = np.diff(times)
     if times.size < 2 or np.any(dt <= MIN_DURATION):
         raise ConfigError(f"knot times must be strictly increasing (>= 2 knots), got {times}")
-    coeffs = np.array([quintic_coefficients(P[i], V[i], A[i], P[i + 1], V[i + 1], A[i + 1], dt[i])
-                       for i in range(dt.size)])
+    coeffs = _quintic_coefficients(P[:-1], V[:-1], A[:-1], P[1:], V[1:], A[1:], dt[:, None])
     return PiecewisePolynomial(times[:-1], dt, coeffs)
 
 

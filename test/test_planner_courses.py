@@ -153,5 +153,5 @@ def test_a_26cm_gap_is_infeasible_for_a_static_crawl():
     """A 26 cm gap (platform edges at 0.50 and 0.76): no statically stable crawl with a 0.177 m
     leg crosses it (front hip <= 0.48 + 0.101, target >= 0.78): a clear error, not a bad plan."""
     hm = _gap_widened(WIDE_GAP)
-    with pytest.raises(PlanningError, match=r"no admissible foothold.*out of reach"):
+    with pytest.raises(PlanningError, match=r"no admissible foothold.*height difference: [1-9]"):
         make_plan(hm, (0.0, 0.0, 0.0), (load_course("gap").goal_x, 0.0), _params())
