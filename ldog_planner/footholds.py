@@ -297,8 +297,10 @@ def _reach_tests(state: np.ndarray, leg: int, b_own: np.ndarray, next_leg: int, 
     """
     plane = feet_plane(state, heading)
     R = rotation_zyx(heading, *attitude_of(plane, body))[:, None]  # (n, 1, 3, 3)
-    pts = np.concatenate([shrunk_triangle_points(state[:, np.delete(np.arange(4), i), :2], margin)
-                          for i in (leg, next_leg)], axis=1)  # (n, 2P, 2)
+    n = state.shape[0]
+    touch = shrunk_triangle_points(state[0, np.delete(np.arange(4), leg), :2], margin)  # the candidate is not in it
+    lift = shrunk_triangle_points(state[:, np.delete(np.arange(4), next_leg), :2], margin)
+    pts = np.concatenate([np.broadcast_to(touch, (n, *touch.shape)), lift], axis=1)  # (n, 2P, 2)
     xy = np.concatenate([pts - (R @ geometry.com_B)[..., :2], b_own[:, None, :]], axis=1)  # (n, 2P + 1, 2)
     stance = np.ones((1, xy.shape[1], 4), dtype=bool)
     stance[0, -1] = np.arange(4) == leg

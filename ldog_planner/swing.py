@@ -22,13 +22,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ldog_planner.splines import PiecewisePolynomial, constant, quintic, stack
+from ldog_planner.splines import PiecewisePolynomial, hermite_quintic
 from msg_defs.errors import check_range
 from msg_defs.height_map import HeightMap
 from msg_defs.params import FromParams
 
 CHECK_SAMPLES = 60
 """Samples of the swing used to verify clearance of an overlapped profile."""
+KNOT_EPS = 1e-9
+"""Swing knots closer than this (s) are merged (no overlap: travel starts as the lift ends)."""
 
 
 @dataclass(frozen=True)
@@ -90,38 +92,35 @@ def swing_trajectory(hm: HeightMap, start: np.ndarray, target: np.ndarray, t_lif
         t0 = t_liftoff
         travel_start = t0 + tl * (1.0 - overlap)
         travel_end = t_touchdown - tl * (1.0 - overlap)
-        xy = _profile(start[:2], target[:2], t0, travel_start, travel_end, t_touchdown)
-        z = _z_profile(start[2], apex, target[2], t0, t0 + tl, t_touchdown - tl, t_touchdown)
-        traj = stack([xy, z])
+        traj = _swing_spline(start, target, apex, t0, travel_start, t0 + tl, t_touchdown - tl, travel_end,
+                             t_touchdown)
         if overlap == 0.0 or clears(traj, start, target, hs, hh, foot_radius + params.clearance, foot_radius):
             return traj
     return traj  # pragma: no cover - the loop always returns on overlap 0
 
 
-def _profile(p0, p1, t0, ta, tb, t1) -> PiecewisePolynomial:
-    """Rest at p0 on [t0, ta], rest-to-rest quintic to p1 on [ta, tb], rest at p1 on [tb, t1]."""
-    zero = np.zeros_like(p0)
-    parts = []
-    if ta - t0 > 0:
-        parts.append(constant(p0, t0, ta - t0))
-    parts.append(quintic(p0, zero, zero, p1, zero, zero, ta, tb - ta))
-    if t1 - tb > 0:
-        parts.append(constant(p1, tb, t1 - tb))
-    return PiecewisePolynomial(np.concatenate([p.t_start for p in parts]),
-                               np.concatenate([p.durations for p in parts]),
-                               np.concatenate([p.coefficients for p in parts]))
+def rest_to_rest(p0, p1, t0: float, t1: float, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity, acceleration (n, dim) of the rest-to-rest quintic p0 -> p1 on [t0, t1] at times t (n,),
+    resting at p0 before and at p1 after: p = p0 + (p1 - p0) (10 s^3 - 15 s^4 + 6 s^5), s = (t - t0) / (t1 - t0)."""
+    T = t1 - t0
+    s = np.clip((np.asarray(t, dtype=float) - t0) / T, 0.0, 1.0)[:, None]
+    d = np.asarray(p1, dtype=float) - np.asarray(p0, dtype=float)
+    return (p0 + d * s**3 * (10.0 - 15.0 * s + 6.0 * s**2), d * 30.0 * s**2 * (1.0 - s) ** 2 / T,
+            d * 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / T**2)
 
 
-def _z_profile(z0, apex, z1, t0, ta, tb, t1) -> PiecewisePolynomial:
-    """Lift z0 -> apex on [t0, ta], hold, lower apex -> z1 on [tb, t1] (rest-to-rest quintics)."""
-    zero = np.zeros(1)
-    parts = [quintic([z0], zero, zero, [apex], zero, zero, t0, ta - t0)]
-    if tb - ta > 0:
-        parts.append(constant([apex], ta, tb - ta))
-    parts.append(quintic([apex], zero, zero, [z1], zero, zero, tb, t1 - tb))
-    return PiecewisePolynomial(np.concatenate([p.t_start for p in parts]),
-                               np.concatenate([p.durations for p in parts]),
-                               np.concatenate([p.coefficients for p in parts]))
+def _swing_spline(start, target, apex, t0, ta, tl_end, tb_start, tb, t1) -> PiecewisePolynomial:
+    """Foot centre: travel start[:2] -> target[:2] on [ta, tb]; z lifts to ``apex`` on [t0, tl_end], holds, lowers
+    to target z on [tb_start, t1] (rest-to-rest quintics). Each piece is a quintic between the merged knots, so
+    the Hermite quintic through the exact p, v, a there reproduces it."""
+    knots = np.unique([t0, ta, tl_end, tb_start, tb, t1])
+    knots = knots[np.concatenate([[True], np.diff(knots) > KNOT_EPS])]
+    knots[-1] = t1
+    pxy, vxy, axy = rest_to_rest(start[:2], target[:2], ta, tb, knots)
+    pz1, vz1, az1 = rest_to_rest(start[2:], [apex], t0, tl_end, knots)
+    pz2, vz2, az2 = rest_to_rest([0.0], [target[2] - apex], tb_start, t1, knots)
+    return hermite_quintic(knots, np.column_stack([pxy, pz1 + pz2]), np.column_stack([vxy, vz1 + vz2]),
+                           np.column_stack([axy, az1 + az2]))
 
 
 def clears(traj: PiecewisePolynomial, start: np.ndarray, target: np.ndarray, hs: np.ndarray, hh: np.ndarray,
