@@ -230,25 +230,40 @@ def edge_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, w: np.ndarray) ->
     return np.sum((p - a) * n, axis=-1)
 
 
+def unit_rows(u: np.ndarray) -> np.ndarray:
+    """Rows of u scaled to unit length (zero rows stay zero)."""
+    return u / np.maximum(np.linalg.norm(u, axis=1), PARALLEL_EPS)[:, None]
+
+
+def edge_planes(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inward unit normals n (..., 3, 2) and offsets c (..., 3) of the edges of triangles tri (..., 3, 2):
+    a point x is inside iff n . x >= c for all three edges (edge i runs from vertex i to i + 1)."""
+    a, b, w = tri, np.roll(tri, -1, axis=-2), np.roll(tri, -2, axis=-2)
+    u = b - a
+    n = np.stack([-u[..., 1], u[..., 0]], axis=-1) / np.linalg.norm(u, axis=-1)[..., None]
+    n *= np.sign(np.sum((w - a) * n, axis=-1))[..., None]
+    return n, np.sum(a * n, axis=-1)
+
+
 def triangle_margin(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
     """Signed distance (n,) of points p (n, 2) to the nearest edge of triangles tri (n, 3, 2); > 0 inside."""
-    out = np.full(p.shape[0], np.inf)
-    for i, k, w in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-        out = np.minimum(out, edge_distance(p, tri[:, i], tri[:, k], tri[:, w]))
-    return out
+    n, c = edge_planes(tri)
+    return np.min(np.einsum("nd,ned->ne", p, n) - c, axis=-1)
 
 
 def closest_in_triangle(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """The point of the (solid) triangle tri (3, 2) closest to p (2,)."""
-    if triangle_margin(p[None], tri[None])[0] >= 0.0:
-        return p.copy()
-    best, best_d = p, np.inf
+    """The points of the (solid) triangles tri (n, 3, 2) closest to the points p (n, 2)."""
+    best = p.copy()
+    best_d = np.full(p.shape[0], np.inf)
     for i, k in ((0, 1), (1, 2), (2, 0)):
-        u = tri[k] - tri[i]
-        s = np.clip((p - tri[i]) @ u / max(float(u @ u), PARALLEL_EPS), 0.0, 1.0)
-        q = tri[i] + s * u
-        if np.linalg.norm(p - q) < best_d:
-            best, best_d = q, float(np.linalg.norm(p - q))
+        u = tri[:, k] - tri[:, i]
+        s = np.clip(np.sum((p - tri[:, i]) * u, axis=1) / np.maximum(np.sum(u * u, axis=1), PARALLEL_EPS), 0.0, 1.0)
+        q = tri[:, i] + s[:, None] * u
+        dist = np.linalg.norm(p - q, axis=1)
+        closer = dist < best_d
+        best[closer], best_d[closer] = q[closer], dist[closer]
+    inside = triangle_margin(p, tri) >= 0.0
+    best[inside] = p[inside]
     return best
 
 
@@ -314,8 +329,9 @@ class PairKnots:
     t_out: np.ndarray
 
 
-def adapted_switch(j: int, geo: PairGeometry, mid: np.ndarray, m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Step 7 where the paper's midpoint fails: the hind touch-down point H and front lift-off point F.
+def adapted_switch(a: np.ndarray, geo: PairGeometry, mid: np.ndarray, m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Step 7 where the paper's midpoint fails, for the pairs ``a``: hind touch-down points H and front
+    lift-off points F (rows).
 
     If the double support triangle holds a circle of radius m (inradius r > m), its points at
     least m from every edge form the triangle shrunk about the incentre by (r - m) / r; H = F =
@@ -323,14 +339,14 @@ def adapted_switch(j: int, geo: PairGeometry, mid: np.ndarray, m: float) -> tupl
     hind swing ends at H = rear limit x side edge (both shifted by m) and, after a four-leg
     shift, the front swing starts at F = forward limit x side edge (shifted by m).
     """
-    r, c = float(geo.inradius[j]), geo.incentre[j]
-    if r > m + PARALLEL_EPS:
-        w = closest_in_triangle(mid, c + (r - m) / r * (geo.double[j] - c))
-        return w, w.copy()
-    hind, front = geo.hind[j][None], geo.front[j][None]
-    h = shifted_intersection(hind[:, 0], hind[:, 2], hind[:, 1], hind[:, 1], hind[:, 2], hind[:, 0], m)[0]
-    f = shifted_intersection(front[:, 0], front[:, 1], front[:, 2], front[:, 1], front[:, 2], front[:, 0], m)[0]
-    return h, f
+    r, c = geo.inradius[a], geo.incentre[a]
+    big = r > m + PARALLEL_EPS
+    scale = np.where(big, (r - m) / np.maximum(r, PARALLEL_EPS), 1.0)
+    w = closest_in_triangle(mid, c[:, None] + scale[:, None, None] * (geo.double[a] - c[:, None]))
+    hind, front = geo.hind[a], geo.front[a]
+    h = shifted_intersection(hind[:, 0], hind[:, 2], hind[:, 1], hind[:, 1], hind[:, 2], hind[:, 0], m)
+    f = shifted_intersection(front[:, 0], front[:, 1], front[:, 2], front[:, 1], front[:, 2], front[:, 0], m)
+    return np.where(big[:, None], w, h), np.where(big[:, None], w, f)
 
 
 def pair_knots(adapted: np.ndarray, dco: np.ndarray, si: np.ndarray, so: np.ndarray, d: np.ndarray,
@@ -359,25 +375,32 @@ def pair_knots(adapted: np.ndarray, dco: np.ndarray, si: np.ndarray, so: np.ndar
     v_si, v_so = d[:-1].copy(), d[1:].copy()
     t_in, t_out = T * a / total, T * c / total
     t_hind, t_front, t_four = 0.5 * t_swing, 0.5 * t_swing, np.zeros(J)
-    for j in np.flatnonzero(adapted):
-        h[j], f[j] = adapted_switch(int(j), geo, 0.5 * (si[j] + so[j]), m)
-        rear = edge_distance(np.array([dco[j], h[j]]), geo.hind[j, [0, 0]], geo.hind[j, [2, 2]], geo.hind[j, [1, 1]])
-        fwd = edge_distance(np.array([f[j], dco[j + 1]]), geo.front[j, [0, 0]], geo.front[j, [1, 1]],
-                            geo.front[j, [2, 2]])
-        if rear[1] < m - PARALLEL_EPS or fwd[0] < m - PARALLEL_EPS or rear[0] >= m or fwd[1] >= m:
+    a = np.flatnonzero(adapted)
+    if a.size:
+        h[a], f[a] = adapted_switch(a, geo, 0.5 * (si[a] + so[a]), m)
+        hind, front = geo.hind[a], geo.front[a]
+        rear0 = edge_distance(dco[a], hind[:, 0], hind[:, 2], hind[:, 1])
+        rear1 = edge_distance(h[a], hind[:, 0], hind[:, 2], hind[:, 1])
+        fwd0 = edge_distance(f[a], front[:, 0], front[:, 1], front[:, 2])
+        fwd1 = edge_distance(dco[a + 1], front[:, 0], front[:, 1], front[:, 2])
+        bad = (rear1 < m - PARALLEL_EPS) | (fwd0 < m - PARALLEL_EPS) | (rear0 >= m) | (fwd1 >= m)
+        if np.any(bad):
+            j = int(a[np.flatnonzero(bad)[0]])
             raise PlanningError(f"steps {2 * j}, {2 * j + 1}: the DCOs do not lie on the pair's diagonals "
                                 "(degenerate footholds)")
-        si[j] = dco[j] + (m - rear[0]) / (rear[1] - rear[0]) * (h[j] - dco[j])
-        so[j] = f[j] + (fwd[0] - m) / (fwd[0] - fwd[1]) * (dco[j + 1] - f[j])
-        v_si[j] = np.linalg.norm(d[j]) * (h[j] - dco[j]) / max(float(np.linalg.norm(h[j] - dco[j])), PARALLEL_EPS)
-        v_so[j] = np.linalg.norm(d[j + 1]) * (dco[j + 1] - f[j]) / max(float(np.linalg.norm(dco[j + 1] - f[j])),
-                                                                       PARALLEL_EPS)
-        chords = np.linalg.norm(np.array([si[j] - dco[j], h[j] - si[j], so[j] - f[j], dco[j + 1] - so[j]]), axis=1)
-        share = T[j] * chords / max(float(np.sum(chords)), PARALLEL_EPS)
-        t_in[j], t_out[j] = share[0], share[3]
-        t_hind[j], t_front[j] = max(params.min_swing_time, share[1]), max(params.min_swing_time, share[2])
-        shift = float(np.linalg.norm(f[j] - h[j]))
-        t_four[j] = 0.0 if shift < PARALLEL_EPS else max(params.min_transfer_time, params.transfer_factor * shift / vx)
+        si[a] = dco[a] + ((m - rear0) / (rear1 - rear0))[:, None] * (h[a] - dco[a])
+        so[a] = f[a] + ((fwd0 - m) / (fwd0 - fwd1))[:, None] * (dco[a + 1] - f[a])
+        v_si[a] = unit_rows(h[a] - dco[a]) * np.linalg.norm(d[a], axis=1)[:, None]
+        v_so[a] = unit_rows(dco[a + 1] - f[a]) * np.linalg.norm(d[a + 1], axis=1)[:, None]
+        chords = np.linalg.norm(np.stack([si[a] - dco[a], h[a] - si[a], so[a] - f[a], dco[a + 1] - so[a]], axis=1),
+                                axis=2)
+        share = T[a, None] * chords / np.maximum(np.sum(chords, axis=1), PARALLEL_EPS)[:, None]
+        t_in[a], t_out[a] = share[:, 0], share[:, 3]
+        t_hind[a], t_front[a] = np.maximum(params.min_swing_time, share[:, 1]), np.maximum(params.min_swing_time,
+                                                                                           share[:, 2])
+        shift = np.linalg.norm(f[a] - h[a], axis=1)
+        t_four[a] = np.where(shift < PARALLEL_EPS, 0.0,
+                             np.maximum(params.min_transfer_time, params.transfer_factor * shift / vx))
     return PairKnots(si, h, f, so, v_si, np.zeros((J, 2)), np.zeros((J, 2)), v_so, t_in, t_hind, t_four, t_front,
                      t_out)
 
@@ -424,14 +447,11 @@ def paper_midpoints(k: PairKnots, adapted: np.ndarray) -> PairKnots:
 def swing_margins(cog: PiecewisePolynomial, swing: np.ndarray, geo: PairGeometry) -> np.ndarray:
     """Smallest sampled margin (J, 2) of the hind / front swing of every pair to its support triangle."""
     s = np.linspace(0.0, 1.0, CHECK_SAMPLES)
-    out = np.empty((geo.hind.shape[0], 2))
-    for col, tris in ((0, geo.hind), (1, geo.front)):
-        t0, t1 = swing[col::2, 0], swing[col::2, 1]
-        ts = t0[:, None] + s[None, :] * (t1 - t0)[:, None]
-        p = cog.evaluate(ts.ravel())[:, :2]
-        tri = np.repeat(tris, CHECK_SAMPLES, axis=0)
-        out[:, col] = triangle_margin(p, tri).reshape(-1, CHECK_SAMPLES).min(axis=1)
-    return out
+    t0, t1 = swing[:, 0].reshape(-1, 2), swing[:, 1].reshape(-1, 2)  # (J, 2): hind, front
+    ts = t0[..., None] + s * (t1 - t0)[..., None]  # (J, 2, S)
+    p = cog.evaluate(ts.ravel())[:, :2].reshape(*ts.shape, 2)
+    n, c = edge_planes(np.stack([geo.hind, geo.front], axis=1))  # (J, 2, 3, 2), (J, 2, 3)
+    return np.min(p @ np.swapaxes(n, -1, -2) - c[:, :, None, :], axis=(-2, -1))
 
 
 def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry) -> CogPlan:
@@ -482,13 +502,19 @@ def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry)
     z_so = cog_height(F[2 * np.arange(J) + 4], params, geometry)
     # step 7, checked: pairs whose midpoint split leaves a swing short of the margin are adapted
     adapted = np.zeros(J, dtype=bool)
-    for _ in range(J + 1):
+    for _ in range(2 * J + 2):  # each pass adapts at least one more pair or ends
         kn = pair_knots(adapted, dco, si, so, d, geo, params)
         t_start = max(params.min_transfer_time,
                       params.transfer_factor * np.linalg.norm(kn.si[0] - start[:2]) / params.v_x)
         t_end = max(params.min_transfer_time,
                     params.transfer_factor * np.linalg.norm(end[:2] - kn.so[-1]) / params.v_x)
         kn = paper_midpoints(clamp_knot_speeds(kn, adapted, start, end, t_start, t_end), adapted)
+        # a switch point H short of the margin fails the sampled check below: adapt without assembling
+        at_switch = np.minimum(triangle_margin(kn.h, geo.hind), triangle_margin(kn.h, geo.front))
+        early = ~adapted & (at_switch < m - MARGIN_CHECK_TOL)
+        if np.any(early):
+            adapted |= early
+            continue
         # knots: start, (SI, H, F, SO) per pair, end
         seg = np.empty(4 * J + 1)
         seg[0], seg[-1] = t_start, t_end
@@ -508,11 +534,11 @@ def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry)
         swing = np.empty((2 * J, 2))
         swing[0::2, 0], swing[0::2, 1] = times[1:-1:4], times[2:-1:4]
         swing[1::2, 0], swing[1::2, 1] = times[3:-1:4], times[4:-1:4]
-        short = swing_margins(cog, swing, geo).min(axis=1) < m - MARGIN_CHECK_TOL
+        margins = swing_margins(cog, swing, geo)
+        short = margins.min(axis=1) < m - MARGIN_CHECK_TOL
         if not np.any(short & ~adapted):
             break
         adapted |= short
-    margins = swing_margins(cog, swing, geo)
     if np.any(margins < m - MARGIN_CHECK_TOL):
         j, col = np.unravel_index(int(np.argmin(margins)), margins.shape)
         step = 2 * int(j) + int(col)
