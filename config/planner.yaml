@@ -18,6 +18,8 @@ ldog_planner:
     min_swing_time: 0.35    # shortest single swing (s); the swing spline segment is stretched to 2x this
     transfer_factor: 2.0    # start/stop segments (and baseline transfers) take factor * distance / v_x
     min_transfer_time: 0.3  # shortest start/stop/transfer segment (s)
+    pair_mode: paper        # paper (steps 1-7, adapted where step 7 fails) | deep (every swing keeps the
+                            # double support triangle's inradius, the baseline's margin; slower walk)
     # --- body pose (body_pose.BodyParams): attitude and height follow the footholds ---
     attitude_gain: 1.0      # body pitch/roll = gain * slope angles of the plane through the four feet
     max_pitch: 0.4          # pitch limit (rad)

@@ -34,6 +34,17 @@ Steps (all vectorised over pairs):
    the figure-eight of short steps). A margin still missed (a support triangle itself too
    small) is a PlanningError naming the step.
 
+[choice] ``pair_mode: deep`` (opt-in; the default ``paper`` is the above): every pair is adapted,
+with H and F a quarter of the way (``DEEP_FRACTION``) from the double support triangle's incentre
+towards the incentres of the hind and front support triangles, and SI / SO where the straight
+lines DCO(j-1) -> H and F -> DCO(j) are the pair's margin m' = max(m, r) from the rear / forward
+limit, r the double support triangle's inradius. r is the most any planner can keep at the
+hind-to-front switch (the COG must then lie in that triangle; the polygon baseline stands at its
+centre), and every point of the straight swing segments keeps m' (convexity: DCO(j-1) lies on the
+hind triangle's edge, H at least m' inside it). The COG still moves during the swings and halts
+only at H and F, with a four-leg shift between them: the baseline's margin at a fraction of its
+walking time, but slower than the paper's pairs (``bench/bench_planner.py``).
+
 [choice] points:
 - Margins: m on every edge of the support triangles, the side edge CF-CH included (the
   method's "sideways margins stay constant" read as: the side edge is not relaxed below the
@@ -69,9 +80,14 @@ from ldog_planner.footholds import FootholdPlan
 from ldog_planner.kinematics import LegGeometry, yaw_matrix
 from ldog_planner.splines import PiecewisePolynomial, hermite_quintic, knot_derivatives
 from msg_defs import contract
-from msg_defs.errors import PlanningError, check_range
+from msg_defs.errors import PlanningError, check_choice, check_range
 from msg_defs.params import FromParams
 
+PAIR_MODES = ("paper", "deep")
+"""``CogParams.pair_mode``: the paper's pairs (adapted only where step 7 fails) or every pair deep (see [choice])."""
+DEEP_FRACTION = 0.25
+"""``pair_mode: deep``: H (F) lies this far from the double support triangle's incentre towards the hind
+(front) support triangle's incentre."""
 PARALLEL_EPS = 1e-9
 """Determinant below which two lines count as parallel."""
 MIN_SEGMENT_TIME = 1e-4
@@ -95,8 +111,10 @@ class CogParams(FromParams):
     min_swing_time: float = 0.35
     transfer_factor: float = 2.0
     min_transfer_time: float = 0.3
+    pair_mode: str = "paper"
 
     def __post_init__(self) -> None:
+        check_choice("pair_mode", self.pair_mode, PAIR_MODES)
         check_range("v_x", self.v_x, 0.0, 0.5, low_open=True)
         check_range("m_s", self.m_s, 0.0, 0.1, low_open=True)
         check_range("g", self.g, 0.0, 10.0)
@@ -299,12 +317,17 @@ def pair_geometry(s_before: np.ndarray, s_mid: np.ndarray, ih, if_, ch, cf) -> P
     front = np.stack([s_mid[k, ih, :2], s_mid[k, cf, :2], s_mid[k, ch, :2]], axis=1)
     x = intersect(hind[:, 0], hind[:, 2], front[:, 0], front[:, 1])
     double = np.stack([x, front[:, 1], front[:, 2]], axis=1)
-    side = np.stack([np.linalg.norm(double[:, (i + 1) % 3] - double[:, (i + 2) % 3], axis=1) for i in range(3)], 1)
-    perimeter = np.sum(side, axis=1)
-    u, v = double[:, 1] - double[:, 0], double[:, 2] - double[:, 0]
-    area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
-    incentre = np.einsum("ni,nij->nj", side, double) / perimeter[:, None]
-    return PairGeometry(hind, front, double, incentre, 2.0 * area / perimeter)
+    return PairGeometry(hind, front, double, *incircle(double))
+
+
+def incircle(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (..., 2) and radii (...) of the circles inscribed in triangles tri (..., 3, 2)."""
+    side = np.stack([np.linalg.norm(tri[..., (i + 1) % 3, :] - tri[..., (i + 2) % 3, :], axis=-1)
+                     for i in range(3)], axis=-1)
+    perimeter = np.sum(side, axis=-1)
+    u, v = tri[..., 1, :] - tri[..., 0, :], tri[..., 2, :] - tri[..., 0, :]
+    area = 0.5 * np.abs(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0])
+    return np.einsum("...i,...ij->...j", side, tri) / perimeter[..., None], 2.0 * area / perimeter
 @dataclass(frozen=True)
 class PairKnots:
     """Knots of every pair j (rows): SI -> H (hind swing) -> F (four-leg, if H != F) -> SO (front swing).
@@ -329,7 +352,8 @@ class PairKnots:
     t_out: np.ndarray
 
 
-def adapted_switch(a: np.ndarray, geo: PairGeometry, mid: np.ndarray, m: float) -> tuple[np.ndarray, np.ndarray]:
+def adapted_switch(a: np.ndarray, geo: PairGeometry, mid: np.ndarray, m: float,
+                   deep: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Step 7 where the paper's midpoint fails, for the pairs ``a``: hind touch-down points H and front
     lift-off points F (rows).
 
@@ -338,7 +362,11 @@ def adapted_switch(a: np.ndarray, geo: PairGeometry, mid: np.ndarray, m: float) 
     the point of it closest to ``mid``. Otherwise no instant can have both swings' margins: the
     hind swing ends at H = rear limit x side edge (both shifted by m) and, after a four-leg
     shift, the front swing starts at F = forward limit x side edge (shifted by m).
+    ``deep`` (``pair_mode: deep``): H and F are the incentres of the hind and front support triangles.
     """
+    if deep:
+        c = geo.incentre[a]
+        return (c + DEEP_FRACTION * (incircle(geo.hind[a])[0] - c), c + DEEP_FRACTION * (incircle(geo.front[a])[0] - c))
     r, c = geo.inradius[a], geo.incentre[a]
     big = r > m + PARALLEL_EPS
     scale = np.where(big, (r - m) / np.maximum(r, PARALLEL_EPS), 1.0)
@@ -377,7 +405,9 @@ def pair_knots(adapted: np.ndarray, dco: np.ndarray, si: np.ndarray, so: np.ndar
     t_hind, t_front, t_four = 0.5 * t_swing, 0.5 * t_swing, np.zeros(J)
     a = np.flatnonzero(adapted)
     if a.size:
-        h[a], f[a] = adapted_switch(a, geo, 0.5 * (si[a] + so[a]), m)
+        deep = params.pair_mode == "deep"
+        h[a], f[a] = adapted_switch(a, geo, 0.5 * (si[a] + so[a]), m, deep)
+        m = np.maximum(m, geo.inradius[a]) if deep else np.full(a.size, m)  # the swings' margin
         hind, front = geo.hind[a], geo.front[a]
         rear0 = edge_distance(dco[a], hind[:, 0], hind[:, 2], hind[:, 1])
         rear1 = edge_distance(h[a], hind[:, 0], hind[:, 2], hind[:, 1])
@@ -388,8 +418,8 @@ def pair_knots(adapted: np.ndarray, dco: np.ndarray, si: np.ndarray, so: np.ndar
             j = int(a[np.flatnonzero(bad)[0]])
             raise PlanningError(f"steps {2 * j}, {2 * j + 1}: the DCOs do not lie on the pair's diagonals "
                                 "(degenerate footholds)")
-        si[a] = dco[a] + ((m - rear0) / (rear1 - rear0))[:, None] * (h[a] - dco[a])
-        so[a] = f[a] + ((fwd0 - m) / (fwd0 - fwd1))[:, None] * (dco[a + 1] - f[a])
+        si[a] = dco[a] + np.minimum(1.0, (m - rear0) / (rear1 - rear0))[:, None] * (h[a] - dco[a])
+        so[a] = f[a] + np.maximum(0.0, (fwd0 - m) / (fwd0 - fwd1))[:, None] * (dco[a + 1] - f[a])
         v_si[a] = unit_rows(h[a] - dco[a]) * np.linalg.norm(d[a], axis=1)[:, None]
         v_so[a] = unit_rows(dco[a + 1] - f[a]) * np.linalg.norm(d[a + 1], axis=1)[:, None]
         chords = np.linalg.norm(np.stack([si[a] - dco[a], h[a] - si[a], so[a] - f[a], dco[a + 1] - so[a]], axis=1),
@@ -501,7 +531,7 @@ def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry)
     z_hf = cog_height(F[2 * np.arange(J) + 3], params, geometry)
     z_so = cog_height(F[2 * np.arange(J) + 4], params, geometry)
     # step 7, checked: pairs whose midpoint split leaves a swing short of the margin are adapted
-    adapted = np.zeros(J, dtype=bool)
+    adapted = np.full(J, params.pair_mode == "deep")
     for _ in range(2 * J + 2):  # each pass adapts at least one more pair or ends
         kn = pair_knots(adapted, dco, si, so, d, geo, params)
         t_start = max(params.min_transfer_time,
@@ -554,6 +584,4 @@ def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry)
 
 def inradius(tri: np.ndarray) -> float:
     """Radius of the circle inscribed in the triangle tri (3, 2)."""
-    u, v = tri[1] - tri[0], tri[2] - tri[0]
-    perimeter = sum(float(np.linalg.norm(tri[(i + 1) % 3] - tri[i])) for i in range(3))
-    return abs(float(u[0] * v[1] - u[1] * v[0])) / perimeter
+    return float(incircle(np.asarray(tri, dtype=float))[1])

@@ -5,6 +5,7 @@ here on the actual stance triangle of every swing.
 """
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -179,3 +180,21 @@ def test_params_validation_and_from_params():
     p = CogParams.from_params({"v_x": 0.05, "g": 0.1, "unrelated": 1})
     assert p.margin == pytest.approx(0.015) and p.v_y == pytest.approx(0.05 * (1 - 0.1 * 0.05 / 0.02))
     assert CogParams(v_x=0.2).v_y == 0.0 and CogParams(v_x=0.2).margin == 0.0
+    with pytest.raises(ConfigError, match=r"pair_mode='x'.*paper, deep"):
+        CogParams(pair_mode="x")
+
+
+@pytest.mark.parametrize("v_x", (0.02, 0.06))
+def test_deep_pairs_hold_the_baseline_margin_and_keep_moving(v_x):
+    """pair_mode deep: every swing keeps the double support triangle's inscribed radius, which the
+    baseline reaches by standing at its Chebyshev centre, yet the COG moves in the swings (shorter walk)."""
+    fplan, geo = _footholds(0.08)
+    params = CogParams(v_x=v_x, m_s=LARGE_MARGINS[0])
+    deep = plan_cog_line(fplan, replace(params, pair_mode="deep"), geo)
+    paper, poly = plan_cog_line(fplan, params, geo), plan_cog_polygon(fplan, params, geo)
+    m_deep, m_paper, m_poly = (min_swing_margin(fplan, c) for c in (deep, paper, poly))
+    assert m_deep >= max(m_poly, m_paper) - MARGIN_TOL, (m_deep, m_poly, m_paper)  # paper: m = m_s - g v_x
+    assert deep.cog.end < poly.cog.end
+    moved = [np.linalg.norm(np.diff(deep.cog.evaluate(np.linspace(t0, t1, 5))[:, :2], axis=0), axis=1).sum()
+             for t0, t1 in deep.swing_times]
+    assert np.median(moved) > 2e-3  # the COG travels during a typical swing (the baseline stands still)
