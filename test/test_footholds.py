@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ldog_planner.footholds import FootholdParams, plan_footholds
+from ldog_planner.footholds import FootholdParams, plan_footholds, terrain_features
 from ldog_planner.kinematics import leg_geometry
 from ldog_planner.plan import start_feet
 from msg_defs.errors import ConfigError, PlanningError
@@ -89,3 +89,18 @@ def test_infeasible_requests_raise_with_where_and_why():
         start_feet(hm, (-0.45, 0.0, 0.0), geo)
     with pytest.raises(ConfigError, match="step_length"):
         FootholdParams(step_length=0.5)
+
+
+def test_terrain_features_match_a_brute_force_window():
+    """Patch height range and edge test against a per-cell loop (unknown cells and the map border count)."""
+    rng = np.random.default_rng(3)
+    h = rng.uniform(0.0, 0.03, (23, 17))
+    h[5, 7] = np.nan
+    feat = terrain_features(HeightMap(0.0, 0.0, RES, h), PARAMS)
+    k = max(1, round(PARAMS.patch_radius / RES))
+    pad = np.pad(h, k, constant_values=np.nan)
+    brute = np.array([[np.ptp(pad[i:i + 2 * k + 1, j:j + 2 * k + 1]) for j in range(h.shape[1])]
+                      for i in range(h.shape[0])])
+    np.testing.assert_array_equal(np.isnan(feat.patch_range), np.isnan(brute))
+    np.testing.assert_allclose(feat.patch_range[~np.isnan(brute)], brute[~np.isnan(brute)], atol=1e-15)
+    assert np.isnan(brute[0, 0]) and np.isnan(brute[5, 7])  # border and unknown neighbourhoods stay unknown

@@ -155,3 +155,12 @@ def test_a_26cm_gap_is_infeasible_for_a_static_crawl():
     hm = _gap_widened(WIDE_GAP)
     with pytest.raises(PlanningError, match=r"no admissible foothold.*height difference: [1-9]"):
         make_plan(hm, (0.0, 0.0, 0.0), (load_course("gap").goal_x, 0.0), _params())
+
+
+def test_vectorised_contacts_equal_the_per_time_queries():
+    plan, _ = _planned("gap")
+    ts = np.concatenate([np.linspace(-1.0, plan.duration + 1.0, 301), [s.t_liftoff for s in plan.steps],
+                         [s.t_touchdown for s in plan.steps]])
+    feet, stance = plan.contacts_at(ts)
+    np.testing.assert_array_equal(feet, np.array([plan.footholds_at(t) for t in ts]))
+    np.testing.assert_array_equal(stance, np.array([plan.stance_at(t) for t in ts]))
