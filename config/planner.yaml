@@ -18,6 +18,8 @@ ldog_planner:
     min_swing_time: 0.35    # shortest single swing (s); the swing spline segment is stretched to 2x this
     transfer_factor: 2.0    # start/stop segments (and baseline transfers) take factor * distance / v_x
     min_transfer_time: 0.3  # shortest start/stop/transfer segment (s)
+    pair_mode: paper        # paper (steps 1-7, adapted where step 7 fails) | deep (every swing keeps the
+                            # double support triangle's inradius, the baseline's margin; slower walk)
     # --- body pose (body_pose.BodyParams): attitude and height follow the footholds ---
     attitude_gain: 1.0      # body pitch/roll = gain * slope angles of the plane through the four feet
     max_pitch: 0.4          # pitch limit (rad)
@@ -26,7 +28,8 @@ ldog_planner:
     min_body_height: 0.09   # body origin at least this high above the ground under it (m)
     # --- footholds (footholds.FootholdParams, method 4.1) ---
     step_length: 0.08       # nominal step length L of every foot per 4-step cycle (m)
-    search_half_length: 0.12  # candidate window around the nominal target, along the heading (m)
+    search_half_length: 0.16  # candidate window around the nominal target, along the heading (m):
+                              # reaches a 16 cm gap's far side from a nominal target inside it
     search_half_width: 0.025  # ... and sideways (m)
     candidate_spacing: 0.005  # candidate grid spacing (m)
     patch_radius: 0.012     # foot support patch for the roughness test (m)

@@ -17,18 +17,26 @@ Admissible ([choice] thresholds in :class:`FootholdParams`): finite height; loca
 below ``max_slope``; height range in a foot-sized patch below ``max_patch_range``
 (rough cells, cracks); distance to the nearest edge (height jump > ``edge_height`` or an
 unknown cell) at least ``min_edge_distance``; height within ``max_height_diff`` of the
-other stance feet; reachable from its hip (``kinematics``) at the start and at the end of
-its stance (the body's advance over the stance shifts with the foot's offset from nominal,
+other stance feet; reachable from its hip (``kinematics``) at touch-down, at the next
+lift-off and at the end of its stance (see below; the body's advance over the stance shifts
+with the foot's offset from nominal,
 so short steps slow the body and long steps speed it up). Cost ([choice] weights): ``w_slope*slope + w_roughness*range +
 w_edge*max(0, edge_preferred - edge_distance) + w_nominal*|p - p_nom|^2 +
 w_step*(step - L)^2``. Step length adapts because the window reaches past gaps and
 edges; nothing admissible → :class:`PlanningError` saying where and why.
 
-Step length adaptation ([choice]): the window reaches ``search_half_length`` (12 cm) past
-the nominal target, so feet step long over gaps and cracks or short before edges; the
-reach test is that of the planned body pose (``body_pose``: attitude from the four feet,
-any height in the reach bounds above ``min_body_height``), at the body reference of the
-step (all four feet) and at its estimated end of stance (the new foot). If the body
+Step length adaptation ([choice]): the window reaches ``search_half_length`` (16 cm in
+config) past the nominal target, so feet step long over gaps and cracks or short before
+edges; when the nominal target itself is on bad ground (fails a terrain check: a gap, an
+edge, a crack) the admissible cells beyond it come first (step over, not up to, an
+obstacle: a hind foot that waits at a gap's near edge lets the front feet run ahead and
+strands it out of reach). The reach tests use the planned body pose (``body_pose``:
+attitude from the four feet, any height in the reach bounds above ``min_body_height``)
+where the COG can be: at touch-down some point of this swing's support triangle and at
+the next lift-off some point of the next swing's, both shrunk by the COG planner's design
+margin (``plan_footholds(margin=...)``), must reach all four feet; at the estimated end of
+its stance the new foot must still be in reach. The body reference alone is not enough:
+at a gap the COG is held in the support triangles far from it. If the body
 reference advances less than ``STALL_FRACTION`` L per cycle for ``STALL_CYCLES`` cycles,
 every further step must advance its foot by ``STALL_FRACTION`` L (no shuffling on the
 spot): the search then reports what blocks the way instead of running to ``max_steps``.
@@ -37,10 +45,11 @@ spot): the search then reports what blocks the way instead of running to ``max_s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
-from ldog_planner.body_pose import BodyParams, attitude, lowest_body_z
+from ldog_planner.body_pose import BodyParams, attitude_of, feet_plane, plane_height_of
 from ldog_planner.kinematics import LegGeometry, rotation_zyx, yaw_matrix
 from msg_defs import contract
 from msg_defs.errors import ConfigError, PlanningError, check_range
@@ -55,6 +64,18 @@ STALL_FRACTION = 0.25
 """A 4-step cycle that advances the body reference by less than this many step lengths stalls."""
 STALL_CYCLES = 2
 """After this many stalled cycles in a row every step must advance its foot by STALL_FRACTION * L."""
+TRIANGLE_DIVISIONS = 4
+"""Support-triangle reach test: barycentric grid with this many divisions per edge (15 points)."""
+BARYCENTRIC = np.array([(i, j, TRIANGLE_DIVISIONS - i - j) for i in range(TRIANGLE_DIVISIONS + 1)
+                        for j in range(TRIANGLE_DIVISIONS + 1 - i)], dtype=float) / TRIANGLE_DIVISIONS
+MIN_PERIMETER = 1e-9
+"""Degenerate-triangle guard (m)."""
+REACH_CHECKS = ("out of reach at the end of its stance", "touch-down out of reach from its support triangle",
+                "next lift-off out of reach from its support triangle")
+"""The reach tests of a candidate, in the order they are counted in a PlanningError."""
+REACH_FIRST_CHUNK, REACH_CHUNK = 8, 64
+"""Candidates are tested for reach in cost order, the first this many, then that many at a time
+(the cheapest admissible wins; usually one of the first few)."""
 
 
 @dataclass(frozen=True)
@@ -138,9 +159,17 @@ class TerrainFeatures:
 
 
 def _window_reduce(h: np.ndarray, radius: int, fn) -> np.ndarray:
+    """``fn`` (np.maximum or np.minimum, NaN-propagating) over the (2 radius + 1)^2 window of every cell
+    (outside the map: NaN), separably: rows first, then columns."""
     pad = np.pad(h, radius, mode="constant", constant_values=np.nan)
-    win = np.lib.stride_tricks.sliding_window_view(pad, (2 * radius + 1, 2 * radius + 1))
-    return fn(win, axis=(-2, -1))
+    nx, ny = h.shape
+    rows = pad[:nx]
+    for d in range(1, 2 * radius + 1):
+        rows = fn(rows, pad[d:d + nx])
+    out = rows[:, :ny]
+    for d in range(1, 2 * radius + 1):
+        out = fn(out, rows[:, d:d + ny])
+    return out
 
 
 def terrain_features(hm: HeightMap, params: FootholdParams) -> TerrainFeatures:
@@ -150,8 +179,8 @@ def terrain_features(hm: HeightMap, params: FootholdParams) -> TerrainFeatures:
     gx, gy = np.gradient(h, res)
     slope = np.arctan(np.hypot(gx, gy))
     k = max(1, round(params.patch_radius / res))
-    patch_range = _window_reduce(h, k, np.max) - _window_reduce(h, k, np.min)
-    local = _window_reduce(h, 1, np.max) - _window_reduce(h, 1, np.min)
+    patch_range = _window_reduce(h, k, np.maximum) - _window_reduce(h, k, np.minimum)
+    local = _window_reduce(h, 1, np.maximum) - _window_reduce(h, 1, np.minimum)
     edge = ~(local <= params.edge_height)  # NaN counts as an edge
     r = int(np.ceil(params.edge_preferred / res))
     dist = np.full(h.shape, np.inf)
@@ -179,10 +208,12 @@ def nominal_footholds(hm: HeightMap, geometry: LegGeometry, x: float, y: float, 
 
 def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, float], geometry: LegGeometry,
                    params: FootholdParams, features: TerrainFeatures | None = None,
-                   body: BodyParams | None = None) -> FootholdPlan:
+                   body: BodyParams | None = None, margin: float = 0.0) -> FootholdPlan:
     """Footholds from ``start_feet`` (4, 3) to the goal, whole 4-step cycles in swing order.
 
-    ``body`` gives the body-pose parameters the reach test assumes (default ``BodyParams()``).
+    ``body`` gives the body-pose parameters the reach test assumes (default ``BodyParams()``);
+    ``margin`` the COG planner's design stability margin (``CogParams.margin``) the support-reach
+    tests shrink the support triangles by.
     """
     pose = body if body is not None else BodyParams()
     feet = np.asarray(start_feet, dtype=float).reshape(4, 3).copy()
@@ -222,8 +253,8 @@ def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, flo
             body = np.mean(feet[:, :2] - foot_B_W[:, :2], axis=0) + STEADY_FOOT_LAG * L * e
             body = start_xy + ((body - start_xy) @ e) * e  # project onto the start-goal line
             nominal = body + foot_B_W[leg, :2] + LEAD_OF_PLACEMENT * L * e
-            p = _choose(hm, feat, feet, leg, nominal, nominal + offsets, body, body + L * e, geometry,
-                        params, pose, e, len(legs), STALL_FRACTION * L if stalled >= STALL_CYCLES else -np.inf)
+            p = _choose(hm, feat, feet, leg, nominal, nominal + offsets, body + L * e, geometry,
+                        params, pose, e, len(legs), margin, STALL_FRACTION * L if stalled >= STALL_CYCLES else -np.inf)
             feet[leg] = p
             legs.append(leg)
             targets.append(p)
@@ -233,35 +264,63 @@ def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, flo
     return FootholdPlan(np.asarray(start_feet, dtype=float), np.array(legs), np.array(targets), heading)
 
 
-def _reach_violation(feet, leg, p3, cand, nominal, b0, b1, geometry, body, params, e) -> np.ndarray:
-    """> 0 where no body pose reaches the candidate (with the other feet) at b0, or it alone at b1.
+def shrunk_triangle_points(tri: np.ndarray, margin: float) -> np.ndarray:
+    """Points (..., P, 2) spread over triangles tri (..., 3, 2) shrunk by ``margin`` (empty: NaN).
 
-    The pose is that of ``body_pose``: attitude from the four feet, any height between the
-    reach bounds (``LegGeometry.height_bounds``) and above ``min_body_height``.
+    The points at least ``margin`` from every edge form the triangle scaled about its incentre
+    by (r - margin) / r (r the inradius); ``TRIANGLE_SAMPLES`` barycentric points cover it,
+    its corners included.
     """
-    n = len(cand)
-    state = np.repeat(feet[None], n, axis=0)
-    state[:, leg] = p3
-    heading = float(np.arctan2(e[1], e[0]))
-    pitch, roll = attitude(state, heading, body)
-    R = rotation_zyx(heading, pitch, roll)
-    viol = np.zeros(n)
-    # [choice] a foot placed du off nominal (along psi) shifts the body's advance over its stance by du
-    du = np.maximum((cand - nominal) @ e, -params.step_length)
-    own = np.zeros((n, 4), dtype=bool)
-    own[:, leg] = True
-    for b, stance in ((np.broadcast_to(b0, cand.shape), np.ones((n, 4), dtype=bool)),
-                      (b1[None, :] + du[:, None] * e, own)):
-        z_lo, z_hi = geometry.height_bounds(state, stance, b, R, params.reach_min_fraction,
-                                            params.reach_max_fraction)
-        z_lo = np.maximum(z_lo, lowest_body_z(state, heading, b, body, geometry))
-        viol = np.maximum(viol, np.nan_to_num(z_lo - z_hi, posinf=1.0))
-    return viol
+    side = np.stack([np.linalg.norm(tri[..., (i + 1) % 3, :] - tri[..., (i + 2) % 3, :], axis=-1)
+                     for i in range(3)], axis=-1)
+    perimeter = np.maximum(np.sum(side, axis=-1), MIN_PERIMETER)
+    u, v = tri[..., 1, :] - tri[..., 0, :], tri[..., 2, :] - tri[..., 0, :]
+    r = np.abs(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]) / perimeter
+    centre = np.einsum("...i,...ij->...j", side, tri) / perimeter[..., None]
+    scale = np.where(r > margin, (r - margin) / np.maximum(r, MIN_PERIMETER), np.nan)
+    shrunk = centre[..., None, :] + scale[..., None, None] * (tri - centre[..., None, :])
+    return np.einsum("pk,...kj->...pj", BARYCENTRIC, shrunk)
 
 
-def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, geometry, params, body, e, k,
+def _reach_tests(state: np.ndarray, leg: int, b_own: np.ndarray, next_leg: int, heading: float,
+                 geometry: LegGeometry, params: FootholdParams, body: BodyParams,
+                 margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three reach tests of candidate foot sets ``state`` (n, 4, 3) (``leg`` the new foot), each (n,) bool.
+
+    A body in the pose of ``body_pose`` (attitude from the four feet, any height between the
+    reach bounds of ``LegGeometry.height_bounds`` and above ``min_body_height``) reaches:
+    1. the new foot alone from the body at ``b_own`` (n, 2), its estimated end of stance;
+    2. all four feet from some COG point of this swing's support triangle (the other three
+       feet), shrunk by the design ``margin`` (touch-down);
+    3. all four feet from some COG point of the next swing's (``next_leg`` lifts off) likewise.
+    The COG planner keeps the COG in those regions during the swings; COG xy = body xy + (R com_B)xy.
+    """
+    plane = feet_plane(state, heading)
+    R = rotation_zyx(heading, *attitude_of(plane, body))[:, None]  # (n, 1, 3, 3)
+    n = state.shape[0]
+    touch = shrunk_triangle_points(state[0, np.delete(np.arange(4), leg), :2], margin)  # the candidate is not in it
+    lift = shrunk_triangle_points(state[:, np.delete(np.arange(4), next_leg), :2], margin)
+    pts = np.concatenate([np.broadcast_to(touch, (n, *touch.shape)), lift], axis=1)  # (n, 2P, 2)
+    xy = np.concatenate([pts - (R @ geometry.com_B)[..., :2], b_own[:, None, :]], axis=1)  # (n, 2P + 1, 2)
+    stance = np.ones((1, xy.shape[1], 4), dtype=bool)
+    stance[0, -1] = np.arange(4) == leg
+    z_lo, z_hi = geometry.height_bounds(state[:, None], stance, xy, R, params.reach_min_fraction,
+                                        params.reach_max_fraction)
+    lowest = plane_height_of(tuple(x[:, None] for x in plane), heading, xy) - geometry.foot_radius \
+        + body.min_body_height
+    ok = np.maximum(z_lo, lowest) <= z_hi  # NaN points (empty shrunk triangle) compare False
+    P = BARYCENTRIC.shape[0]
+    return ok[:, -1], np.any(ok[:, :P], axis=1), np.any(ok[:, P:2 * P], axis=1)
+
+
+def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k, margin: float,
             min_advance: float = -np.inf) -> np.ndarray:
-    """Cheapest admissible candidate for one step; PlanningError with the rejection counts."""
+    """Cheapest admissible candidate for one step; PlanningError with the rejection counts.
+
+    The reach tests (end of stance, touch-down in this swing's support triangle, next lift-off
+    in the next swing's) are the costly ones: they run on the cells that pass the ground and
+    progress checks, in cost order, ``REACH_CHUNK`` at a time, until one passes.
+    """
     z = np.asarray(hm.height(cand[:, 0], cand[:, 1]), dtype=float)
     res = hm.resolution
     i = np.clip(np.round((cand[:, 0] - hm.x0) / res).astype(int), 0, hm.shape[0] - 1)
@@ -273,26 +332,45 @@ def _choose(hm, feat, feet, leg, nominal, cand, b0, b1, geometry, params, body, 
     pz = z + geometry.foot_radius
     others = np.delete(feet, leg, axis=0)
     p3 = np.column_stack([cand, pz])
-    viol = _reach_violation(feet, leg, p3, cand, nominal, b0, b1, geometry, body, params, e)
+    step = (cand - feet[leg, :2]) @ e
     checks = {
         "unknown/off-map": known,
         "slope": np.nan_to_num(slope, nan=np.inf) <= params.max_slope,
         "rough/crack": np.nan_to_num(rng, nan=np.inf) <= params.max_patch_range,
         "near edge": edge_d >= params.min_edge_distance,
         "height difference": np.abs(np.where(known, pz, np.inf) - np.mean(others[:, 2])) <= params.max_height_diff,
-        "out of reach": viol <= 0.0,
-        "no progress (stalled)": (cand - feet[leg, :2]) @ e >= min_advance,
     }
-    ok = np.logical_and.reduce(list(checks.values()))
-    if not np.any(ok):
-        counts = ", ".join(f"{name}: {int(np.sum(~mask))}" for name, mask in checks.items())
-        raise PlanningError(f"step {k} ({contract.LEGS[leg]}): no admissible foothold among {len(cand)} cells "
-                            f"around ({nominal[0]:.3f}, {nominal[1]:.3f}); rejected by {counts}")
-    step = (cand - feet[leg, :2]) @ e
+    terrain = np.logical_and.reduce(list(checks.values()))
+    checks["no progress (stalled)"] = step >= min_advance
+    ok = terrain & checks["no progress (stalled)"]
     cost = (params.w_slope * slope + params.w_roughness * rng
             + params.w_edge * np.maximum(0.0, params.edge_preferred - edge_d)
             + params.w_nominal * np.sum((cand - nominal) ** 2, axis=1)
             + params.w_step * (step - params.step_length) ** 2)
-    cost = np.where(ok, cost, np.inf)
-    best = int(np.argmin(cost))
-    return p3[best]
+    # [choice] step over, not up to, an obstacle: if the nominal target itself is on bad ground
+    # (a gap, an edge, a crack), admissible cells beyond it along psi come first
+    at_nominal = int(np.argmin(np.sum((cand - nominal) ** 2, axis=1)))
+    beyond = ~terrain[at_nominal] & ((cand - nominal) @ e > 0.0)
+    order = np.flatnonzero(ok)
+    order = order[np.lexsort((cost[order], ~beyond[order]))]
+    heading = float(np.arctan2(e[1], e[0]))
+    nxt = contract.LEGS.index(contract.SWING_ORDER[(contract.SWING_ORDER.index(contract.LEGS[leg]) + 1) % 4])
+    fails = dict.fromkeys(REACH_CHECKS, 0)
+    # [choice] a foot placed du off nominal (along psi) shifts the body's advance over its stance by du
+    du = np.maximum((cand - nominal) @ e, -params.step_length)
+    bounds = np.minimum(order.size, np.r_[0, REACH_FIRST_CHUNK:order.size + REACH_CHUNK:REACH_CHUNK])
+    for c0, c1 in pairwise(np.unique(bounds)):
+        idx = order[c0:c1]
+        state = np.repeat(feet[None], idx.size, axis=0)
+        state[:, leg] = p3[idx]
+        own, touch, lift = _reach_tests(state, leg, b1[None, :] + du[idx, None] * e, nxt, heading, geometry,
+                                        params, body, margin)
+        for name, passed, before in zip(REACH_CHECKS, (own, touch, lift), (True, own, own & touch), strict=True):
+            fails[name] += int(np.sum(before & ~passed))
+        good = np.flatnonzero(own & touch & lift)
+        if good.size:
+            return p3[idx[good[0]]]
+    counts = ", ".join([f"{name}: {int(np.sum(~mask))}" for name, mask in checks.items()]
+                       + [f"{name}: {n} of the {order.size} left" if n else f"{name}: 0" for name, n in fails.items()])
+    raise PlanningError(f"step {k} ({contract.LEGS[leg]}): no admissible foothold among {len(cand)} cells "
+                        f"around ({nominal[0]:.3f}, {nominal[1]:.3f}); rejected by {counts}")

@@ -29,7 +29,7 @@ SAMPLES_PER_SWING = 40
 MARGIN_TOL = 2e-3  # m: SI/SO are on the shifted diagonals; stretched swings may bulge by < 2 mm
 CLEARANCE_TOL = 2e-3  # m: the planner's 5 mm profile vs the 1 cm map cells
 END_COLUMN = 0.02  # m: no clearance asked this close (horizontally) to lift-off / touch-down
-COURSES = ("flat", "steps", "slope", "barrier", "rocks", "round_rocks", "logs")
+COURSES = ("flat", "steps", "gap", "slope", "barrier", "rocks", "round_rocks", "logs")
 WIDE_GAP = 0.26  # m: wider than a static crawl with a 0.177 m leg can cross
 
 
@@ -77,12 +77,7 @@ def _triangle_margin(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return best
 
 
-GAP = pytest.param("gap", marks=pytest.mark.xfail(
-    reason="16 cm gap: the hind legs cross last and the COG, pushed ahead by the front triangle, leaves them "
-           "a 0.16 m reach back: the body dips below the knee's folding limit (see report)", strict=False))
-
-
-@pytest.mark.parametrize("name", [*COURSES, GAP])
+@pytest.mark.parametrize("name", COURSES)
 def test_course_plan_is_valid(name, robot):
     plan, hm = _planned(name)
     goal_x = load_course(name).goal_x
@@ -158,5 +153,14 @@ def test_a_26cm_gap_is_infeasible_for_a_static_crawl():
     """A 26 cm gap (platform edges at 0.50 and 0.76): no statically stable crawl with a 0.177 m
     leg crosses it (front hip <= 0.48 + 0.101, target >= 0.78): a clear error, not a bad plan."""
     hm = _gap_widened(WIDE_GAP)
-    with pytest.raises(PlanningError, match=r"no admissible foothold.*out of reach"):
+    with pytest.raises(PlanningError, match=r"no admissible foothold.*height difference: [1-9]"):
         make_plan(hm, (0.0, 0.0, 0.0), (load_course("gap").goal_x, 0.0), _params())
+
+
+def test_vectorised_contacts_equal_the_per_time_queries():
+    plan, _ = _planned("gap")
+    ts = np.concatenate([np.linspace(-1.0, plan.duration + 1.0, 301), [s.t_liftoff for s in plan.steps],
+                         [s.t_touchdown for s in plan.steps]])
+    feet, stance = plan.contacts_at(ts)
+    np.testing.assert_array_equal(feet, np.array([plan.footholds_at(t) for t in ts]))
+    np.testing.assert_array_equal(stance, np.array([plan.stance_at(t) for t in ts]))
