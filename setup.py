@@ -34,6 +34,7 @@ setup(
             "ldog_replay = ldog_tools.replay:main",
             "ldog_walk = ldog_tools.walk:main",
             "ldog_report = ldog_tools.report:main",
+            "ldog_experiment = ldog_tools.experiment:main",
         ],
     },
 )

@@ -1,0 +1,63 @@
+# Defaults of `ldog_experiment` (ldog_tools/experiment_config.py validates every key).
+# SI units (m, s, N s) unless a key says cm. Paper Sec. V; see README "Experiments".
+ldog_experiment:
+  trial:
+    # The Table I trial: a flat approach, an unperceived box (config/courses.yaml
+    # obstacle_footprint, 5 x 10 cm) under the left feet's swing path. A trial is made as
+    # short as the question allows: the robot starts with its front feet `approach` before
+    # the obstacle's near edge and the goal is obstacle_x + body_length + goal_margin, so
+    # that at the goal (reached within contract.GOAL_TOLERANCE) all four feet are past it.
+    course: flat
+    obstacle_x: 0.45          # m, obstacle centre (course frame)
+    obstacle_y: 0.06          # m, under the left feet (nominal foot y = +0.060)
+    approach: 0.06            # m, front foot centre to the obstacle's near edge at the start
+    body_length: 0.30         # m, LittleDog is about 0.30 m long
+    goal_margin: 0.02         # m
+    # time limit: the plan's end plus ldog_tools.batch.PLAN_END_MARGIN
+  variation:
+    # Per-trial variation, drawn from the trial's seed (the same seed gives the same draws
+    # to every controller and height: paired comparisons). Uniform half-ranges:
+    obstacle_x_jitter: 0.01   # m
+    obstacle_y_jitter: 0.01   # m
+    start_x_jitter: 0.01      # m
+    start_y_jitter: 0.01      # m
+    friction_jitter: 0.1      # foot friction coefficient, around config/sim.yaml's 0.8
+    # Sensor noise (standard deviations), seeded by the simulator with the trial seed:
+    noise_joint_angle: 0.0005     # rad (a 12-bit encoder step is ~0.0015)
+    noise_joint_velocity: 0.01    # rad/s
+    noise_foot_force: 0.05        # N
+    noise_mocap_position: 0.0     # m; 0.0002 (white, per tick) made HG-PD fall on flat ground
+                                  # after 2.7 s instead of 12.6 s (README "Experiments"), so it is off
+  table1:
+    heights_cm: [1, 2, 3, 4, 5, 6, 7]
+    trials: 3
+    first_seed: 0
+  quick:
+    # `--quick` (tests, CI): 3 controllers x 3 heights x 1 trial
+    controllers: ["HG-PD", "LG-PD", "LG-F/ID"]
+    heights_cm: [1, 3, 5]
+    trials: 1
+  terrains:
+    courses: ["steps", "gap", "slope", "barrier", "rocks", "round_rocks", "logs"]
+    controllers: ["LG-F/ID", "HG-PD"]
+    trials: 1
+  mismatch:
+    # controller model: every mass and inertia x (1 + level), trunk COM shifted by com_offsets_x
+    levels: [-0.3, -0.15, 0.0, 0.15, 0.3]
+    com_offsets_x: [0.0, 0.01]    # m, body frame x
+    controllers: ["LG-ID", "LG-F/ID", "MG-ID", "MG-PD"]
+    height_cm: 0                  # no obstacle: the model error alone
+    trials: 1
+  push:
+    # lateral (+y) force on the body for `duration` from `time` after the start; the trial
+    # passes if the robot has not fallen `survive` seconds after the push began
+    impulses: [0.05, 0.1, 0.2, 0.3, 0.4, 0.6]   # N s
+    duration: 0.1             # s
+    time: 4.0                 # s of sim time (the walk starts at the planner's start_delay)
+    survive: 3.0              # s
+    controllers: ["HG-PD", "MG-PD", "LG-ID", "LG-F/ID"]
+    trials: 1
+  tracking:
+    controller: "LG-F/ID"
+    joint: "lf_knee"
+    height_cm: 0

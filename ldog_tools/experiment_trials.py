@@ -1,0 +1,170 @@
+"""One experiment trial: what it is (``Trial``), how it is run, and its result file.
+
+A trial is fully defined by its ``Trial`` fields and ``config/experiments.yaml``; its
+``spec`` (the simulator config, goal, time limit, push, model error) is stored in the
+result file, so a re-run keeps a finished trial only if it would be run the same way.
+Per-trial variation (obstacle position, start position, foot friction) is drawn from the
+trial seed alone, so every controller and height sees the same draws for a given seed;
+sensor noise is seeded by the simulator with the same seed.
+
+Files (written atomically: a temporary file, then ``os.replace``):
+``trials/<id>.json`` the result (its presence means "finished"), ``bags/<id>.npz`` the
+trial's per-tick arrays (float32, compressed), unless bags are off.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ldog_control.robot_model import foot_positions, load_robot
+from ldog_sim.sim_config import DEFAULTS as SIM_DEFAULTS
+from ldog_sim.sim_config import SimConfig
+from ldog_sim.terrain import load_course
+from ldog_tools.experiment_config import CM, ExperimentConfig
+from ldog_tools.model_error import perturbed_robot
+from msg_defs.resources import config_path, load_yaml
+
+EXPERIMENTS = ("table1", "terrains", "mismatch", "push")
+TRIALS_DIR = "trials"
+BAGS_DIR = "bags"
+VARIATION_STREAM = 20090101
+"""Mixed with the trial seed so the variation draws are independent of the sim's noise stream."""
+BAG_ARRAYS = ("q", "v", "tau", "tau_ff", "forces", "forces_predicted", "q_d")
+PUSH_AXIS = np.array([0.0, 1.0, 0.0])
+"""Pushes are lateral: +y in W (to the robot's left)."""
+PASS_OUTCOMES = ("goal",)
+PUSH_PASS_OUTCOMES = ("goal", "time_limit")
+"""A push trial passes if the robot is still up when its time limit (push + survive) ends."""
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One walk of an experiment; ``seed`` selects the variation draws and the sensor noise."""
+
+    experiment: str
+    controller: str
+    seed: int
+    course: str = "flat"
+    height_cm: float = 0.0
+    model_error: float = 0.0
+    com_offset_x: float = 0.0
+    push_impulse: float = 0.0
+
+    @property
+    def trial_id(self) -> str:
+        """A file-name-safe unique name, e.g. ``table1_LG-FID_h3_s0``."""
+        parts = [self.experiment, self.controller.replace("/", ""), self.course if self.experiment == "terrains"
+                 else "", f"h{self.height_cm:g}" if self.experiment in ("table1", "mismatch") else "",
+                 f"e{self.model_error:+g}_c{self.com_offset_x:+g}" if self.experiment == "mismatch" else "",
+                 f"j{self.push_impulse:g}" if self.experiment == "push" else "", f"s{self.seed}"]
+        return "_".join(p for p in parts if p)
+
+    def passed(self, outcome: str) -> bool:
+        return outcome in (PUSH_PASS_OUTCOMES if self.experiment == "push" else PASS_OUTCOMES)
+
+
+def front_foot_offset() -> float:
+    """Forward distance (m) of the front feet from the body origin in the nominal posture."""
+    robot = load_robot()
+    return float(foot_positions(robot, robot.data(), robot.q_nominal)[:, 0].max() - robot.q_nominal[0])
+
+
+def trial_spec(trial: Trial, cfg: ExperimentConfig) -> dict:
+    """Everything ``run_walk`` gets for this trial, as plain JSON-able values."""
+    geo, var = cfg.trial, cfg.variation
+    rng = np.random.default_rng([VARIATION_STREAM, trial.seed])
+    jitter = {k: float(rng.uniform(-1.0, 1.0) * getattr(var, f"{k}_jitter"))
+              for k in ("obstacle_x", "obstacle_y", "start_x", "start_y", "friction")}
+    sim = replace(SIM_DEFAULTS, course=trial.course, seed=trial.seed,
+                  foot_friction=SIM_DEFAULTS.foot_friction + jitter["friction"],
+                  noise_joint_angle=var.noise_joint_angle, noise_joint_velocity=var.noise_joint_velocity,
+                  noise_foot_force=var.noise_foot_force, noise_mocap_position=var.noise_mocap_position,
+                  start_y=jitter["start_y"])
+    goal, time_limit, push = None, None, None
+    if trial.experiment in ("table1", "mismatch"):
+        near_edge = geo.obstacle_x - float(load_yaml(config_path("courses"))["obstacle_footprint"]["sx"]) / 2
+        sim = replace(sim, obstacle_height=trial.height_cm * CM, obstacle_x=geo.obstacle_x + jitter["obstacle_x"],
+                      obstacle_y=geo.obstacle_y + jitter["obstacle_y"],
+                      start_x=near_edge - geo.approach - front_foot_offset() + jitter["start_x"])
+        goal = [geo.goal_x, 0.0]
+    else:
+        sim = replace(sim, start_x=jitter["start_x"])
+        goal = [load_course(trial.course).goal_x, 0.0]
+    if trial.experiment == "push":
+        p = cfg.push
+        push = [p.time, (PUSH_AXIS * trial.push_impulse / p.duration).tolist(), p.duration]
+        time_limit = p.time + p.survive
+    return {"trial": asdict(trial), "sim": asdict(sim), "goal": goal, "time_limit": time_limit, "push": push,
+            "model_error": {"scale_error": trial.model_error, "com_offset_B": [trial.com_offset_x, 0.0, 0.0]}}
+
+
+def _atomic_write(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def result_path(out: Path, trial: Trial) -> Path:
+    return out / TRIALS_DIR / f"{trial.trial_id}.json"
+
+
+def load_result(path: Path) -> dict | None:
+    """A finished trial's result, or None if the file is missing or unreadable (then it is re-run)."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _finite(x):
+    """JSON has no NaN: non-finite floats become null."""
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    return x
+
+
+def run_trial(trial: Trial, cfg: ExperimentConfig, out: Path, bags: bool) -> dict:
+    """Run one trial, write its bag and result file; the result."""
+    from ldog_tools.batch import run_walk
+
+    spec = trial_spec(trial, cfg)
+    me = spec["model_error"]
+    controller_robot = None
+    if me["scale_error"] or any(me["com_offset_B"]):
+        controller_robot = perturbed_robot(load_robot(), me["scale_error"], me["com_offset_B"])
+    push = spec["push"]
+    t0 = time.perf_counter()
+    rec = run_walk(SimConfig(**spec["sim"]), trial.controller, goal=tuple(spec["goal"]),
+                   time_limit=spec["time_limit"], controller_robot=controller_robot,
+                   push=None if push is None else (push[0], np.asarray(push[1]), push[2]))
+    wall = time.perf_counter() - t0
+    bag = ""
+    if bags and len(rec.t):
+        bag_file = out / BAGS_DIR / f"{trial.trial_id}.npz"
+        arrays = {k: np.asarray(getattr(rec, k), dtype=np.float32) for k in BAG_ARRAYS}
+
+        def write_bag(f):
+            np.savez_compressed(f, t=rec.t, plan_start=np.float64(rec.plan_start), **arrays)
+
+        _atomic_write(bag_file, write_bag)
+        bag = str(bag_file.relative_to(out))
+    result = {"id": trial.trial_id, "spec": spec, "outcome": rec.outcome, "passed": trial.passed(rec.outcome),
+              "error": rec.error, "numbers": _finite(rec.numbers), "ticks": len(rec.t), "wall_s": wall, "bag": bag}
+    text = json.dumps(result, indent=1).encode()
+    _atomic_write(result_path(out, trial), lambda f: f.write(text))
+    return result

@@ -1,0 +1,217 @@
+"""ldog_experiment: the --quick Table I sweep (structure, resume, a finding), tracking, merge, model error.
+
+The quick sweep (3 controllers x 3 heights x 1 trial) runs once per module, in two halves
+as a resumed sweep would: ``--shard 0/2`` first, then the whole sweep, which must compute
+only the trials the first half did not.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ldog_tools.batch import default_planner_params
+from ldog_tools.experiment import main
+from ldog_tools.experiment_config import CM, ExperimentConfig
+from ldog_tools.experiment_tables import TABLE1_COLUMNS
+from ldog_tools.experiment_trials import Trial, trial_spec
+from ldog_tools.metrics import feedforward_share
+from ldog_tools.model_error import perturbed_robot
+from msg_defs import contract
+from msg_defs.errors import ConfigError
+from msg_defs.resources import config_path
+
+SUMMARY = re.compile(r"table1: (\d+) trials \((\d+) computed, (\d+) kept, (\d+) failed\)")
+SWEEP_TIMEOUT = 600.0
+PNG_MAGIC = b"\x89PNG"
+
+
+def _run(*args: str) -> str:
+    done = subprocess.run([sys.executable, "-m", "ldog_tools.experiment", *args], capture_output=True, text=True,
+                          timeout=SWEEP_TIMEOUT, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
+def _counts(stdout: str) -> tuple[int, int, int, int]:
+    m = SUMMARY.search(stdout)
+    assert m, stdout
+    return tuple(int(x) for x in m.groups())
+
+
+@pytest.fixture(scope="module")
+def cfg() -> ExperimentConfig:
+    return ExperimentConfig.load()
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory, cfg):
+    out = tmp_path_factory.mktemp("table1")
+    first = _run("table1", "--quick", "--shard", "0/2", "--jobs", "2", "--out", str(out))
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "trials").glob("*.json")}
+    second = _run("table1", "--quick", "--jobs", "2", "--out", str(out))
+    results = [json.loads(p.read_text()) for p in sorted((out / "trials").glob("*.json"))]
+    return {"out": out, "first": _counts(first), "second": _counts(second), "stamps": stamps, "results": results}
+
+
+def test_resume_recomputes_nothing_finished(sweep, cfg):
+    q = cfg.quick
+    total = len(q.controllers) * len(q.heights_cm) * q.trials
+    half = (total + 1) // 2  # shard 0/2 takes trials 0, 2, 4, ...
+    assert sweep["first"] == (half, half, 0, 0)
+    assert sweep["second"] == (total, total - half, half, 0)
+    out = sweep["out"]
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "trials").glob("*.json")
+            if p.name in sweep["stamps"]} == sweep["stamps"]  # finished files untouched
+    assert len(sweep["results"]) == total and len(list((out / "bags").glob("*.npz"))) == total
+
+
+def test_table1_files(sweep, cfg):
+    out, q = sweep["out"], cfg.quick
+    records = json.loads((out / "table1.json").read_text())
+    assert all(tuple(r) == TABLE1_COLUMNS for r in records)
+    assert {(r["controller"], r["height_cm"]) for r in records} == {(c, float(h)) for c in q.controllers
+                                                                     for h in q.heights_cm}
+    with open(out / "table1.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == TABLE1_COLUMNS and len(rows) == len(records)
+    # the table against the trial files themselves (passes = outcome 'goal', errors = the trial's)
+    by_cell = {(r["spec"]["trial"]["controller"], r["spec"]["trial"]["height_cm"]): r for r in sweep["results"]}
+    for rec in records:
+        trial = by_cell[(rec["controller"], rec["height_cm"])]
+        assert rec["trials"] == 1 and rec["passes"] == int(trial["outcome"] == "goal")
+        assert rec["foothold_error_mm_mean"] == pytest.approx(trial["numbers"]["foothold_error_mm_mean"])
+    md = (out / "table1.md").read_text().splitlines()
+    header = next(line for line in md if line.startswith("| obstacle"))
+    assert [c.strip() for c in header.strip("|").split("|")][1:] == [c for c in q.controllers]  # paper's order
+    body = [line for line in md if re.match(r"\| \d+ cm \|", line)]
+    assert len(body) == len(q.heights_cm) and all(set(c.strip()) <= {"P", "F"} for line in body
+                                                   for c in line.strip("|").split("|")[1:])
+    assert any(line.startswith("| avg. foothold error (mm)") for line in md)
+    assert (out / "table1.png").read_bytes()[:4] == PNG_MAGIC
+
+
+def _cell(sweep, controller: str, height: float) -> dict:
+    return next(r for r in sweep["results"] if r["spec"]["trial"]["controller"] == controller
+                and r["spec"]["trial"]["height_cm"] == height)
+
+
+def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
+    """Paper Sec. V: with LG, PD cannot take a single step and ID makes low gains usable;
+    foothold tracking error grows as gains fall.
+
+    One single-leg step moves the body a quarter of the planned step length (the four legs
+    swing in turn), so "no step" = the body advanced less than that before LG-PD fell.
+    Measured (README "Experiments"): LG-PD falls within 3 s having moved at most 13 mm,
+    LG-F/ID walks 27 to 210 mm and stays up longer; HG-PD's mean foothold error is about
+    half of LG-PD's. (The paper's main finding, LG-F/ID passing heights HG-PD fails, is NOT
+    asserted: at 1 cm and more every controller falls here, see the README.)
+    """
+    one_step = default_planner_params().footholds.step_length / len(contract.LEGS)
+    seen, errors = [], {"HG-PD": [], "LG-PD": []}
+    for h in cfg.quick.heights_cm:
+        lg_fid, lg_pd, hg_pd = (_cell(sweep, c, float(h)) for c in ("LG-F/ID", "LG-PD", "HG-PD"))
+        n_fid, n_pd = lg_fid["numbers"], lg_pd["numbers"]
+        seen.append(f"{h} cm: LG-PD {lg_pd['outcome']} {n_pd['distance_m']:.3f} m at {n_pd['sim_time_s']:.1f} s, "
+                    f"LG-F/ID {lg_fid['outcome']} {n_fid['distance_m']:.3f} m at {n_fid['sim_time_s']:.1f} s")
+        assert lg_pd["outcome"] == "fell" and n_pd["distance_m"] < one_step, seen
+        assert lg_fid["outcome"] == "goal" or (n_fid["distance_m"] > n_pd["distance_m"]
+                                               and n_fid["sim_time_s"] > n_pd["sim_time_s"]), seen
+        errors["HG-PD"].append(hg_pd["numbers"]["foothold_error_mm_mean"])
+        errors["LG-PD"].append(n_pd["foothold_error_mm_mean"])
+    assert np.mean(errors["HG-PD"]) < np.mean(errors["LG-PD"]), errors
+    print("\n".join(seen), errors)
+
+
+def test_tracking_from_bags(sweep, tmp_path, capsys):
+    """Fig. 5 numbers from the bags: LG-F/ID's command is mostly feed-forward; PD has none."""
+    out = sweep["out"]
+    lg = _cell(sweep, "LG-F/ID", float(ExperimentConfig.load().quick.heights_cm[0]))
+    hg = _cell(sweep, "HG-PD", float(ExperimentConfig.load().quick.heights_cm[0]))
+    shares = {}
+    for name, rec in (("lg", lg), ("hg", hg)):
+        assert main(["tracking", "--bag", str(out / rec["bag"]), "--out", str(tmp_path / name)]) == 0
+        shares[name] = json.loads((tmp_path / name / "tracking.json").read_text())["feedforward_share"]
+        assert (tmp_path / name / "tracking.png").read_bytes()[:4] == PNG_MAGIC
+    assert shares["lg"] > 0.5 and shares["hg"] == 0.0, shares
+    # the bag holds the trial's arrays: its ticks, and the trial's own share over all of them (float32)
+    with np.load(out / lg["bag"]) as f:
+        assert f["q"].shape == (lg["ticks"], 19)
+        tau, ff = f["tau"].astype(float), f["tau_ff"].astype(float)
+    assert feedforward_share(ff, tau - ff) == pytest.approx(lg["numbers"]["feedforward_share"], rel=1e-4)
+
+
+def test_merge_of_one_folder_reproduces_the_table(sweep, tmp_path):
+    assert main(["merge", str(sweep["out"]), "--out", str(tmp_path)]) == 0
+    assert json.loads((tmp_path / "table1.json").read_text()) == json.loads((sweep["out"] / "table1.json").read_text())
+    assert len(list((tmp_path / "trials").glob("*.json"))) == len(sweep["results"])
+
+
+def test_variation_is_paired_and_in_range(cfg):
+    a, b = (trial_spec(Trial("table1", c, 3, height_cm=2.0), cfg) for c in ("HG-PD", "LG-F/ID"))
+    assert a["sim"] == b["sim"] and a["goal"] == b["goal"]  # same seed: same obstacle, start, friction, noise seed
+    c = trial_spec(Trial("table1", "HG-PD", 4, height_cm=2.0), cfg)
+    assert c["sim"]["obstacle_x"] != a["sim"]["obstacle_x"] and c["sim"]["seed"] == 4
+    v, g = cfg.variation, cfg.trial
+    for s in (a, c):
+        assert abs(s["sim"]["obstacle_x"] - g.obstacle_x) <= v.obstacle_x_jitter
+        assert abs(s["sim"]["obstacle_y"] - g.obstacle_y) <= v.obstacle_y_jitter
+        assert s["sim"]["obstacle_height"] == pytest.approx(2.0 * CM)
+        assert s["goal"][0] == pytest.approx(g.obstacle_x + g.body_length + g.goal_margin)
+    # the front feet start `approach` (within the jitters) before the obstacle's near edge
+    from ldog_tools.experiment_trials import front_foot_offset
+
+    gap = a["sim"]["obstacle_x"] - 0.025 - (a["sim"]["start_x"] + front_foot_offset())
+    assert abs(gap - g.approach) <= v.obstacle_x_jitter + v.start_x_jitter + 1e-12
+
+
+@pytest.mark.parametrize("error", [-0.3, 0.15, 0.3])
+def test_model_error_scales_mass_and_moves_com(robot, error):
+    offset = np.array([0.01, -0.005, 0.0])
+    bad = perturbed_robot(robot, error, offset)
+    assert bad.total_mass == pytest.approx((1 + error) * robot.total_mass, rel=1e-12)
+    q = robot.q_nominal
+    com_true = pin.centerOfMass(robot.model, robot.data(), q)
+    com_bad = pin.centerOfMass(bad.model, bad.data(), q)
+    trunk = robot.model.inertias[1].mass
+    np.testing.assert_allclose(com_bad - com_true, trunk * offset / robot.total_mass, atol=1e-12)
+    for j in range(2, robot.model.njoints):  # every leg link's rotational inertia scaled, COM kept
+        np.testing.assert_allclose(bad.model.inertias[j].inertia, (1 + error) * robot.model.inertias[j].inertia)
+        np.testing.assert_allclose(bad.model.inertias[j].lever, robot.model.inertias[j].lever)
+    assert robot.total_mass == pytest.approx(pin.computeTotalMass(robot.model))  # the true model is untouched
+
+
+def test_model_error_refuses_bad_values(robot):
+    with pytest.raises(ConfigError, match=r"scale_error=-1\.0"):
+        perturbed_robot(robot, -1.0)
+    with pytest.raises(ConfigError, match="com_offset_B"):
+        perturbed_robot(robot, 0.0, (0.5, 0.0, 0.0))
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["table1", "--shard", "2/2"], "--shard '2/2'"),
+    (["table1", "--controllers", "XG-PD"], "XG-PD"),
+    (["table1", "--heights", "1,12"], "12"),
+    (["table1", "--trials", "2", "--seeds", "0-3"], "not both"),
+    (["push", "--jobs", "0"], "--jobs=0"),
+])
+def test_bad_input_is_one_line_and_exit_2(argv, needle, tmp_path, capsys):
+    assert main([*argv, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "trials").exists()  # nothing ran
+
+
+def test_config_refuses_unknown_keys(tmp_path, cfg):
+    text = config_path("experiments").read_text()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("approach:", "aproach:"))
+    with pytest.raises(ConfigError, match="aproach"):
+        ExperimentConfig.load(str(bad))
