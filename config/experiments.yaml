@@ -51,7 +51,8 @@ ldog_experiment:
   push:
     # lateral (+y) force on the body for `duration` from `time` after the start; the trial
     # passes if the robot has not fallen `survive` seconds after the push began
-    impulses: [0.05, 0.1, 0.2, 0.3, 0.4, 0.6]   # N s
+    # impulse 0 is the walk without a push: a controller that falls then is not tested by pushes
+    impulses: [0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.6]   # N s
     duration: 0.1             # s
     time: 4.0                 # s of sim time (the walk starts at the planner's start_delay)
     survive: 3.0              # s

@@ -27,7 +27,8 @@ EXIT_TRIAL_ERROR = 1
 EXIT_BAD_INPUT = 2
 QUICK_TRIALS = 1
 QUICK_AXIS = 2
-"""``--quick`` outside table1: the first this-many entries of each swept axis, one trial."""
+"""``--quick`` outside table1: the first this-many entries of each swept axis (every this-many-th
+model-error level, so that the extremes and 0 stay), one trial."""
 
 
 def _list(text: str, name: str, cast=str) -> tuple:
@@ -89,7 +90,7 @@ def build_trials(cmd: str, args: argparse.Namespace, cfg: ExperimentConfig) -> l
     if cmd == "terrains":
         return [Trial(cmd, c, seed, course=k) for c in ctrls for k in _pick(args, s.courses) for seed in seeds]
     if cmd == "mismatch":
-        levels = (min(s.levels), max(s.levels)) if args.quick else s.levels
+        levels = s.levels[::QUICK_AXIS] if args.quick else s.levels
         return [Trial(cmd, c, seed, height_cm=float(s.height_cm), model_error=float(e), com_offset_x=float(d))
                 for c in ctrls for e in levels for d in _pick(args, s.com_offsets_x) for seed in seeds]
     return [Trial(cmd, c, seed, push_impulse=float(j)) for c in ctrls for j in _pick(args, s.impulses)

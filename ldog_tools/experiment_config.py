@@ -165,7 +165,7 @@ class PushSettings:
 
     def __post_init__(self) -> None:
         for j in self.impulses:
-            check_range("push.impulses", j, 0.0, 100.0, low_open=True)
+            check_range("push.impulses", j, 0.0, 100.0)
         check_range("push.duration", self.duration, 0.0, 10.0, low_open=True)
         check_range("push.time", self.time, 0.0, 100.0)
         check_range("push.survive", self.survive, self.duration, 100.0)

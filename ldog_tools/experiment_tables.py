@@ -149,15 +149,16 @@ def _heat_map(path: Path, heights: list[float], cols: list[str], cell: dict) -> 
     plt.close(fig)
 
 
-def _summary_grid(rows: list[dict], out: Path, name: str, row_key: str, title: str,
-                  cell_text: Callable[[dict], str], row_name: Callable[[object], str] = str) -> list[dict]:
-    records = aggregate(rows, ("controller", row_key))
+def _summary_grid(rows: list[dict], out: Path, name: str, row_keys: tuple[str, ...], title: str,
+                  cell_text: Callable[[dict], str], row_name: Callable[[tuple], str]) -> list[dict]:
+    """``name.{json,csv,md}``: one record per controller and ``row_keys`` value, rows sorted by those values."""
+    records = aggregate(rows, ("controller", *row_keys))
     cols = _order(r["controller"] for r in records)
-    keys = sorted({r[row_key] for r in records}, key=lambda k: (isinstance(k, str), k))
-    cell = {(r[row_key], r["controller"]): r for r in records}
-    write_records(out, name, records, ("controller", row_key, "trials", "passes", "foothold_error_mm_mean",
+    keys = sorted({tuple(r[k] for k in row_keys) for r in records})
+    cell = {(tuple(r[k] for k in row_keys), r["controller"]): r for r in records}
+    write_records(out, name, records, ("controller", *row_keys, "trials", "passes", "foothold_error_mm_mean",
                                        "foothold_error_mm_max", "distance_m_mean", "speed_mm_s_mean", "wall_s_median"))
-    md = markdown_grid(title, row_key, keys, cols,
+    md = markdown_grid(title, "/".join(row_keys), keys, cols,
                        lambda k, c: cell_text(cell[(k, c)]) if (k, c) in cell else "", row_name)
     (out / f"{name}.md").write_text(md)
     return records
@@ -169,23 +170,26 @@ def _walk_cell(rec: dict) -> str:
 
 
 def terrains(rows: list[dict], out: Path) -> list[dict]:
-    return _summary_grid(rows, out, "terrains", "course",
-                         "Realistic terrains: passes/trials, distance, speed, mean foothold error", _walk_cell)
+    return _summary_grid(rows, out, "terrains", ("course",),
+                         "Realistic terrains: passes/trials, distance, speed, mean foothold error", _walk_cell,
+                         lambda k: k[0])
 
 
 def mismatch(rows: list[dict], out: Path) -> list[dict]:
-    for r in rows:
-        r["model"] = f"mass/inertia {r['model_error']:+.0%}, COM {MM_PER_M * r['com_offset_x']:+.0f} mm"
-    return _summary_grid(rows, out, "mismatch", "model",
+    return _summary_grid(rows, out, "mismatch", ("model_error", "com_offset_x"),
                          "Controller model error (sim keeps the true robot): passes/trials, distance, speed, "
-                         "mean foothold error", _walk_cell)
+                         "mean foothold error", _walk_cell,
+                         lambda k: f"mass/inertia {k[0]:+.0%}, trunk COM {MM_PER_M * k[1]:+.0f} mm")
 
 
 def push(rows: list[dict], out: Path) -> dict[str, float | None]:
-    """Write push.{json,csv,md}; the largest impulse (N s) each controller survived with every smaller one."""
-    records = _summary_grid(rows, out, "push", "push_impulse",
-                            "Lateral push during a walk: survived/trials", lambda r: f"{r['passes']}/{r['trials']}",
-                            lambda j: f"{j:g} N s")
+    """Write push.{json,csv,md}; the largest impulse (N s) each controller survived with every smaller one.
+
+    Impulse 0 (no push) is the baseline: a controller that falls without a push survived none.
+    """
+    records = _summary_grid(rows, out, "push", ("push_impulse",),
+                            "Lateral push during a walk: survived/trials (0 N s: no push)",
+                            lambda r: f"{r['passes']}/{r['trials']}", lambda k: f"{k[0]:g} N s")
     best: dict[str, float | None] = {}
     for c in _order(r["controller"] for r in records):
         best[c] = None

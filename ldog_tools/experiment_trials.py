@@ -99,7 +99,8 @@ def trial_spec(trial: Trial, cfg: ExperimentConfig) -> dict:
         goal = [load_course(trial.course).goal_x, 0.0]
     if trial.experiment == "push":
         p = cfg.push
-        push = [p.time, (PUSH_AXIS * trial.push_impulse / p.duration).tolist(), p.duration]
+        if trial.push_impulse > 0:
+            push = [p.time, (PUSH_AXIS * trial.push_impulse / p.duration).tolist(), p.duration]
         time_limit = p.time + p.survive
     return {"trial": asdict(trial), "sim": asdict(sim), "goal": goal, "time_limit": time_limit, "push": push,
             "model_error": {"scale_error": trial.model_error, "com_offset_B": [trial.com_offset_x, 0.0, 0.0]}}
