@@ -116,6 +116,7 @@ def _report(cmd: str, summary: RunSummary, out: Path, shard: Shard) -> int:
         print(f"trial failed: {line}", file=sys.stderr)
     if shard.count > 1:
         print(f"shard {shard.index}/{shard.count} done; join the shards with: ldog_experiment merge DIR... --out OUT")
+        return EXIT_TRIAL_ERROR if summary.failed else 0
     for md in write_tables(cmd, summary.results, out):
         print(md.read_text())
     return EXIT_TRIAL_ERROR if summary.failed else 0

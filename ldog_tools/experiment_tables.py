@@ -9,6 +9,7 @@ the trial ended; a cell's mean is the mean of its trials' means, its max the lar
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 from collections.abc import Callable, Iterable
@@ -37,10 +38,15 @@ def _max(values: Iterable[float | None]) -> float | None:
     return float(np.max(v)) if v else None
 
 
+@functools.cache
+def _start_delay() -> float:
+    return float(node_parameters("planner", "ldog_planner")["start_delay"])
+
+
 def trial_row(result: dict) -> dict:
-    """One flat row per trial (``trials.csv``)."""
+    """One flat row per trial (``trials.csv``); speed = distance / (sim time - the plan's start delay)."""
     t, n = result["spec"]["trial"], result["numbers"]
-    walk_time = (n.get("sim_time_s") or 0.0) - node_parameters("planner", "ldog_planner")["start_delay"]
+    walk_time = (n.get("sim_time_s") or 0.0) - _start_delay()
     speed = MM_PER_M * n.get("distance_m", 0.0) / walk_time if walk_time > 0 else None
     row = {"id": result["id"], **t, "outcome": result["outcome"], "passed": result["passed"], "speed_mm_s": speed,
            "ticks": result["ticks"], "wall_s": result["wall_s"]}
@@ -117,6 +123,10 @@ def table1(rows: list[dict], out: Path) -> list[dict]:
         "obstacle", heights, cols, lambda h, c: _pass_cell(cell.get((h, c))), lambda h: f"{h:g} cm",
         (("avg. foothold error (mm)", lambda c: _fmt(_mean(r["foothold_error_mm_mean"] for r in per_controller[c]))),
          ("max. foothold error (mm)", lambda c: _fmt(_max(r["foothold_error_mm_max"] for r in per_controller[c])))))
+    md += "\n" + markdown_grid(
+        "Mean distance walked (m) before the goal, a fall or the time limit (numbers where the paper has P/F)",
+        "obstacle", heights, cols, lambda h, c: _fmt((cell.get((h, c)) or {}).get("distance_m_mean"), 3),
+        lambda h: f"{h:g} cm")
     (out / "table1.md").write_text(md)
     _heat_map(out / "table1.png", heights, cols, cell)
     return records
@@ -133,7 +143,7 @@ def _heat_map(path: Path, heights: list[float], cols: list[str], cell: dict) -> 
         for j, c in enumerate(cols):
             if (rec := cell.get((h, c))) is not None:
                 rate[i, j] = rec["passes"] / rec["trials"]
-    fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(cols), 1.0 + 0.5 * len(heights)))
+    fig, ax = plt.subplots(figsize=(2.5 + 0.8 * len(cols), 2.0 + 0.5 * len(heights)))
     im = ax.imshow(rate, cmap=PASS_CMAP, vmin=0.0, vmax=1.0, aspect="auto")
     for i, h in enumerate(heights):
         for j, c in enumerate(cols):

@@ -9,13 +9,16 @@ sensor noise is seeded by the simulator with the same seed.
 
 Files (written atomically: a temporary file, then ``os.replace``):
 ``trials/<id>.json`` the result (its presence means "finished"), ``bags/<id>.npz`` the
-trial's per-tick arrays (float32, compressed), unless bags are off.
+trial's per-tick arrays (float32, compressed), unless bags are off. The code version is
+recorded but not compared: after changing the controller, use a fresh output folder.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
+import subprocess
 import tempfile
 import time
 from dataclasses import asdict, dataclass, replace
@@ -39,6 +42,7 @@ VARIATION_STREAM = 20090101
 BAG_ARRAYS = ("q", "v", "tau", "tau_ff", "forces", "forces_predicted", "q_d")
 PUSH_AXIS = np.array([0.0, 1.0, 0.0])
 """Pushes are lateral: +y in W (to the robot's left)."""
+GIT_TIMEOUT = 5.0
 PASS_OUTCOMES = ("goal",)
 PUSH_PASS_OUTCOMES = ("goal", "time_limit")
 """A push trial passes if the robot is still up when its time limit (push + survive) ends."""
@@ -68,6 +72,17 @@ class Trial:
 
     def passed(self, outcome: str) -> bool:
         return outcome in (PUSH_PASS_OUTCOMES if self.experiment == "push" else PASS_OUTCOMES)
+
+
+@functools.cache
+def code_version() -> str:
+    """``git describe --always --dirty`` of the checkout, for the record ("" outside git)."""
+    try:
+        done = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=Path(__file__).parent,
+                              capture_output=True, text=True, timeout=GIT_TIMEOUT, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return done.stdout.strip() if done.returncode == 0 else ""
 
 
 def front_foot_offset() -> float:
@@ -165,7 +180,8 @@ def run_trial(trial: Trial, cfg: ExperimentConfig, out: Path, bags: bool) -> dic
         _atomic_write(bag_file, write_bag)
         bag = str(bag_file.relative_to(out))
     result = {"id": trial.trial_id, "spec": spec, "outcome": rec.outcome, "passed": trial.passed(rec.outcome),
-              "error": rec.error, "numbers": _finite(rec.numbers), "ticks": len(rec.t), "wall_s": wall, "bag": bag}
+              "error": rec.error, "numbers": _finite(rec.numbers), "ticks": len(rec.t), "wall_s": wall, "bag": bag,
+              "code": code_version()}
     text = json.dumps(result, indent=1).encode()
     _atomic_write(result_path(out, trial), lambda f: f.write(text))
     return result

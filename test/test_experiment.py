@@ -88,13 +88,18 @@ def test_table1_files(sweep, cfg):
         trial = by_cell[(rec["controller"], rec["height_cm"])]
         assert rec["trials"] == 1 and rec["passes"] == int(trial["outcome"] == "goal")
         assert rec["foothold_error_mm_mean"] == pytest.approx(trial["numbers"]["foothold_error_mm_mean"])
-    md = (out / "table1.md").read_text().splitlines()
+    table_i, distances = (out / "table1.md").read_text().split("\n\n**")  # Table I, then distance walked
+    md = table_i.splitlines()
     header = next(line for line in md if line.startswith("| obstacle"))
     assert [c.strip() for c in header.strip("|").split("|")][1:] == [c for c in q.controllers]  # paper's order
     body = [line for line in md if re.match(r"\| \d+ cm \|", line)]
     assert len(body) == len(q.heights_cm) and all(set(c.strip()) <= {"P", "F"} for line in body
                                                    for c in line.strip("|").split("|")[1:])
     assert any(line.startswith("| avg. foothold error (mm)") for line in md)
+    lg_pd = next(line for line in distances.splitlines() if line.startswith(f"| {q.heights_cm[0]:g} cm"))
+    cells = [c.strip() for c in lg_pd.strip("|").split("|")]
+    d = _cell(sweep, "LG-PD", float(q.heights_cm[0]))["numbers"]["distance_m"]
+    assert cells[1 + q.controllers.index("LG-PD")] == f"{d:.3f}"
     assert (out / "table1.png").read_bytes()[:4] == PNG_MAGIC
 
 
