@@ -17,20 +17,20 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ldog_tools.batch import default_planner_params
 from ldog_tools.experiment import main
 from ldog_tools.experiment_config import CM, ExperimentConfig
 from ldog_tools.experiment_tables import TABLE1_COLUMNS
 from ldog_tools.experiment_trials import Trial, trial_spec
 from ldog_tools.metrics import feedforward_share
 from ldog_tools.model_error import perturbed_robot
-from msg_defs import contract
 from msg_defs.errors import ConfigError
 from msg_defs.resources import config_path
 
 SUMMARY = re.compile(r"table1: (\d+) trials \((\d+) computed, (\d+) kept, (\d+) failed\)")
 SWEEP_TIMEOUT = 600.0
 PNG_MAGIC = b"\x89PNG"
+LG_PD_TOUCHDOWNS = 2
+"""LG-PD falls before its third planned touch-down (the paper: it cannot take a single step)."""
 
 
 def _run(*args: str) -> str:
@@ -112,23 +112,23 @@ def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
     """Paper Sec. V: with LG, PD cannot take a single step and ID makes low gains usable;
     foothold tracking error grows as gains fall.
 
-    One single-leg step moves the body a quarter of the planned step length (the four legs
-    swing in turn), so "no step" = the body advanced less than that before LG-PD fell.
-    Measured (README "Experiments"): LG-PD falls within 3 s having moved at most 13 mm,
-    LG-F/ID walks 27 to 210 mm and stays up longer; HG-PD's mean foothold error is about
-    half of LG-PD's. (The paper's main finding, LG-F/ID passing heights HG-PD fails, is NOT
-    asserted: at 1 cm and more every controller falls here, see the README.)
+    Measured here (README "Experiments", 21 LG-PD trials of the full table): LG-PD always
+    falls before its third planned touch-down (at 2.8-3.1 s; the plan starts at 0.5 s), while
+    LG-F/ID stays up through more touch-downs and walks farther; HG-PD's mean foothold error
+    is below LG-PD's. The body distance at a fall is not used for "no step": a robot that
+    topples forward moves its body up to 7 cm. (The paper's main finding, LG-F/ID passing
+    heights that HG-PD fails, is not asserted: at 1 cm and more every controller falls here.)
     """
-    one_step = default_planner_params().footholds.step_length / len(contract.LEGS)
     seen, errors = [], {"HG-PD": [], "LG-PD": []}
     for h in cfg.quick.heights_cm:
         lg_fid, lg_pd, hg_pd = (_cell(sweep, c, float(h)) for c in ("LG-F/ID", "LG-PD", "HG-PD"))
         n_fid, n_pd = lg_fid["numbers"], lg_pd["numbers"]
-        seen.append(f"{h} cm: LG-PD {lg_pd['outcome']} {n_pd['distance_m']:.3f} m at {n_pd['sim_time_s']:.1f} s, "
-                    f"LG-F/ID {lg_fid['outcome']} {n_fid['distance_m']:.3f} m at {n_fid['sim_time_s']:.1f} s")
-        assert lg_pd["outcome"] == "fell" and n_pd["distance_m"] < one_step, seen
-        assert lg_fid["outcome"] == "goal" or (n_fid["distance_m"] > n_pd["distance_m"]
-                                               and n_fid["sim_time_s"] > n_pd["sim_time_s"]), seen
+        seen.append(f"{h} cm: LG-PD {lg_pd['outcome']} after {n_pd['steps_evaluated']} touch-downs, "
+                    f"{n_pd['distance_m']:.3f} m; LG-F/ID {lg_fid['outcome']} after {n_fid['steps_evaluated']} "
+                    f"touch-downs, {n_fid['distance_m']:.3f} m")
+        assert lg_pd["outcome"] == "fell" and n_pd["steps_evaluated"] <= LG_PD_TOUCHDOWNS, seen
+        assert lg_fid["outcome"] == "goal" or (n_fid["steps_evaluated"] > n_pd["steps_evaluated"]
+                                               and n_fid["distance_m"] > n_pd["distance_m"]), seen
         errors["HG-PD"].append(hg_pd["numbers"]["foothold_error_mm_mean"])
         errors["LG-PD"].append(n_pd["foothold_error_mm_mean"])
     assert np.mean(errors["HG-PD"]) < np.mean(errors["LG-PD"]), errors
