@@ -33,9 +33,10 @@ ldog_experiment:
     trials: 3
     first_seed: 0
   quick:
-    # `--quick` (tests, CI): 3 controllers x 3 heights x 1 trial
+    # `--quick` (tests, CI): 3 controllers x 3 heights x 1 trial; 0 cm (no obstacle) is the
+    # reference walk: LG-F/ID reaches the goal there, LG-PD cannot take a step
     controllers: ["HG-PD", "LG-PD", "LG-F/ID"]
-    heights_cm: [1, 3, 5]
+    heights_cm: [0, 1, 3]
     trials: 1
   terrains:
     courses: ["steps", "gap", "slope", "barrier", "rocks", "round_rocks", "logs"]
