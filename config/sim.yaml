@@ -26,7 +26,13 @@ ldog_sim:
     latency_ticks: 0          # sensor latency in control ticks
     fall_height: 0.06         # m, body this close to the terrain = fallen
     fall_tilt: 1.0            # rad, body tilt beyond this = fallen
-    command_timeout: 1.0      # s (wall clock), lockstep wait before holding the last command
+    command_timeout: 1.0      # s (wall clock) without a command before the safe stop (below)
     map_resolution: 0.01      # m, perceived height map export
     duration: 0.0             # s of sim time, 0 = until stopped
     wait_for_controller: true # hold tick 0 until the first command arrives
+    # --- the ldog_sim node's safe stop (ldog_tools/fault_safety.py; not SimConfig) ---
+    # After command_timeout without a command the last command fades out over safe_ramp_time
+    # into joint damping -safe_damping_kd * qdot, clamped to +-safe_torque_limit.
+    safe_damping_kd: 0.05     # N m s/rad (the controller's damping_kd)
+    safe_torque_limit: 1.0    # N m per joint, (0, 3]
+    safe_ramp_time: 0.05      # s, 0 = at once

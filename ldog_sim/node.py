@@ -5,10 +5,22 @@ for), JointState, FootForces, Imu, PoseStamped (motion capture), SimStatus; the
 perceived height map once (latched). Subscribes to TorqueCommand.
 
 Modes: **lockstep** publishes the state of tick k and steps when the command answering
-tick k arrives; if none comes within ``command_timeout`` it holds the last command,
-counts a miss and says so. **realtime** steps on a wall-clock timer with the latest
-command. A malformed command (NaN/inf, wrong length, unknown joints) is refused: the
-previous command is held, the error logged with the values, ``rejected_commands`` counts it.
+tick k arrives. **realtime** steps on a wall-clock timer with the latest command. A
+malformed command (NaN/inf, wrong length, unknown joints) is refused: the previous command
+is held, the error logged with the values, ``rejected_commands`` counts it.
+
+Safe stop (issue #7): when no command comes within ``command_timeout`` (wall clock) the
+tick is stepped with a safe command: the last command fading into torque-limited joint
+damping (``ldog_tools/fault_safety.py``, no spike; the fade clock runs while no command
+comes, so one lost message steps with the held command). Every such tick is a missed
+command (``SimStatus.missed_commands``). After ``FREE_RUN_AFTER_MISSES`` in a row the
+controller counts as gone and the sim keeps stepping in real time (lockstep would crawl at
+one tick per timeout). Each safe stop is logged and published at once on
+``/diagnostics`` (``command_timeouts``, ``safe_stop``). A valid command for one of the last
+``RESUME_TICK_WINDOW`` ticks ends the safe stop: lockstep resumes and the sim waits for the
+answer to the current tick (a late command is never applied to a newer state: with the
+delays of a lossy link that destabilised the stance), so a restarted controller takes over
+from the current state.
 """
 
 from __future__ import annotations
@@ -25,6 +37,8 @@ from sensor_msgs.msg import Imu, JointState
 
 from ldog_sim.physics import LittleDogSim, SimState
 from ldog_sim.sim_config import RANGES, SimConfig
+from ldog_tools import fault_safety
+from ldog_tools.fault_safety import SafeStopParams
 from msg_defs import contract, convert
 from msg_defs.errors import MessageError
 from msg_defs.node_params import declare_from_config
@@ -33,11 +47,17 @@ from msg_defs.runner import log_final, run_node
 NODE_NAME = "ldog_sim"
 WAITING_REPUBLISH_PERIOD = 0.1
 """While waiting for the first command, tick 0 is published again this often (s)."""
-WATCHDOG_DIVISIONS = 4
-"""The lockstep watchdog checks this many times per command timeout."""
+WATCHDOG_DIVISIONS = 10
+"""The watchdog checks this many times per command timeout (a loss is seen within 1.1 timeouts)."""
 DIAGNOSTICS_PERIOD = 1.0
 LOG_THROTTLE = 1.0
 BODY_FRAME = contract.BASE_LINK
+RESUME_TICK_WINDOW = 100
+"""A free-running sim takes an answer to one of this many latest ticks (0.2 s at 500 Hz) as the controller's
+return (the answer lags the sim by the round trip; it is not applied, the sim waits for the current tick's)."""
+FREE_RUN_AFTER_MISSES = 3
+"""Lockstep: after this many consecutive timed-out ticks the controller counts as gone and the sim
+steps in real time (single misses, e.g. a lost message, cost one timeout each and stay in lockstep)."""
 
 
 class SimNode(Node):
@@ -45,7 +65,9 @@ class SimNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
-        self.config = SimConfig.from_params(declare_from_config(self, "sim", RANGES))
+        values = declare_from_config(self, "sim", RANGES)
+        self.safe_params = SafeStopParams.from_params({k: values.pop(k) for k in fault_safety.KEYS})
+        self.config = SimConfig.from_params(values)
         self.sim = LittleDogSim(self.config)
         self.done = False
         self.exit_code = 0
@@ -53,6 +75,13 @@ class SimNode(Node):
         self.rejected = 0
         self.last_rejection = ""
         self.commands_received = 0
+        self.command_timeouts = 0
+        """Times the controller was lost (each starts a safe stop)."""
+        self.safe_ticks = 0
+        self._safe_since_tick: int | None = None
+        """Tick at which the current safe stop began (None: a controller is in charge)."""
+        self._tau_held = np.zeros(contract.NUM_JOINTS)
+        self._last_command_wall = time.monotonic()
         self._running = not self.config.wait_for_controller
         self._tau = np.zeros(contract.NUM_JOINTS)
         self._fresh_command = False
@@ -73,8 +102,10 @@ class SimNode(Node):
         self._published_at = time.monotonic()
         self._publish(self.state)
         self.create_timer(WAITING_REPUBLISH_PERIOD, self._republish_while_waiting)
+        self.create_timer(self.config.command_timeout / WATCHDOG_DIVISIONS, self._watchdog)
         if self.config.mode == "lockstep":
-            self.create_timer(self.config.command_timeout / WATCHDOG_DIVISIONS, self._watchdog)
+            self._safe_timer = self.create_timer(self.config.control_period, self._safe_tick)
+            self._safe_timer.cancel()
         else:
             self.create_timer(self.config.control_period, self._realtime_tick)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
@@ -93,11 +124,22 @@ class SimNode(Node):
                                     throttle_duration_sec=LOG_THROTTLE)
             return
         self.commands_received += 1
+        self._last_command_wall = time.monotonic()
         if self.config.mode == "realtime":
+            self._end_safe_stop(msg.tick)
             self._tau, self._fresh_command, self._running = tau, True, True
             return
-        if msg.tick != self.state.tick or self.done:
+        if self.done:
+            return
+        if self.free_running and self.state.tick - RESUME_TICK_WINDOW <= msg.tick < self.state.tick:
+            # a late answer: the controller is back, but its torque belongs to an older state;
+            # pause here (lockstep) until it answers the current one
+            self._end_safe_stop(msg.tick)
+            self._published_at = time.monotonic()
+            return
+        if msg.tick != self.state.tick:
             return  # an answer to an older tick (or a repeat of tick 0 while waiting)
+        self._end_safe_stop(msg.tick)
         self._tau = tau
         self._running = True
         self._advance()
@@ -106,15 +148,70 @@ class SimNode(Node):
         if not self._running and not self.done:
             self._publish(self.state)  # a controller may join late: it needs a state to answer
 
+    # -- safe stop ---------------------------------------------------------------------
+    @property
+    def safe_stop(self) -> bool:
+        """True while no controller is in charge and the sim damps the robot itself."""
+        return self._safe_since_tick is not None
+
+    @property
+    def free_running(self) -> bool:
+        """True while a lockstep sim steps on its own clock (the controller counts as gone)."""
+        return self.safe_stop and self.config.mode == "lockstep" and not self._safe_timer.is_canceled()
+
     def _watchdog(self) -> None:
-        if self.done or not self._running:
+        if self.done or not self._running or self.free_running:
             return
-        if time.monotonic() - self._published_at > self.config.command_timeout:
-            self.missed += 1
-            self.get_logger().warning(f"no command for tick {self.state.tick} within "
-                                      f"{self.config.command_timeout} s; holding the last one "
-                                      f"({self.missed} missed)", throttle_duration_sec=LOG_THROTTLE)
-            self._advance()
+        since = self._published_at if self.config.mode == "lockstep" else self._last_command_wall
+        age = time.monotonic() - since
+        if age <= self.config.command_timeout:
+            return
+        if not self.safe_stop:
+            self._begin_safe_stop(age)
+        if self.config.mode == "lockstep":
+            self._safe_tick()  # this tick's command is missed: step it with the safe torque, wait again
+            if self.state.tick - self._safe_since_tick >= FREE_RUN_AFTER_MISSES:
+                self.get_logger().warning(f"{FREE_RUN_AFTER_MISSES} commands missed in a row: stepping in real "
+                                          f"time with the safe torque until a controller answers",
+                                          throttle_duration_sec=LOG_THROTTLE)
+                self._safe_timer.reset()
+
+    def _begin_safe_stop(self, age: float) -> None:
+        p = self.safe_params
+        self.command_timeouts += 1
+        self._safe_since_tick = self.state.tick
+        self._tau_held = self._tau.copy()
+        self.get_logger().warning(
+            f"controller lost: no command for tick {self.state.tick} for {age:.3f} s (command_timeout "
+            f"{self.config.command_timeout} s); safe stop: fading the last command into damping "
+            f"kd={p.safe_damping_kd} N m s/rad, |tau| <= {p.safe_torque_limit} N m over {p.safe_ramp_time} s "
+            f"(event {self.command_timeouts})", throttle_duration_sec=LOG_THROTTLE)
+        self._publish_diagnostics()
+
+    def _end_safe_stop(self, tick: int) -> None:
+        if not self.safe_stop:
+            return
+        ticks = self.state.tick - self._safe_since_tick
+        self._safe_since_tick = None
+        if self.config.mode == "lockstep":
+            self._safe_timer.cancel()
+        self.get_logger().info(f"controller back: command for tick {tick} after a safe stop of {ticks} ticks; "
+                               f"{self.config.mode} control resumes", throttle_duration_sec=LOG_THROTTLE)
+        self._publish_diagnostics()
+
+    def _safe_torques(self) -> np.ndarray:
+        elapsed = (self.state.tick - self._safe_since_tick) * self.config.control_period
+        return fault_safety.safe_torques(self._tau_held, self.state.v[6:], elapsed, self.safe_params)
+
+    def _safe_tick(self) -> None:
+        """One tick of the safe stop without a command (lockstep mode)."""
+        if self.done or not self.safe_stop:
+            self._safe_timer.cancel()
+            return
+        self.missed += 1
+        self.safe_ticks += 1
+        self._tau = self._safe_torques()
+        self._advance()
 
     def _realtime_tick(self) -> None:
         if self.done or not self._running:
@@ -122,6 +219,9 @@ class SimNode(Node):
         if not self._fresh_command:
             self.missed += 1
         self._fresh_command = False
+        if self.safe_stop:
+            self.safe_ticks += 1
+            self._tau = self._safe_torques()
         self._advance()
 
     def _advance(self) -> None:
@@ -165,17 +265,22 @@ class SimNode(Node):
         arr = DiagnosticArray()
         arr.header.stamp = convert.stamp(self.state.t)
         level = DiagnosticStatus.WARN if (self.missed or self.rejected or self.state.fallen) else DiagnosticStatus.OK
-        st = DiagnosticStatus(level=level, name=NODE_NAME, hardware_id="pybullet",
-                              message="fallen" if self.state.fallen else "running" if self._running else "waiting")
+        message = ("fallen" if self.state.fallen else "safe stop: no controller" if self.safe_stop
+                   else "running" if self._running else "waiting")
+        st = DiagnosticStatus(level=level, name=NODE_NAME, hardware_id="pybullet", message=message)
         values = {"tick": self.state.tick, "sim_time": f"{self.state.t:.3f}", "missed_commands": self.missed,
-                  "rejected_commands": self.rejected, "commands_received": self.commands_received}
+                  "rejected_commands": self.rejected, "commands_received": self.commands_received,
+                  "command_timeouts": self.command_timeouts, "safe_stop": str(self.safe_stop).lower(),
+                  "safe_ticks": self.safe_ticks,
+                  "safe_since_tick": -1 if self._safe_since_tick is None else self._safe_since_tick}
         st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         arr.status = [st]
         self.pub_diag.publish(arr)
 
     def close(self) -> None:
         log_final(self, f"stopping at tick {self.state.tick} (t={self.state.t:.3f} s): "
-                        f"{self.missed} missed, {self.rejected} rejected commands")
+                        f"{self.missed} missed, {self.rejected} rejected commands; "
+                        f"{self.command_timeouts} controller losses, {self.safe_ticks} safe-stop ticks")
         self.sim.close()
 
 
