@@ -8,7 +8,11 @@ PD, four feet down), optionally swaying the body sideways (``sway_amplitude``).
 
 Safety: a state older than ``state_timeout`` (wall clock) or a body tilted past
 ``tilt_limit`` switches to a damping-only command and says why in the diagnostics;
-malformed states (NaN, wrong sizes) are refused and counted.
+malformed states (NaN, wrong sizes) are refused and counted. In the stale-state case the
+damping command and a ControllerDiagnostics with ``safety_state=no_state`` are published
+at once, and again every ``SAFETY_CHECK_PERIOD`` while it lasts. Ticks skipped between two
+received states (lost or late messages) are counted as ``missed_states``; with the stale-
+state events and refused states they are published on ``/diagnostics`` once a second.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ldog_msgs.msg import ControllerDiagnostics, RobotState, TorqueCommand
 from ldog_msgs.msg import WalkPlan as WalkPlanMsg
 from rclpy.node import Node
@@ -34,6 +39,7 @@ NODE_NAME = "ldog_controller"
 SAFETY_CHECK_PERIOD = 0.05
 LOG_THROTTLE = 1.0
 MAX_SWAY_AMPLITUDE = 0.05
+DIAGNOSTICS_PERIOD = 1.0
 
 
 class ControllerNode(Node):
@@ -48,17 +54,25 @@ class ControllerNode(Node):
         self.core = WholeBodyController(load_robot(), self.config, self.sway_amplitude, self.sway_period)
         self.plan_id = 0
         self.bad_states = 0
+        self.missed_states = 0
+        """Ticks skipped between consecutive received states (lost or reordered messages)."""
+        self.stale_events = 0
+        """Times the state stream stopped for longer than ``state_timeout``."""
+        self.old_states = 0
+        """States older than the last one answered (late duplicates); not answered."""
         self.ticks = 0
         self.done = False
         self._last_state_wall: float | None = None
         self._last_v = np.zeros(contract.NV)
-        self._last_tick = 0
+        self._last_tick: int | None = None
         t, qos = contract.TOPICS, contract.sensor_qos()
         self.pub_cmd = self.create_publisher(TorqueCommand, t.torque_command, qos)
         self.pub_diag = self.create_publisher(ControllerDiagnostics, t.controller_diagnostics, qos)
+        self.pub_status = self.create_publisher(DiagnosticArray, t.diagnostics, qos)
         self.create_subscription(RobotState, t.robot_state, self._on_state, qos)
         self.create_subscription(WalkPlanMsg, t.plan, self._on_plan, contract.latched_qos())
         self.create_timer(SAFETY_CHECK_PERIOD, self._check_staleness)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._publish_status)
         self.get_logger().info(f"variant {self.config.variant.name}; waiting for "
                                f"{'a plan and ' if self.wait_for_plan else ''}robot states")
 
@@ -74,8 +88,12 @@ class ControllerNode(Node):
 
     def _set_safety(self, state: str, reason: str) -> None:
         if state != self.core.safety_state:
-            log = self.get_logger().info if state == "ok" else self.get_logger().warning
-            log(f"safety state {state}: {reason}")
+            # one call site per severity: rclpy refuses a severity change at the same site (that crashed
+            # the node when states came back after a stale spell)
+            if state == "ok":
+                self.get_logger().info(f"safety state {state}: {reason}")
+            else:
+                self.get_logger().warning(f"safety state {state}: {reason}")
         self.core.set_safety(state, reason)
 
     @property
@@ -87,8 +105,15 @@ class ControllerNode(Node):
             return
         age = time.monotonic() - self._last_state_wall
         if age > self.config.state_timeout:
+            if self.safety_state == "ok":
+                self.stale_events += 1
             self._set_safety("no_state", f"no robot state for {age:.2f} s (timeout {self.config.state_timeout} s)")
-            self.pub_cmd.publish(convert.torque_command(self._last_tick, 0.0, self.core.damping(self._last_v)))
+            tau = self.core.damping(self._last_v)
+            self.pub_cmd.publish(convert.torque_command(self._last_tick or 0, 0.0, tau))
+            d = ControllerDiagnostics(tick=self._last_tick or 0, variant=self.config.variant.name,
+                                      safety_state=self.safety_state, safety_reason=self.core.safety_reason,
+                                      joint_names=list(contract.JOINT_NAMES), tau_total=convert.f64(tau))
+            self.pub_diag.publish(d)
 
     def _on_state(self, msg: RobotState) -> None:
         try:
@@ -100,6 +125,11 @@ class ControllerNode(Node):
             return
         if self.wait_for_plan and self.core.plan is None:
             return
+        if self._last_tick is not None and s.tick < self._last_tick and self.safety_state != "no_state":
+            self.old_states += 1
+            return  # a late state, older than one already answered (a restarted sim comes after no_state)
+        if self._last_tick is not None and s.tick > self._last_tick:
+            self.missed_states += s.tick - self._last_tick - 1
         self._last_state_wall = time.monotonic()
         self._last_v, self._last_tick = s.v, s.tick
         if self.safety_state == "no_state":
@@ -137,9 +167,21 @@ class ControllerNode(Node):
             d.plan_time = float(out.plan_time)
         self.pub_diag.publish(d)
 
+    def _publish_status(self) -> None:
+        """The node's counters on ``/diagnostics`` (level WARN outside the ok safety state)."""
+        level = DiagnosticStatus.OK if self.safety_state == "ok" else DiagnosticStatus.WARN
+        values = {"ticks": self.ticks, "safety_state": self.safety_state, "missed_states": self.missed_states,
+                  "old_states": self.old_states, "refused_states": self.bad_states,
+                  "stale_events": self.stale_events, "plan_id": self.plan_id}
+        st = DiagnosticStatus(level=level, name=NODE_NAME, hardware_id="controller",
+                              message=self.core.safety_reason or self.safety_state)
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        self.pub_status.publish(DiagnosticArray(status=[st]))
+
     def close(self) -> None:
         log_final(self, f"stopping after {self.ticks} control ticks; safety state {self.safety_state}; "
-                        f"{self.bad_states} refused states")
+                        f"{self.bad_states} refused states, {self.missed_states} missed, "
+                        f"{self.stale_events} stale-state events")
 
 
 def main(args: list[str] | None = None) -> int:
