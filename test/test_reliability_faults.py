@@ -1,0 +1,262 @@
+"""Faults on real node processes (issue #7): controller killed, sim killed, lossy/late link.
+
+Independent references: the sim's safe-stop torque is recomputed from the recorded joint
+velocities with the formula of ldog_tools/fault_safety.py (the applied torque of tick k is
+in the state of tick k+1); tick continuity is read back from the recorder's bag; the relay's
+own counts bound the misses the sim and controller report.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import ros_util
+from diagnostic_msgs.msg import DiagnosticArray
+from ldog_msgs.msg import ControllerDiagnostics, RobotState, SimStatus
+from rclpy.serialization import deserialize_message
+
+from ldog_tools.bag import BagReader, message_class
+from ldog_tools.fault_relay import controller_remaps
+from ldog_tools.fault_report import record_row
+from ldog_tools.fault_safety import SafeStopParams, ramp_weight
+from msg_defs import contract
+
+pytestmark = [pytest.mark.ros, pytest.mark.reliability]
+STARTUP_TIMEOUT = 90.0
+CONTROL_PERIOD = 0.002
+EFFORT_LIMIT = 3.0
+"""URDF effort limit of every joint (N m)."""
+COMMAND_TIMEOUT = 0.2
+"""The sim's command timeout in these runs (s, wall clock)."""
+DETECTION_SLACK = 0.5
+"""Scheduling slack on a loaded 2-core machine for noticing the loss (s)."""
+WARMUP_TICKS = 250
+SAFE_TICKS_SEEN = 150
+"""Ticks of safe stop watched before the controller is restarted."""
+RESUMED_TICKS = 250
+STAND_DRIFT = 0.01
+"""A restarted controller holds the body height within this (m) over RESUMED_TICKS."""
+RECORDED = ["/ldog/robot_state", "/ldog/sim_status", "/diagnostics", "/ldog/controller_diagnostics"]
+EXPECT = {"/ldog/robot_state": "ldog_msgs/msg/RobotState", "/ldog/sim_status": "ldog_msgs/msg/SimStatus",
+          "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+          "/ldog/controller_diagnostics": "ldog_msgs/msg/ControllerDiagnostics"}
+
+
+class LoopProbe(ros_util.GraphProbe):
+    """Keeps every robot state by tick, the latest SimStatus, diagnostics by node."""
+
+    def __init__(self, domain_id: int) -> None:
+        super().__init__(domain_id, "reliability_probe")
+        self.states: dict[int, RobotState] = {}
+        self.status: SimStatus | None = None
+        self.diag: dict[str, list[dict[str, str]]] = {"ldog_sim": [], "ldog_controller": []}
+        self.ctrl_diag: list[ControllerDiagnostics] = []
+        qos = contract.sensor_qos()
+        self.subscribe(RobotState, contract.TOPICS.robot_state, qos, lambda m: self.states.__setitem__(m.tick, m))
+        self.subscribe(SimStatus, contract.TOPICS.sim_status, qos, lambda m: setattr(self, "status", m))
+        self.subscribe(DiagnosticArray, contract.TOPICS.diagnostics, qos, self._on_diag)
+        self.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, qos, self.ctrl_diag.append)
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name in self.diag:
+                self.diag[st.name].append({kv.key: kv.value for kv in st.values} | {"_message": st.message})
+
+    @property
+    def tick(self) -> int:
+        return -1 if self.status is None else self.status.tick
+
+    def last(self, node: str, key: str, default: str = "") -> str:
+        return self.diag[node][-1].get(key, default) if self.diag[node] else default
+
+
+def _recorder(out: Path, domain: int, log_dir: Path) -> ros_util.NodeProcess:
+    argv = ["ldog_record", "--out", str(out), "--flush-period", "0.2", "--topics", *RECORDED]
+    for topic, type_name in EXPECT.items():
+        argv += ["--expect", f"{topic}={type_name}"]
+    return ros_util.start(argv, domain, log_dir, "recorder")
+
+
+def _bag_messages(out: Path) -> dict[str, list]:
+    reader = BagReader(out)
+    assert not reader.truncated and reader.warnings == [], reader.warnings
+    got: dict[str, list] = {t: [] for t in RECORDED}
+    for m in reader.messages():
+        got[m.topic].append(deserialize_message(m.data, message_class(m.type)))
+    return got
+
+
+def _tau(state: RobotState) -> np.ndarray:
+    return np.array(state.tau_measured)
+
+
+def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_stands(tmp_path):
+    domain = ros_util.fresh_domain_id()
+    params = SafeStopParams()
+    out = tmp_path / "bag"
+    rec = _recorder(out, domain, tmp_path)
+    probe = LoopProbe(domain)
+    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", f"command_timeout:={COMMAND_TIMEOUT}"], domain,
+                         tmp_path, "sim")
+    ctrl = ros_util.start(["ldog_controller"], domain, tmp_path, "controller")
+    ctrl2 = None
+    try:
+        ros_util.wait_for(lambda: probe.tick >= WARMUP_TICKS, STARTUP_TIMEOUT, "the controller in charge",
+                          poll=probe.spin, procs=(sim, ctrl, rec))
+        ctrl.kill()
+        killed = time.monotonic()
+        ros_util.wait_for(lambda: probe.last("ldog_sim", "command_timeouts") == "1", STARTUP_TIMEOUT,
+                          "the sim to notice the lost controller", poll=probe.spin, procs=(sim, rec))
+        noticed = time.monotonic() - killed
+        since = int(next(d["safe_since_tick"] for d in probe.diag["ldog_sim"] if d["command_timeouts"] == "1"))
+        ros_util.wait_for(lambda: probe.tick >= since + SAFE_TICKS_SEEN, STARTUP_TIMEOUT,
+                          "the sim to keep stepping in its safe stop", poll=probe.spin, procs=(sim, rec))
+        ctrl2 = ros_util.start(["ldog_controller"], domain, tmp_path, "controller2")
+        ros_util.wait_for(lambda: probe.last("ldog_sim", "safe_stop") == "false" and probe.ctrl_diag
+                          and probe.ctrl_diag[-1].tick > since + SAFE_TICKS_SEEN, STARTUP_TIMEOUT,
+                          "the restarted controller to take over", poll=probe.spin, procs=(sim, ctrl2, rec))
+        resumed = probe.ctrl_diag[-1].tick
+        missed_at_resume = probe.status.missed_commands
+        ros_util.wait_for(lambda: probe.tick >= resumed + RESUMED_TICKS, STARTUP_TIMEOUT, "ticks after the restart",
+                          poll=probe.spin, procs=(sim, ctrl2, rec))
+        assert probe.status.missed_commands == missed_at_resume, "lockstep did not resume cleanly"
+        assert rec.stop() == 0
+    finally:
+        probe.close()
+        for p in (ctrl2, ctrl, sim, rec):
+            if p is not None:
+                p.stop()
+    log = ros_util.log_text(sim)
+    assert "controller lost" in log and "controller back" in log
+
+    # the safe stop, tick by tick, against the formula (torque of tick k is in state k+1)
+    held = _tau(probe.states[since])
+    worst_step, worst_after_ramp, n_checked = 0.0, 0.0, 0
+    for k in range(since, since + SAFE_TICKS_SEEN):
+        elapsed = (k - since) * CONTROL_PERIOD
+        w = ramp_weight(elapsed, params.safe_ramp_time)
+        damping = np.clip(-params.safe_damping_kd * np.array(probe.states[k].v[6:]), -params.safe_torque_limit,
+                          params.safe_torque_limit)
+        applied = _tau(probe.states[k + 1])
+        np.testing.assert_allclose(applied, w * held + (1 - w) * damping, atol=1e-12, err_msg=f"tick {k}")
+        dv = np.abs(np.array(probe.states[k + 1].v[6:]) - np.array(probe.states[k].v[6:])).max()
+        bound = CONTROL_PERIOD / params.safe_ramp_time * (np.abs(held).max() + params.safe_torque_limit) \
+            + params.safe_damping_kd * dv + 1e-12
+        step = np.abs(applied - _tau(probe.states[k])).max()
+        assert step <= bound, (k, step, bound)
+        worst_step = max(worst_step, step)
+        if elapsed > params.safe_ramp_time:
+            worst_after_ramp = max(worst_after_ramp, np.abs(applied).max())
+        n_checked += 1
+    assert worst_after_ramp <= params.safe_torque_limit
+    z = {k: probe.states[k].mocap_pose[2] for k in (resumed, resumed + RESUMED_TICKS)}
+    print(f"controller kill: noticed after {noticed:.2f} s (timeout {COMMAND_TIMEOUT} s), safe stop from tick "
+          f"{since}, max |dtau|/tick {worst_step:.3f} N m, max |tau| after ramp {worst_after_ramp:.3f} N m; "
+          f"resumed at tick {resumed}, body z {z[resumed]:.4f} -> {z[resumed + RESUMED_TICKS]:.4f} m")
+    assert noticed < COMMAND_TIMEOUT * 1.1 + DETECTION_SLACK
+    assert abs(z[resumed + RESUMED_TICKS] - z[resumed]) < STAND_DRIFT
+
+    # the bag: closed cleanly, every tick once (tick 0 may repeat while waiting), the event recorded
+    bag = _bag_messages(out)
+    ticks = [m.tick for m in bag["/ldog/robot_state"]]
+    last = ticks[-1]
+    assert sorted(set(ticks)) == list(range(last + 1)) and ticks == sorted(ticks)
+    assert last >= resumed + RESUMED_TICKS
+    lost = sum(1 for k in range(last + 1) if k not in set(ticks))
+    sim_diag = [{kv.key: kv.value for kv in st.values} for a in bag["/diagnostics"] for st in a.status
+                if st.name == "ldog_sim"]
+    assert any(d["safe_stop"] == "true" and d["safe_since_tick"] == str(since) for d in sim_diag)
+    assert max(s.missed_commands for s in bag["/ldog/sim_status"]) >= SAFE_TICKS_SEEN
+    record_row("controller SIGKILL mid-stand", 1, 1, lost,
+               f"noticed {noticed:.2f} s, max dtau {worst_step:.3f} N m/tick, {n_checked} safe ticks checked")
+
+
+def test_sim_sigkill_puts_the_controller_in_its_safe_state_and_the_bag_closes(tmp_path):
+    domain = ros_util.fresh_domain_id()
+    out = tmp_path / "bag"
+    rec = _recorder(out, domain, tmp_path)
+    probe = LoopProbe(domain)
+    sim = ros_util.start(["ldog_sim"], domain, tmp_path, "sim")
+    ctrl = ros_util.start(["ldog_controller"], domain, tmp_path, "controller")
+    try:
+        ros_util.wait_for(lambda: probe.tick >= WARMUP_TICKS, STARTUP_TIMEOUT, "a running loop", poll=probe.spin,
+                          procs=(sim, ctrl, rec))
+        sim.kill()
+        killed = time.monotonic()
+        ros_util.wait_for(lambda: probe.ctrl_diag and probe.ctrl_diag[-1].safety_state == "no_state",
+                          STARTUP_TIMEOUT, "the controller's safe state", poll=probe.spin, procs=(ctrl, rec))
+        noticed = time.monotonic() - killed
+        ros_util.wait_for(lambda: probe.last("ldog_controller", "safety_state") == "no_state", STARTUP_TIMEOUT,
+                          "no_state on /diagnostics", poll=probe.spin, procs=(ctrl, rec))
+        safe = probe.ctrl_diag[-1]
+        assert probe.last("ldog_controller", "stale_events") == "1"
+        assert "no robot state" in safe.safety_reason
+        tau = np.array(safe.tau_total)
+        assert np.all(np.isfinite(tau)) and np.abs(tau).max() <= EFFORT_LIMIT
+        assert ctrl.poll() is None  # still alive, waiting for a sim
+        rec.send_signal(signal.SIGINT)
+        assert rec.wait(timeout=30) == 0
+    finally:
+        probe.close()
+        for p in (ctrl, sim, rec):
+            p.stop()
+    bag = _bag_messages(out)
+    ticks = sorted({m.tick for m in bag["/ldog/robot_state"]})
+    assert ticks == list(range(ticks[-1] + 1)) and ticks[-1] >= WARMUP_TICKS
+    assert any(d.safety_state == "no_state" for d in bag["/ldog/controller_diagnostics"])
+    assert "no robot state" in ros_util.log_text(ctrl)
+    print(f"sim kill: controller safe after {noticed:.2f} s (state_timeout 0.5 s); bag closed with "
+          f"{len(bag['/ldog/robot_state'])} states")
+    record_row("sim SIGKILL", 1, 1, 0, f"controller no_state after {noticed:.2f} s, bag closed")
+
+
+LOSSY_TICKS = 400
+LOSSY_COMMAND_TIMEOUT = 0.2
+"""Long enough that relay delays (<= 10 ms) plus a loaded machine's scheduling never time out."""
+
+
+@pytest.mark.parametrize("drop,delay", [(0.1, (1, 5)),
+                                        pytest.param(0.2, (5, 5), marks=pytest.mark.soak, id="drop20-delay5")])
+def test_lossy_late_link_degrades_gracefully(tmp_path, drop, delay):
+    domain = ros_util.fresh_domain_id()
+    ticks = LOSSY_TICKS
+    stats_path = tmp_path / "relay.json"
+    probe = LoopProbe(domain)
+    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", f"command_timeout:={LOSSY_COMMAND_TIMEOUT}"], domain,
+                         tmp_path, "sim")
+    relay = ros_util.start(["ldog_fault_relay", "--drop", str(drop), "--delay-min", str(delay[0]),
+                            "--delay-max", str(delay[1]), "--seed", "7", "--stats", str(stats_path)],
+                           domain, tmp_path, "relay")
+    ctrl = ros_util.start(["ldog_controller", "--ros-args", *controller_remaps()], domain, tmp_path, "controller")
+    try:
+        ros_util.wait_for(lambda: probe.tick >= ticks and probe.last("ldog_controller", "ticks", "0") != "0",
+                          STARTUP_TIMEOUT * 2, f"{ticks} ticks over the lossy link", poll=probe.spin,
+                          procs=(sim, relay, ctrl))
+        ros_util.wait_for(lambda: int(probe.last("ldog_controller", "ticks", "0")) >= ticks // 2, STARTUP_TIMEOUT,
+                          "controller diagnostics", poll=probe.spin, procs=(sim, relay, ctrl))
+        status, cdiag, sdiag = probe.status, probe.diag["ldog_controller"][-1], probe.diag["ldog_sim"][-1]
+    finally:
+        probe.close()
+        ctrl.stop()
+        relay.stop()
+        sim.stop()
+    relay_stats = json.loads(stats_path.read_text())
+    dropped = relay_stats["state"]["dropped"] + relay_stats["command"]["dropped"]
+    taus = np.array([d.tau_total for d in probe.ctrl_diag])
+    applied = np.array([s.tau_measured for s in probe.states.values()])
+    print(f"lossy link drop={drop} delay={delay}: relay {relay_stats}; sim missed {status.missed_commands}, "
+          f"timeouts {sdiag['command_timeouts']}; controller missed_states {cdiag['missed_states']}, "
+          f"old_states {cdiag['old_states']}; body z {status.base_pose_truth.position.z:.3f} m")
+    assert dropped > 0
+    assert np.all(np.isfinite(taus)) and np.abs(taus).max() <= EFFORT_LIMIT
+    assert np.all(np.isfinite(applied)) and np.abs(applied).max() <= EFFORT_LIMIT
+    assert 0 < int(sdiag["command_timeouts"]) <= dropped
+    assert int(cdiag["missed_states"]) > 0
+    assert not status.fallen and status.base_pose_truth.position.z > 0.12
+    record_row(f"message loss {drop:.0%} + delay {delay[0]}-{delay[1]} ticks", 1, 1, dropped,
+               f"sim timeouts {sdiag['command_timeouts']}, controller missed_states {cdiag['missed_states']}")
