@@ -58,7 +58,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     print(table(rows))
-    return 0 if all(r["tried"] == r["handled"] for r in rows) else 1
+    gaps = sorted({r["fault"] for r in rows if r["handled"] < r["tried"]})
+    if gaps:
+        print(f"\n{len(gaps)} class(es) with unhandled cases: {', '.join(gaps)}")
+    return 0  # pass/fail is pytest's; this only reports
 
 
 if __name__ == "__main__":

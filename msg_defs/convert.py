@@ -17,7 +17,7 @@ from ldog_msgs.msg import FootForces, RobotState, TorqueCommand
 from ldog_msgs.msg import HeightMap as HeightMapMsg
 
 from msg_defs import contract
-from msg_defs.errors import MessageError
+from msg_defs.errors import ConfigError, MessageError
 from msg_defs.height_map import HeightMap
 
 NS_PER_S = 1_000_000_000
@@ -183,7 +183,16 @@ def height_map_msg(hmap: HeightMap, t: float = 0.0) -> HeightMapMsg:
 
 
 def height_map_from_msg(msg: HeightMapMsg) -> HeightMap:
+    """Validate and convert a HeightMap; MessageError for a wrong size, holes (NaN/inf) or bad geometry."""
     grid = np.asarray(msg.heights, dtype=float)
     if grid.size != msg.nx * msg.ny:
         raise MessageError(f"height map has {grid.size} heights, expected nx*ny = {msg.nx * msg.ny}")
-    return HeightMap(msg.x0, msg.y0, msg.resolution, grid.reshape(msg.nx, msg.ny))
+    _finite("height map origin (x0, y0)", np.array([msg.x0, msg.y0]))
+    if not np.all(np.isfinite(grid)):
+        holes = int(np.count_nonzero(~np.isfinite(grid)))
+        raise MessageError(f"height map has {holes} of {grid.size} cells NaN/inf (holes); every cell needs a "
+                           f"finite height")
+    try:
+        return HeightMap(msg.x0, msg.y0, msg.resolution, grid.reshape(msg.nx, msg.ny))
+    except ConfigError as exc:
+        raise MessageError(f"height map message: {exc}") from exc
