@@ -348,6 +348,7 @@ class BagWriter:
         self._writer = Writer(self._stream, chunk_size=chunk_size,
                               compression=CompressionType.ZSTD if compress else CompressionType.NONE)
         self._writer.start(profile=PROFILE, library=LIBRARY)
+        self._stream.flush()  # the header on disk at once: a recorder killed before its first flush leaves a valid bag
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _TopicRecord] = {}
         self._start_ns: int | None = None

@@ -5,6 +5,12 @@ publishers' offers (as rosbag2 does: reliable only if every publisher is, transi
 every publisher is), and writes the CDR bytes straight into a :class:`~ldog_tools.bag.BagWriter`
 stamped with the receive time. :class:`Recorder` runs on any node, so it can be composed with
 other nodes in one process; :func:`main` is the stand-alone process.
+
+Storage failures (disk full, quota, I/O error: any ``OSError`` from the bag file) stop the
+recording cleanly instead of crashing or dropping silently: ``Recorder.error`` says what
+happened, later messages are counted as dropped, the bag keeps everything flushed before
+(readable to its last complete chunk) and ``ldog_record`` exits with code 1 naming the error.
+An unwritable output folder is refused before anything is recorded (exit 2).
 """
 
 from __future__ import annotations
@@ -170,8 +176,10 @@ class Recorder:
         self._subscriptions: dict[str, Any] = {}
         self._skipped: set[str] = set()
         self.closed = False
+        self.error: str | None = None
+        """Why recording stopped early (a storage failure), or None."""
         self._discovery_timer = self.node.create_timer(options.discovery_period_s, self.discover)
-        self._flush_timer = self.node.create_timer(options.flush_period_s, self.writer.flush)
+        self._flush_timer = self.node.create_timer(options.flush_period_s, self._flush)
         for topic, type_name in options.expect.items():
             self._subscribe(*expected_subscription(topic, type_name))
         self.discover()
@@ -235,9 +243,16 @@ class Recorder:
         def on_message(data: bytes) -> None:
             stamp = time.time_ns()
             received[topic] += 1
+            if self.error is not None:
+                dropped[topic] += 1
+                return
             try:
                 write(topic, data, stamp)
-            except (BagError, OSError, ValueError) as exc:
+            except OSError as exc:
+                dropped[topic] += 1
+                self._fail(exc)
+                return
+            except (BagError, ValueError) as exc:
                 dropped[topic] += 1
                 if dropped[topic] == 1:
                     self.logger.error(f"dropping messages of {topic}: {exc}")
@@ -245,6 +260,21 @@ class Recorder:
             written[topic] += 1
 
         return on_message
+
+    def _fail(self, exc: OSError) -> None:
+        """A storage failure: stop writing, keep what is on disk, say so once."""
+        if self.error is None:
+            self.error = f"cannot write {self.writer.path}: {exc.strerror or exc}"
+            self.logger.error(f"{self.error}; recording stops, the bag keeps every chunk flushed before "
+                              f"({self.writer.flush_count} flushes)")
+
+    def _flush(self) -> None:
+        if self.error is not None or self.writer.closed:
+            return
+        try:
+            self.writer.flush()
+        except OSError as exc:
+            self._fail(exc)
 
     def _on_lost(self, topic: str, status: Any) -> None:
         self.stats.lost[topic] += int(status.total_count_change)
@@ -259,9 +289,16 @@ class Recorder:
             self.node.destroy_subscription(sub)
         self.node.destroy_timer(self._discovery_timer)
         self.node.destroy_timer(self._flush_timer)
-        self.writer.close()
-        stats = self.stats.as_dict() | {"bag": str(self.writer.path), "flushes": self.writer.flush_count}
-        (self.writer.directory / STATS_FILE).write_text(json.dumps(stats, indent=2) + "\n")
+        try:
+            self.writer.close()
+        except OSError as exc:
+            self._fail(exc)
+        stats = self.stats.as_dict() | {"bag": str(self.writer.path), "flushes": self.writer.flush_count,
+                                        "error": self.error}
+        try:
+            (self.writer.directory / STATS_FILE).write_text(json.dumps(stats, indent=2) + "\n")
+        except OSError as exc:
+            self.logger.error(f"cannot write {STATS_FILE}: {exc.strerror or exc}; stats: {json.dumps(stats)}")
         if self._own_node:
             self.node.destroy_node()
         return self.stats
@@ -334,9 +371,10 @@ def run(options: RecordOptions) -> int:
         executor = EventsExecutor(context=context)
         executor.add_node(recorder.node)
         recorder.logger.info(f"recording to {recorder.writer.path}")
-        while stop.signal is None and not recorder.expired and context.ok():
+        while stop.signal is None and not recorder.expired and context.ok() and recorder.error is None:
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-        drain(executor, recorder)
+        if recorder.error is None:
+            drain(executor, recorder)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -345,6 +383,10 @@ def run(options: RecordOptions) -> int:
             print(stats.line(), flush=True)
             print(f"{NODE_NAME}: wrote {recorder.writer.directory}", flush=True)
         rclpy.try_shutdown(context=context)
+    if recorder is not None and recorder.error is not None:
+        print(f"{NODE_NAME}: error: {recorder.error}; the bag holds what was flushed before", file=sys.stderr,
+              flush=True)
+        return EXIT_FAILURE
     return EXIT_OK
 
 
