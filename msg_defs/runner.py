@@ -12,6 +12,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -48,7 +49,11 @@ def spin_until(nodes: Sequence[Node], done: Callable[[], bool], executor: Events
 
 def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Entry-point body: init, build the node (config errors -> exit 2), spin, shut down."""
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:  # e.g. a malformed --params-file: one line, not a traceback
+        print(f"{program}: error: cannot start: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return EXIT_CONFIG
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     try:
         node = make_node()
