@@ -75,6 +75,8 @@ class SimNode(Node):
         self.rejected = 0
         self.last_rejection = ""
         self.commands_received = 0
+        self.states_published = 0
+        """RobotState messages sent (tick 0 repeats while waiting included): what a recorder must hold."""
         self.command_timeouts = 0
         """Times the controller was lost (each starts a safe stop)."""
         self.safe_ticks = 0
@@ -240,6 +242,7 @@ class SimNode(Node):
         imu.angular_velocity = convert.vec3(s.imu_gyro)
         imu.linear_acceleration = convert.vec3(s.imu_accel)
         mocap = convert.pose(s.mocap_position, s.mocap_quat)
+        self.states_published += 1
         self.pub_state.publish(convert.robot_state_msg(s.tick, s.t, s.q, s.v, s.tau_measured, s.foot_forces,
                                                        s.contact, s.imu_quat, s.imu_gyro, s.imu_accel,
                                                        s.mocap_position, s.mocap_quat))
