@@ -8,7 +8,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 MSG_SOURCES := msg_defs/CMakeLists.txt msg_defs/package.xml $(wildcard msg_defs/msg/*.msg)
 
-.PHONY: setup demo test test-fast bench lint clean
+.PHONY: setup demo test test-fast bench lint clean reliability
 
 setup: $(VENV)/.ldog-installed
 
@@ -43,10 +43,22 @@ demo: setup
 	  --duration $(DEMO_TIME) --out runs/$$(date +%Y%m%d-%H%M%S)
 
 test: setup
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q -m "not soak" test
 
 test-fast: setup
 	$(PY) -m pytest -q -m "not slow" test
+
+# Issue #7's fault-injection suite, including the soak (SOAK_SECONDS of sim time, default the issue's
+# 10 minutes: ~30 min wall on 2 loaded cores), then the table: class, cases tried, handled, lost messages.
+# `make test` runs the same tests less the `soak` ones.
+SOAK_SECONDS    ?= 600
+RELIABILITY_LOG := build/reliability.jsonl
+
+reliability: setup
+	mkdir -p build && rm -f $(RELIABILITY_LOG)
+	LDOG_RELIABILITY_LOG=$(abspath $(RELIABILITY_LOG)) LDOG_SOAK_SECONDS=$(SOAK_SECONDS) \
+	  $(PY) -m pytest -q -m reliability test; status=$$?; \
+	  $(PY) -m ldog_tools.fault_report $(RELIABILITY_LOG); exit $$status
 
 bench: setup
 	$(PY) bench/run_all.py

@@ -221,7 +221,8 @@ LOSSY_COMMAND_TIMEOUT = 0.2
 
 
 @pytest.mark.parametrize("drop,delay", [(0.1, (1, 5)),
-                                        pytest.param(0.2, (5, 5), marks=pytest.mark.soak, id="drop20-delay5")])
+                                        pytest.param(0.2, (5, 5), marks=[pytest.mark.soak, pytest.mark.slow],
+                                                     id="drop20-delay5")])
 def test_lossy_late_link_degrades_gracefully(tmp_path, drop, delay):
     domain = ros_util.fresh_domain_id()
     ticks = LOSSY_TICKS
