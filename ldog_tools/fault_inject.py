@@ -22,6 +22,8 @@ from msg_defs.errors import ConfigError, check_range
 MAX_DROP = 0.9
 """Above this the link is dead, not lossy; kill the process instead."""
 MAX_DELAY_TICKS = 100
+DUE_TOLERANCE_S = 1e-9
+"""A message due at ``now`` within this is due (floating-point sums of tick lengths)."""
 
 
 @dataclass(frozen=True)
@@ -87,7 +89,7 @@ class FaultInjector:
     def due(self, now: float) -> list[Any]:
         """Messages whose delay has passed, in the order they fall due."""
         out = []
-        while self._queue and self._queue[0][0] <= now:
+        while self._queue and self._queue[0][0] <= now + DUE_TOLERANCE_S:
             out.append(heapq.heappop(self._queue)[2])
         self.stats.delivered += len(out)
         return out
