@@ -182,7 +182,8 @@ class SimNode(Node):
         p = self.safe_params
         self.command_timeouts += 1
         self._safe_since_tick = self.state.tick
-        self._tau_held = self._tau.copy()
+        # what the motors really apply: the last command as the physics clamps it (continuity of the actual torque)
+        self._tau_held = np.clip(self._tau, -self.sim.effort_limit, self.sim.effort_limit)
         self.get_logger().warning(
             f"controller lost: no command for tick {self.state.tick} for {age:.3f} s (command_timeout "
             f"{self.config.command_timeout} s); safe stop: fading the last command into damping "

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -41,6 +42,7 @@ SAFE_TICKS_SEEN = 150
 RESUMED_TICKS = 250
 STAND_DRIFT = 0.01
 """A restarted controller holds the body height within this (m) over RESUMED_TICKS."""
+HERE = Path(__file__).parent
 RECORDED = ["/ldog/robot_state", "/ldog/sim_status", "/diagnostics", "/ldog/controller_diagnostics"]
 EXPECT = {"/ldog/robot_state": "ldog_msgs/msg/RobotState", "/ldog/sim_status": "ldog_msgs/msg/SimStatus",
           "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
@@ -95,6 +97,33 @@ def _tau(state: RobotState) -> np.ndarray:
     return np.array(state.tau_measured)
 
 
+def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: SafeStopParams
+                     ) -> tuple[float, float, int]:
+    """The safe stop, tick by tick, against the formula (the torque of tick k is in state k+1).
+
+    Returns (largest per-tick change, largest |tau| after the ramp, ticks checked).
+    """
+    held = _tau(states[since])
+    worst_step, worst_after_ramp = 0.0, 0.0
+    for k in range(since, since + n):
+        elapsed = (k - since) * CONTROL_PERIOD
+        w = ramp_weight(elapsed, params.safe_ramp_time)
+        damping = np.clip(-params.safe_damping_kd * np.array(states[k].v[6:]), -params.safe_torque_limit,
+                          params.safe_torque_limit)
+        applied = _tau(states[k + 1])
+        np.testing.assert_allclose(applied, w * held + (1 - w) * damping, atol=1e-12, err_msg=f"tick {k}")
+        dv = np.abs(np.array(states[k + 1].v[6:]) - np.array(states[k].v[6:])).max()
+        bound = CONTROL_PERIOD / params.safe_ramp_time * (np.abs(held).max() + params.safe_torque_limit) \
+            + params.safe_damping_kd * dv + 1e-12
+        step = np.abs(applied - _tau(states[k])).max()
+        assert step <= bound, (k, step, bound)
+        worst_step = max(worst_step, step)
+        if elapsed > params.safe_ramp_time:
+            worst_after_ramp = max(worst_after_ramp, np.abs(applied).max())
+    assert worst_after_ramp <= params.safe_torque_limit
+    return worst_step, worst_after_ramp, n
+
+
 def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_stands(tmp_path):
     domain = ros_util.fresh_domain_id()
     params = SafeStopParams()
@@ -134,26 +163,7 @@ def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_stands(
     log = ros_util.log_text(sim)
     assert "controller lost" in log and "controller back" in log
 
-    # the safe stop, tick by tick, against the formula (torque of tick k is in state k+1)
-    held = _tau(probe.states[since])
-    worst_step, worst_after_ramp, n_checked = 0.0, 0.0, 0
-    for k in range(since, since + SAFE_TICKS_SEEN):
-        elapsed = (k - since) * CONTROL_PERIOD
-        w = ramp_weight(elapsed, params.safe_ramp_time)
-        damping = np.clip(-params.safe_damping_kd * np.array(probe.states[k].v[6:]), -params.safe_torque_limit,
-                          params.safe_torque_limit)
-        applied = _tau(probe.states[k + 1])
-        np.testing.assert_allclose(applied, w * held + (1 - w) * damping, atol=1e-12, err_msg=f"tick {k}")
-        dv = np.abs(np.array(probe.states[k + 1].v[6:]) - np.array(probe.states[k].v[6:])).max()
-        bound = CONTROL_PERIOD / params.safe_ramp_time * (np.abs(held).max() + params.safe_torque_limit) \
-            + params.safe_damping_kd * dv + 1e-12
-        step = np.abs(applied - _tau(probe.states[k])).max()
-        assert step <= bound, (k, step, bound)
-        worst_step = max(worst_step, step)
-        if elapsed > params.safe_ramp_time:
-            worst_after_ramp = max(worst_after_ramp, np.abs(applied).max())
-        n_checked += 1
-    assert worst_after_ramp <= params.safe_torque_limit
+    worst_step, worst_after_ramp, n_checked = _check_safe_stop(probe.states, since, SAFE_TICKS_SEEN, params)
     z = {k: probe.states[k].mocap_pose[2] for k in (resumed, resumed + RESUMED_TICKS)}
     print(f"controller kill: noticed after {noticed:.2f} s (timeout {COMMAND_TIMEOUT} s), safe stop from tick "
           f"{since}, max |dtau|/tick {worst_step:.3f} N m, max |tau| after ramp {worst_after_ramp:.3f} N m; "
@@ -174,6 +184,32 @@ def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_stands(
     assert max(s.missed_commands for s in bag["/ldog/sim_status"]) >= SAFE_TICKS_SEEN
     record_row("controller SIGKILL mid-stand", 1, 1, lost,
                f"noticed {noticed:.2f} s, max dtau {worst_step:.3f} N m/tick, {n_checked} safe ticks checked")
+
+
+def test_realtime_sim_also_stops_safely_when_its_controller_dies(tmp_path):
+    domain = ros_util.fresh_domain_id()
+    params = SafeStopParams()
+    probe = LoopProbe(domain)
+    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", "mode:=realtime", "-p",
+                          f"command_timeout:={COMMAND_TIMEOUT}"], domain, tmp_path, "sim_rt")
+    ctrl = ros_util.start([sys.executable, str(HERE / "hold_controller.py")], domain, tmp_path, "hold_rt")
+    try:
+        ros_util.wait_for(lambda: probe.tick >= WARMUP_TICKS, STARTUP_TIMEOUT, "real-time ticks", poll=probe.spin,
+                          procs=(sim, ctrl))
+        ctrl.kill()
+        ros_util.wait_for(lambda: probe.last("ldog_sim", "command_timeouts") == "1", STARTUP_TIMEOUT,
+                          "the real-time sim to notice", poll=probe.spin, procs=(sim,))
+        since = int(next(d["safe_since_tick"] for d in probe.diag["ldog_sim"] if d["command_timeouts"] == "1"))
+        ros_util.wait_for(lambda: probe.tick > since + SAFE_TICKS_SEEN, STARTUP_TIMEOUT, "safe real-time ticks",
+                          poll=probe.spin, procs=(sim,))
+    finally:
+        probe.close()
+        ctrl.stop()
+        sim.stop()
+    worst_step, worst_after_ramp, _ = _check_safe_stop(probe.states, since, SAFE_TICKS_SEEN, params)
+    print(f"real-time controller kill: safe stop from tick {since}, max |dtau|/tick {worst_step:.3f} N m, "
+          f"max |tau| after ramp {worst_after_ramp:.3f} N m")
+    record_row("controller SIGKILL, real-time sim", 1, 1, 0, f"max dtau {worst_step:.3f} N m/tick")
 
 
 def test_sim_sigkill_puts_the_controller_in_its_safe_state_and_the_bag_closes(tmp_path):
