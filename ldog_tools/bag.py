@@ -512,12 +512,21 @@ def _read_header(path: Path) -> Header:
 
 
 def _iter_records(path: Path, problems: list[str]) -> Iterator[Any]:
-    """Records of ``path`` in file order, chunks broken up; stops quietly at a cut, noting it."""
+    """Records of ``path`` in file order, chunks broken up; stops quietly at a cut, noting it.
+
+    A chunk whose CRC or compression is damaged is skipped (noted); the records after it are read.
+    """
     with open(path, "rb") as f:
         try:
             for record in StreamReader(f, emit_chunks=True).records:
                 if isinstance(record, Chunk):
-                    records = breakup_chunk(record)
+                    try:
+                        records = breakup_chunk(record, validate_crc=True)
+                    except Exception as exc:  # a damaged chunk: skip it, keep the rest
+                        problems.append(f"{path.name}: damaged chunk of {record.message_start_time}.."
+                                        f"{record.message_end_time} ns before byte {f.tell()} skipped "
+                                        f"({type(exc).__name__}: {exc})")
+                        continue
                     yield from (r for r in records if not isinstance(r, Message))
                     yield from sorted((r for r in records if isinstance(r, Message)), key=lambda m: m.log_time)
                 else:
@@ -708,18 +717,28 @@ class BagReader:
                 yield BagMessage(topic, type_name, data, log_time)
 
     def _complete_messages(self, file: Path) -> Iterator[tuple[int, int, bytes]]:
+        last = None
         with open(file, "rb") as f:
             try:
-                for _schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+                for _schema, channel, message in make_reader(f, validate_crcs=True).iter_messages(
+                        log_time_order=True):
+                    last = message.log_time
                     yield channel.id, message.log_time, message.data
-            except Exception as exc:  # a damaged chunk ends what can be read
+                return
+            except Exception as exc:  # a damaged chunk: read the rest chunk by chunk, skipping it
                 self.truncated = True
-                self.warnings.append(f"{file.name}: unreadable after {f.tell()} bytes ({type(exc).__name__}: {exc})")
+                self.warnings.append(f"{file.name}: damaged after {f.tell()} bytes ({type(exc).__name__}: {exc}); "
+                                     f"reading the readable chunks")
+        problems: list[str] = []
+        for channel_id, log_time, data in self._stream_messages(file, problems):
+            if last is None or log_time > last:
+                yield channel_id, log_time, data
+        self.warnings += problems
 
-    def _stream_messages(self, file: Path) -> Iterator[tuple[int, int, bytes]]:
+    def _stream_messages(self, file: Path, problems: list[str] | None = None) -> Iterator[tuple[int, int, bytes]]:
         """Messages of a cut file, merged by time across chunks with a small look-ahead heap."""
         heap: list[tuple[int, int, int, bytes]] = []
-        for seq, record in enumerate(_iter_records(file, [])):
+        for seq, record in enumerate(_iter_records(file, [] if problems is None else problems)):
             if isinstance(record, Message):
                 heapq.heappush(heap, (record.log_time, seq, record.channel_id, record.data))
                 if len(heap) > _REORDER_WINDOW:
