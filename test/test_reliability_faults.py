@@ -42,8 +42,9 @@ SAFE_TICKS_SEEN = 150
 RESUMED_TICKS = 250
 STAND_DRIFT = 0.01
 """A restarted controller holds the posture it finds within this body height (m) over RESUMED_TICKS. Under the
-sim's damping-only safe stop LittleDog sits down (body ~5 cm) within ~0.3 s; the new controller holds that
-posture, it does not stand back up (that needs a stand-up behaviour in the controller core)."""
+sim's damping-only safe stop LittleDog sits down: body 0.159 -> 0.048 m in ~0.45 s, joints up to 5 rad/s
+(measured in-process with LittleDogSim and safe_torques); the new controller holds that posture, it does not
+stand back up (that needs a stand-up behaviour in the controller core)."""
 HERE = Path(__file__).parent
 RECORDED = ["/ldog/robot_state", "/ldog/sim_status", "/diagnostics", "/ldog/controller_diagnostics"]
 EXPECT = {"/ldog/robot_state": "ldog_msgs/msg/RobotState", "/ldog/sim_status": "ldog_msgs/msg/SimStatus",
