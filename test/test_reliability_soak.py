@@ -18,8 +18,11 @@ import pytest
 from ldog_tools.fault_report import record_row
 from msg_defs import contract
 
-pytestmark = [pytest.mark.soak, pytest.mark.reliability, pytest.mark.slow]
 SOAK_SECONDS = float(os.environ.get("LDOG_SOAK_SECONDS", "600"))
+WALL_PER_SIM = 8.0
+"""Timeout allowance: wall seconds per simulated second (measured ~3.3 on 2 loaded cores)."""
+pytestmark = [pytest.mark.soak, pytest.mark.reliability, pytest.mark.slow,
+              pytest.mark.timeout(max(600, round(WALL_PER_SIM * SOAK_SECONDS)))]
 MAX_RSS_GROWTH_MB = 50.0
 """Generous: the recorder's counters and the executor must not grow with the run; a leak of even
 100 bytes per tick would show as 30 MB over 10 minutes."""
