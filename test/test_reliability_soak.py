@@ -20,7 +20,7 @@ from msg_defs import contract
 
 SOAK_SECONDS = float(os.environ.get("LDOG_SOAK_SECONDS", "600"))
 WALL_PER_SIM = 8.0
-"""Timeout allowance: wall seconds per simulated second (measured ~3.3 on 2 loaded cores)."""
+"""Timeout allowance: wall seconds per simulated second (measured 3.0: a 120 s soak took 361 s on 2 loaded cores)."""
 pytestmark = [pytest.mark.soak, pytest.mark.reliability, pytest.mark.slow,
               pytest.mark.timeout(max(600, round(WALL_PER_SIM * SOAK_SECONDS)))]
 MAX_RSS_GROWTH_MB = 50.0
