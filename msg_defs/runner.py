@@ -42,6 +42,10 @@ def spin_until(nodes: Sequence[Node], done: Callable[[], bool], executor: Events
             executor.spin_once(timeout_sec=SPIN_TIMEOUT)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        if rclpy.ok(context=nodes[0].context):
+            raise
+        # a callback published while SIGINT/SIGTERM shut the context down: that is the shutdown, not a failure
     finally:
         for node in nodes:
             executor.remove_node(node)
