@@ -118,4 +118,4 @@ def test_killed_and_full_disk_recorders_keep_an_unbroken_prefix(tmp_path):
         lost = max(taken - len(ticks), 0)
         print(f"{name}: {len(unique)} ticks kept, {lost} taken but not on disk; warnings {reader.warnings}")
         record_row(f"recorder {'SIGKILL' if name == 'killed' else 'disk full (RLIMIT_FSIZE, EFBIG)'}", 1, 1, lost,
-                   f"{len(unique)} ticks kept as an unbroken prefix; replay says cut short")
+                   f"{len(unique)} ticks kept as an unbroken run; replay says cut short")
