@@ -26,6 +26,8 @@ from msg_defs import contract
 from msg_defs.errors import LdogError
 
 SAFETY_OK = "ok"
+SAFETY_BAD_STATE = "bad_state"
+"""Reported for a tick whose state is not finite (not latched)."""
 MAX_BAD_TARGET_TICKS = 50
 """Consecutive ticks (0.1 s at 500 Hz) of an untrackable target before the safety state;
 shorter spells hold the last trackable posture."""
@@ -113,6 +115,11 @@ class WholeBodyController:
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, foot_forces: np.ndarray) -> TickOutput:
         plan_time = t - self.plan_start if self.plan is not None else 0.0
+        if not (np.isfinite(q).all() and np.isfinite(v).all() and np.isfinite(foot_forces).all()):
+            # one bad sample (the node refuses these before they get here): damp this tick with
+            # the finite part of v and go on; it does not latch, the next good state is tracked
+            return TickOutput(self.damping(np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)), None, None, None,
+                              None, SAFETY_BAD_STATE, "non-finite robot state (q, v or foot forces)", plan_time)
         tilt = float(np.arccos(np.clip(quat_to_matrix(q[3:7])[2, 2], -1.0, 1.0)))
         if tilt > self.config.tilt_limit and self.safety_state == SAFETY_OK:
             self.set_safety("tilt", f"body tilt {tilt:.2f} rad exceeds tilt_limit {self.config.tilt_limit} rad")

@@ -5,8 +5,8 @@ Parameter classes: any mapping of known keys to values of any type gives a valid
 height map gives a plan with finite splines or an ``LdogError``. The controller: any finite,
 physically plausible state (random joints within ±1 rad, random unit base orientation, random
 velocities and foot forces, time going backwards) gives finite torques within the effort
-limit; a non-finite state is refused by the message handler first (test_fuzz_messages.py)
-and, in the core itself, is a known gap (strict xfail below, named in the report).
+limit; a non-finite state is refused by the message handler first (test_fuzz_messages.py) and,
+in the core itself, gets one damped tick in the safety state ``bad_state``.
 """
 
 from __future__ import annotations
@@ -170,18 +170,14 @@ def test_controller_step_on_plausible_states(robot, seed, times, variant):
     _done("controller step (finite states, time backwards)", False)
 
 
-@pytest.mark.xfail(strict=True, reason="WholeBodyController.step does not check its inputs: NaN joints raise "
-                                       "LinAlgError deep in the IK, NaN velocities/forces give NaN torques. The "
-                                       "node refuses such states first (convert.state_from_msg); the core fix "
-                                       "(a finiteness check -> safety state bad_state) is in ldog_control/"
-                                       "controller.py, owned elsewhere")
 @pytest.mark.parametrize("field", ["q", "v", "forces"])
 def test_controller_step_on_non_finite_states_is_a_safe_fallback(robot, field):
     q, v, forces = robot.q_nominal.copy(), np.zeros(contract.NV), np.tile([0.0, 0.0, 6.7], (4, 1))
     core = WholeBodyController(robot, ControllerConfig())
     core.step(0.0, q, v, forces)  # a good tick first, as in a run
     {"q": q[7:], "v": v, "forces": forces}[field][..., 0] = np.nan
-    record_row("fuzz: controller step (NaN state, core)", 1, 0,
-               note=f"known gap, strict xfail: NaN {field} (the node refuses it first)")
     out = core.step(0.002, q, v, forces)
-    assert np.all(np.isfinite(out.tau)) and out.safety_state != "ok"
+    assert np.all(np.isfinite(out.tau)) and np.abs(out.tau).max() <= EFFORT_LIMIT and out.safety_state == "bad_state"
+    record_row("fuzz: controller step (NaN state, core)", 1, 1, note=f"NaN {field}: damped tick, bad_state")
+    good = core.step(0.004, robot.q_nominal.copy(), np.zeros(contract.NV), np.tile([0.0, 0.0, 6.7], (4, 1)))
+    assert good.safety_state == "ok"  # not latched: the next good state is tracked again
