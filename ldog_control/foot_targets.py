@@ -24,6 +24,8 @@ keep that consistent with a robot whose feet do not land exactly on the plan:
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
 from ldog_control.task_space import TaskTarget
@@ -32,6 +34,9 @@ ANCHOR_MIN_FORCE = 1.0
 """A stance foot counts as on the ground for anchoring when its measured force exceeds this (N)."""
 ANCHOR_MAX_SPEED = 0.02
 """A loaded stance foot re-anchors only while it moves slower than this (m/s)."""
+SPEED_WINDOW_TICKS = 10
+"""Foot speed = displacement over this many ticks (20 ms at 500 Hz): white position noise of
+0.2 mm per tick (motion capture) then reads as at most ~1.4 cm/s instead of 14 cm/s."""
 
 
 def quintic_fade(s: float, duration: float) -> tuple[float, float, float]:
@@ -54,8 +59,7 @@ class FootTargets:
         self._was_stance = np.ones(num_feet, dtype=bool)
         self._swing_offset = np.zeros((num_feet, 3))
         self._swing_window = np.zeros((num_feet, 2))
-        self._last_feet: np.ndarray | None = None
-        self._last_t = 0.0
+        self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=SPEED_WINDOW_TICKS)
 
     def adapt(self, target: TaskTarget, p_W_feet: np.ndarray, foot_forces: np.ndarray, t: float,
               swing_window) -> TaskTarget:
@@ -88,10 +92,11 @@ class FootTargets:
                                   target.omega_W, target.alpha_W, feet, v_feet, a_feet, target.stance)
 
     def _speeds(self, p_W_feet: np.ndarray, t: float) -> np.ndarray:
-        """Foot speeds by finite difference of the measured positions (infinite on the first tick)."""
-        if self._last_feet is None or t <= self._last_t:
-            speed = np.full(len(p_W_feet), np.inf)
-        else:
-            speed = np.linalg.norm(p_W_feet - self._last_feet, axis=1) / (t - self._last_t)
-        self._last_feet, self._last_t = p_W_feet.copy(), t
-        return speed
+        """Foot speeds over the last ``SPEED_WINDOW_TICKS`` ticks (infinite until there are two)."""
+        if self._history and t <= self._history[-1][0]:
+            self._history.clear()  # time went backwards: a new run
+        self._history.append((t, p_W_feet.copy()))
+        t0, p0 = self._history[0]
+        if t <= t0:
+            return np.full(len(p_W_feet), np.inf)
+        return np.linalg.norm(p_W_feet - p0, axis=1) / (t - t0)
