@@ -28,6 +28,26 @@ def record_row(fault: str, tried: int, handled: int, lost: int = 0, note: str = 
         f.write(json.dumps(row) + "\n")
 
 
+class CaseTally:
+    """Fuzzing counts per handler: tried, handled (no crash), refused with a project error."""
+
+    def __init__(self, refusal: str) -> None:
+        self.refusal = refusal
+        self.counts: dict[str, list[int]] = {}
+
+    def tried(self, name: str) -> None:
+        self.counts.setdefault(name, [0, 0, 0])[0] += 1
+
+    def handled(self, name: str, refused: bool) -> None:
+        self.counts[name][1] += 1
+        self.counts[name][2] += int(refused)
+
+    def report(self) -> None:
+        """One reliability row per handler."""
+        for name, (tried, ok, refused) in self.counts.items():
+            record_row(f"fuzz: {name}", tried, ok, note=f"{refused} refused ({self.refusal}), {ok - refused} accepted")
+
+
 def table(rows: list[dict]) -> str:
     """A Markdown table of ``rows`` summed by fault class (in first-seen order)."""
     merged: dict[str, dict] = defaultdict(lambda: {"tried": 0, "handled": 0, "lost": 0, "notes": []})

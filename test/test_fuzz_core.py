@@ -20,7 +20,7 @@ from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
 from ldog_planner.plan import PlannerParams, make_plan
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.fault_report import record_row
+from ldog_tools.fault_report import CaseTally, record_row
 from msg_defs import contract, resources
 from msg_defs.errors import ConfigError, LdogError
 from msg_defs.height_map import HeightMap
@@ -32,23 +32,14 @@ FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthChe
 anything = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
                      st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8),
                      st.lists(st.integers(), max_size=3))
-_counts: dict[str, list[int]] = {}
-
-
-def _try(name: str) -> None:
-    _counts.setdefault(name, [0, 0, 0])[0] += 1
-
-
-def _done(name: str, refused: bool) -> None:
-    _counts[name][1] += 1
-    _counts[name][2] += int(refused)
+_tally = CaseTally("project error")
+_try, _done = _tally.tried, _tally.handled
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _report():
     yield
-    for name, (tried, ok, refused) in _counts.items():
-        record_row(f"fuzz: {name}", tried, ok, note=f"{refused} refused (project error), {ok - refused} accepted")
+    _tally.report()
 
 
 def _defaults(file: str, node: str) -> dict:

@@ -22,7 +22,7 @@ from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
 from ldog_planner.plan import make_plan
 from ldog_planner.plan_msg import plan_from_msg, plan_to_msg
-from ldog_tools.fault_report import record_row
+from ldog_tools.fault_report import CaseTally
 from msg_defs import contract, convert
 from msg_defs.errors import MessageError
 from msg_defs.height_map import HeightMap
@@ -35,24 +35,15 @@ FUZZ = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[Hea
 """Modest, reproducible example counts (derandomized: the same cases every run)."""
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 names = st.sampled_from([*contract.JOINT_NAMES, "tail", "", "lf_knee "])
-_counts: dict[str, list[int]] = {}
-"""handler -> [tried, handled, refused with MessageError] (a case that fails is tried, not handled)."""
-
-
-def _try(handler: str) -> None:
-    _counts.setdefault(handler, [0, 0, 0])[0] += 1
-
-
-def _tally(handler: str, refused: bool) -> None:
-    _counts[handler][1] += 1
-    _counts[handler][2] += int(refused)
+_cases = CaseTally("MessageError")
+"""handler -> tried, handled, refused with MessageError (a case that fails is tried, not handled)."""
+_try, _tally = _cases.tried, _cases.handled
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _report():
     yield
-    for handler, (tried, ok, refused) in _counts.items():
-        record_row(f"fuzz: {handler}", tried, ok, note=f"{refused} refused (MessageError), {ok - refused} accepted")
+    _cases.report()
 
 
 # -- torque commands -----------------------------------------------------------------------
