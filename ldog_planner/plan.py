@@ -299,6 +299,11 @@ def make_plan(height_map: HeightMap, start, goal: tuple[float, float], params: P
               planner: str = "line", geometry: LegGeometry | None = None) -> WalkPlan:
     """Plan a crawl from ``start`` (footholds (4, 3) or pose (x, y, yaw)) to ``goal`` (x, y)."""
     check_choice("planner", planner, PLANNERS)
+    goal_xy = np.asarray(goal, dtype=float)
+    if goal_xy.shape != (2,) or not np.all(np.isfinite(goal_xy)):
+        raise PlanningError(f"goal must be two finite coordinates (x, y) in m, got {goal!r}")
+    if not np.all(np.isfinite(np.asarray(start, dtype=float))):
+        raise PlanningError(f"start must be finite (footholds (4, 3) or a pose (x, y, yaw)), got {start!r}")
     if params is None:
         params = PlannerParams()
     elif isinstance(params, dict):
