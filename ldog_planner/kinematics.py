@@ -16,6 +16,7 @@ search use it); joint limits are checked against the whole-body IK in the course
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,7 +88,17 @@ class LegGeometry:
 
 
 def rotation_zyx(yaw, pitch, roll) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll), vectorised over broadcast angle arrays: (..., 3, 3)."""
+    """R = Rz(yaw) Ry(pitch) Rx(roll), vectorised over broadcast angle arrays: (..., 3, 3).
+
+    Three plain floats (the per-tick path of ``WalkPlan.sample``) take scalar math, which is
+    several times cheaper than the broadcast and gives the same numbers.
+    """
+    if isinstance(yaw, float | int) and isinstance(pitch, float | int) and isinstance(roll, float | int):
+        cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+        cr, sr = math.cos(roll), math.sin(roll)
+        return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                         [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                         [-sp, cp * sr, cp * cr]])
     y, p, r = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (yaw, pitch, roll)))
     cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
     R = np.empty(y.shape + (3, 3))

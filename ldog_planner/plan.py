@@ -27,7 +27,6 @@ length (+ ``REACH_TOL``) of its hip-pitch joint, at the planned body pose, every
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -190,19 +189,12 @@ class WalkPlan:
         else:
             ang, rate, acc = self.attitude.evaluate3(t)
             pitch, roll = float(ang[0]), float(ang[1])
-        # the per-tick path, scalar math (rotation_zyx/quaternion_zyx are the vectorised forms):
-        # omega = pitch_rate * a_p + roll_rate * a_r with a_p = Rz e_y, a_r = Rz Ry e_x
-        cy, sy = math.cos(self.heading), math.sin(self.heading)
-        cp, sp = math.cos(pitch), math.sin(pitch)
-        cr, sr = math.cos(roll), math.sin(roll)
-        a_p = np.array([-sy, cy, 0.0])
-        a_r = np.array([cy * cp, sy * cp, -sp])
+        Rz = rotation_zyx(self.heading, 0.0, 0.0)
+        a_p = Rz[:, 1]
+        a_r = rotation_zyx(self.heading, pitch, 0.0)[:, 0]
         omega = rate[0] * a_p + rate[1] * a_r
         alpha = acc[0] * a_p + acc[1] * a_r + rate[0] * rate[1] * cross3(a_p, a_r)
-        R = np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                      [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                      [-sp, cp * sr, cp * cr]])
-        return R, quaternion_zyx(self.heading, pitch, roll), omega, alpha
+        return (rotation_zyx(self.heading, pitch, roll), quaternion_zyx(self.heading, pitch, roll), omega, alpha)
 
     def stance_at(self, t: float) -> np.ndarray:
         """(4,) bool: True for the feet on the ground at time t."""

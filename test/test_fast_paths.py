@@ -7,6 +7,7 @@ import pytest
 
 from ldog_control.fastmath import cross3
 from ldog_control.task_space import TRUSTED_FIELDS, TaskTarget
+from ldog_planner.kinematics import rotation_zyx
 from ldog_planner.plan import make_plan
 from ldog_sim.terrain import course_height_map
 from ldog_tools.batch import default_planner_params
@@ -31,6 +32,14 @@ def test_cross3_equals_numpy_cross(rng):
     for _ in range(50):
         a, b = rng.normal(size=3), rng.normal(size=3)
         np.testing.assert_allclose(cross3(a, b), np.cross(a, b), atol=1e-15)
+
+
+def test_scalar_rotation_zyx_equals_the_vectorised_one(rng):
+    for yaw, pitch, roll in rng.uniform(-np.pi, np.pi, (200, 3)):
+        scalar = rotation_zyx(float(yaw), float(pitch), float(roll))
+        vectorised = rotation_zyx(np.array([yaw]), np.array([pitch]), np.array([roll]))[0]
+        np.testing.assert_array_equal(scalar, vectorised)
+        np.testing.assert_allclose(scalar @ scalar.T, np.eye(3), atol=1e-15)
 
 
 def test_plan_samples_would_pass_validation(steps_plan):
