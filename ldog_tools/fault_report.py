@@ -12,7 +12,9 @@ import json
 import os
 import sys
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 ENV_VAR = "LDOG_RELIABILITY_LOG"
 COLUMNS = ("fault / input class", "cases tried", "handled", "lost messages", "notes")
@@ -41,6 +43,16 @@ class CaseTally:
     def handled(self, name: str, refused: bool) -> None:
         self.counts[name][1] += 1
         self.counts[name][2] += int(refused)
+
+    def attempt(self, name: str, call: Callable[[], Any], refusal: type[Exception]) -> tuple[bool, Any]:
+        """``(False, call())``, or ``(True, None)`` once a ``refusal`` with a message is counted as handled."""
+        try:
+            return False, call()
+        except refusal as exc:
+            if not str(exc):
+                raise AssertionError(f"{name}: {type(exc).__name__} without a message") from exc
+            self.handled(name, True)
+            return True, None
 
     def report(self) -> None:
         """One reliability row per handler."""

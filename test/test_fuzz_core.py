@@ -42,6 +42,16 @@ def _report():
     _tally.report()
 
 
+def _from_params_case(cls, params: dict) -> None:
+    """One fuzzed mapping: ``cls.from_params`` refuses it with a ConfigError or builds a ``cls``."""
+    name = f"{cls.__name__}.from_params"
+    _try(name)  # after the draws: hypothesis may abort a case while drawing
+    refused, config = _tally.attempt(name, lambda: cls.from_params(params), ConfigError)
+    if not refused:
+        assert isinstance(config, cls)
+        _done(name, False)
+
+
 def _defaults(file: str, node: str) -> dict:
     return resources.node_parameters(file, node)
 
@@ -65,15 +75,7 @@ def test_controller_config_from_params(data):
     from ldog_control.node_keys import controller_section
 
     params = _fuzz_params(controller_section(_defaults("controller", "ldog_controller")), data)
-    _try("ControllerConfig.from_params")  # after the draws: hypothesis may abort a case while drawing
-    try:
-        config = ControllerConfig.from_params(params)
-    except ConfigError as exc:
-        assert str(exc)
-        _done("ControllerConfig.from_params", True)
-        return
-    assert isinstance(config, ControllerConfig)
-    _done("ControllerConfig.from_params", False)
+    _from_params_case(ControllerConfig, params)
 
 
 @FUZZ
@@ -83,30 +85,14 @@ def test_sim_config_from_params(data):
 
     defaults = {k: v for k, v in _defaults("sim", "ldog_sim").items() if k not in KEYS}
     params = _fuzz_params(defaults, data)
-    _try("SimConfig.from_params")  # after the draws: hypothesis may abort a case while drawing
-    try:
-        config = SimConfig.from_params(params)
-    except ConfigError as exc:
-        assert str(exc)
-        _done("SimConfig.from_params", True)
-        return
-    assert isinstance(config, SimConfig)
-    _done("SimConfig.from_params", False)
+    _from_params_case(SimConfig, params)
 
 
 @FUZZ
 @given(data=st.data())
 def test_planner_params_from_params(data):
     params = _fuzz_params(PlannerParams().to_dict(), data)
-    _try("PlannerParams.from_params")  # after the draws: hypothesis may abort a case while drawing
-    try:
-        config = PlannerParams.from_params(params)
-    except ConfigError as exc:
-        assert str(exc)
-        _done("PlannerParams.from_params", True)
-        return
-    assert isinstance(config, PlannerParams)
-    _done("PlannerParams.from_params", False)
+    _from_params_case(PlannerParams, params)
 
 
 coordinate = st.one_of(st.floats(0.0, 0.4), st.sampled_from([np.nan, np.inf, -np.inf, 100.0]))
@@ -121,12 +107,10 @@ def test_make_plan(goal, start, hole):
     heights = np.zeros((140, 60))
     if hole is not None:
         heights[60, 30] = hole
-    try:
-        hm = HeightMap(-0.4, -0.3, 0.01, heights)
-        plan = make_plan(hm, start, (goal[0], goal[1]))
-    except LdogError as exc:
-        assert str(exc)
-        _done("planner make_plan", True)
+    refused, plan = _tally.attempt(
+        "planner make_plan", lambda: make_plan(HeightMap(-0.4, -0.3, 0.01, heights), start, (goal[0], goal[1])),
+        LdogError)
+    if refused:
         return
     assert np.all(np.isfinite(plan.cog.coefficients)) and np.isfinite(plan.duration)
     for step in plan.steps:

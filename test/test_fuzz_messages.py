@@ -56,11 +56,8 @@ def test_torque_command_parsing(effort, joint_names):
     msg = convert.torque_command(0, 0.0, np.zeros(contract.NUM_JOINTS))
     msg.effort = convert.f64(effort)
     msg.joint_names = list(joint_names)
-    try:
-        tau = convert.torques_from_msg(msg)
-    except MessageError as exc:
-        assert str(exc)
-        _tally("torque command parsing", True)
+    refused, tau = _cases.attempt("torque command parsing", lambda: convert.torques_from_msg(msg), MessageError)
+    if refused:
         return
     assert tau.shape == (contract.NUM_JOINTS,) and np.all(np.isfinite(tau))
     expected = dict(zip(joint_names, effort, strict=True))  # name -> value: the reference reordering
@@ -105,11 +102,8 @@ def test_state_from_msg(seed, field, size_delta, bad, quat_scale, shuffle, foot_
         msg.tau_measured = convert.f64(np.array(msg.tau_measured)[perm])
     if foot_names != "ok":
         msg.foot_names = list(reversed(msg.foot_names)) if foot_names == "reversed" else []
-    try:
-        s = convert.state_from_msg(msg)
-    except MessageError as exc:
-        assert str(exc)
-        _tally("robot state parsing", True)
+    refused, s = _cases.attempt("robot state parsing", lambda: convert.state_from_msg(msg), MessageError)
+    if refused:
         return
     assert s.q.shape == (contract.NQ,) and s.v.shape == (contract.NV,) and s.foot_forces.shape == (4, 3)
     assert all(np.all(np.isfinite(a)) for a in (s.q, s.v, s.tau_measured, s.foot_forces))
@@ -134,11 +128,8 @@ def test_height_map_from_msg(nx, ny, extra, resolution, hole):
             heights[heights.size // 2] = hole
     msg.heights = array.array("f", heights.tobytes())  # as off the wire: no per-element checks
     msg.resolution = resolution
-    try:
-        hmap = convert.height_map_from_msg(msg)
-    except MessageError as exc:
-        assert str(exc)
-        _tally("height map parsing", True)
+    refused, hmap = _cases.attempt("height map parsing", lambda: convert.height_map_from_msg(msg), MessageError)
+    if refused:
         return
     assert isinstance(hmap, HeightMap) and hmap.shape == (nx, ny)
     assert np.all(np.isfinite(hmap.heights)) and hmap.resolution > 0 and math.isfinite(hmap.resolution)
@@ -188,12 +179,10 @@ def test_plan_from_msg_and_the_controller_on_what_it_accepts(plan_and_controller
     plan, _ = plan_and_controller
     msg = plan_to_msg(plan, 0.0, 1)
     _mutate(msg, mutation, value)
-    try:
-        accepted, start = plan_from_msg(msg)
-    except MessageError as exc:
-        assert str(exc)
-        _tally("walk plan parsing", True)
+    refused, parsed = _cases.attempt("walk plan parsing", lambda: plan_from_msg(msg), MessageError)
+    if refused:
         return
+    accepted, start = parsed
     core = WholeBodyController(robot, ControllerConfig())
     core.set_plan(accepted, start)
     q = robot.q_nominal.copy()
