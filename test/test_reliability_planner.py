@@ -12,15 +12,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import ros_util
-from ldog_msgs.msg import ControllerDiagnostics
+from test_reliability_faults import EFFORT_LIMIT, LoopProbe
 
 from ldog_tools.fault_report import record_row
-from msg_defs import contract
 
 pytestmark = [pytest.mark.ros, pytest.mark.reliability]
 TIMEOUT = 120.0
-EFFORT_LIMIT = 3.0
-"""URDF effort limit of every joint (N m)."""
 GOAL_X = 0.6
 """A goal far enough that the walk is still going when the planner dies (m)."""
 WALKING_PLAN_TIME = 1.0
@@ -31,53 +28,42 @@ AFTER_REPLAN_TICKS = 250
 """Ticks of the new plan watched after the switch."""
 
 
-class DiagProbe(ros_util.GraphProbe):
-    def __init__(self, domain_id: int) -> None:
-        super().__init__(domain_id, "planner_restart_probe")
-        self.diag: list[ControllerDiagnostics] = []
-        self.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, contract.sensor_qos(),
-                       self.diag.append)
-
-    @property
-    def last(self) -> ControllerDiagnostics | None:
-        return self.diag[-1] if self.diag else None
-
-
 def _planner(domain: int, log_dir, name: str) -> ros_util.NodeProcess:
     return ros_util.start(["ldog_planner", "--ros-args", "-p", f"goal_x:={GOAL_X}"], domain, log_dir, name)
 
 
 def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path):
     domain = ros_util.fresh_domain_id()
-    probe = DiagProbe(domain)
+    probe = LoopProbe(domain)
+    diag = probe.ctrl_diag
     sim = ros_util.start(["ldog_sim"], domain, tmp_path, "sim")
     ctrl = ros_util.start(["ldog_controller"], domain, tmp_path, "controller")
     planner = _planner(domain, tmp_path, "planner")
     planner2 = None
     try:
-        ros_util.wait_for(lambda: probe.last is not None and probe.last.plan_time > WALKING_PLAN_TIME, TIMEOUT,
+        ros_util.wait_for(lambda: diag and diag[-1].plan_time > WALKING_PLAN_TIME, TIMEOUT,
                           "the controller walking its plan", poll=probe.spin, procs=(sim, ctrl, planner))
         planner.kill()
-        killed_at = probe.last.plan_time
-        ros_util.wait_for(lambda: probe.last.plan_time > killed_at + HELD_PLAN_TIME, TIMEOUT,
+        killed_at = diag[-1].plan_time
+        ros_util.wait_for(lambda: diag[-1].plan_time > killed_at + HELD_PLAN_TIME, TIMEOUT,
                           "the controller tracking its last plan alone", poll=probe.spin, procs=(sim, ctrl))
-        held = [d for d in probe.diag if d.plan_time > killed_at]
+        held = [d for d in diag if d.plan_time > killed_at]
         assert all(d.safety_state == "ok" for d in held), {d.safety_state for d in held}
-        before_restart = probe.last.plan_time
-        n_before = len(probe.diag)
+        before_restart = diag[-1].plan_time
+        n_before = len(diag)
         planner2 = _planner(domain, tmp_path, "planner2")
-        ros_util.wait_for(lambda: any(d.plan_time < before_restart - HELD_PLAN_TIME for d in probe.diag[n_before:]),
+        ros_util.wait_for(lambda: any(d.plan_time < before_restart - HELD_PLAN_TIME for d in diag[n_before:]),
                           TIMEOUT, "the controller switching to the restarted planner's plan", poll=probe.spin,
                           procs=(sim, ctrl, planner2))
-        switched = next(d for d in probe.diag[n_before:] if d.plan_time < before_restart - HELD_PLAN_TIME)
-        ros_util.wait_for(lambda: probe.last.tick >= switched.tick + AFTER_REPLAN_TICKS, TIMEOUT,
+        switched = next(d for d in diag[n_before:] if d.plan_time < before_restart - HELD_PLAN_TIME)
+        ros_util.wait_for(lambda: diag[-1].tick >= switched.tick + AFTER_REPLAN_TICKS, TIMEOUT,
                           "ticks of the new plan", poll=probe.spin, procs=(sim, ctrl, planner2))
     finally:
         probe.close()
         for p in (planner2, planner, ctrl, sim):
             if p is not None:
                 p.stop()
-    after = [d for d in probe.diag if d.tick >= switched.tick]
+    after = [d for d in diag if d.tick >= switched.tick]
     tau = np.array([d.tau_total for d in after])
     assert np.all(np.isfinite(tau)) and np.abs(tau).max() <= EFFORT_LIMIT
     states = {d.safety_state for d in after}
