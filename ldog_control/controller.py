@@ -22,7 +22,6 @@ from ldog_control.foot_targets import FootTargets
 from ldog_control.robot_model import RobotModel, foot_positions
 from ldog_control.task_space import TaskTarget
 from ldog_sim.conversions import quat_to_matrix
-from msg_defs import contract
 from msg_defs.errors import LdogError
 
 SAFETY_OK = "ok"
@@ -98,11 +97,8 @@ class WholeBodyController:
 
     def swing_window(self, i: int, t: float) -> tuple[float, float]:
         """(t_liftoff, t_touchdown) of foot i's planned swing at plan time t; (t - 1, t) if none (no blend)."""
-        leg = contract.LEGS[i]
-        for st in self.plan.steps if self.plan is not None else ():
-            if st.leg == leg and st.t_liftoff <= t < st.t_touchdown:
-                return st.t_liftoff, st.t_touchdown
-        return t - 1.0, t
+        step = self.plan.swing_at(i, t) if self.plan is not None else None
+        return (step.t_liftoff, step.t_touchdown) if step is not None else (t - 1.0, t)
 
     def adapt_feet(self, target: TaskTarget, t: float, q: np.ndarray, foot_forces: np.ndarray) -> TaskTarget:
         """The target with stance feet anchored where they are and swings starting where the foot is

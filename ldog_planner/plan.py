@@ -196,6 +196,12 @@ class WalkPlan:
         alpha = acc[0] * a_p + acc[1] * a_r + rate[0] * rate[1] * cross3(a_p, a_r)
         return (rotation_zyx(self.heading, pitch, roll), quaternion_zyx(self.heading, pitch, roll), omega, alpha)
 
+    def swing_at(self, i: int, t: float) -> Footstep | None:
+        """Foot i's swing under way at time t (lifted off, not yet down), or None."""
+        t_lift, mine = self._legs[i]
+        k = int(np.searchsorted(t_lift, t, side="right")) - 1
+        return mine[k] if k >= 0 and t < mine[k].t_touchdown else None
+
     def stance_at(self, t: float) -> np.ndarray:
         """(4,) bool: True for the feet on the ground at time t."""
         out = np.ones(4, dtype=bool)

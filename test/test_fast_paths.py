@@ -42,6 +42,16 @@ def test_scalar_rotation_zyx_equals_the_vectorised_one(rng):
         np.testing.assert_allclose(scalar @ scalar.T, np.eye(3), atol=1e-15)
 
 
+def test_swing_at_equals_a_search_of_all_steps(steps_plan):
+    from msg_defs import contract
+
+    for t in np.linspace(-0.5, steps_plan.duration + 0.5, 997):
+        for i, leg in enumerate(contract.LEGS):
+            brute = [s for s in steps_plan.steps if s.leg == leg and s.t_liftoff <= t < s.t_touchdown]
+            assert steps_plan.swing_at(i, float(t)) is (brute[0] if brute else None)
+            assert (steps_plan.swing_at(i, float(t)) is None) == bool(steps_plan.stance_at(float(t))[i])
+
+
 def test_plan_samples_would_pass_validation(steps_plan):
     """sample() builds TaskTargets unchecked; the checked constructor must accept the same values."""
     for t in np.linspace(0.0, steps_plan.duration, 200):
