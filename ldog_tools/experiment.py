@@ -19,7 +19,7 @@ from ldog_control.control_law import VARIANT_NAMES
 from ldog_tools import experiment_tables as tables
 from ldog_tools.experiment_config import ExperimentConfig, check_controllers, check_count, check_heights
 from ldog_tools.experiment_runner import RunSummary, Shard, load_results, run_trials
-from ldog_tools.experiment_trials import EXPERIMENTS, TRIALS_DIR, Trial
+from ldog_tools.experiment_trials import EXPERIMENTS, RUNNERS, TRIALS_DIR, Trial, check_runner
 from msg_defs.errors import ConfigError, LdogError
 
 DEFAULT_OUT = Path("runs") / "experiments"
@@ -126,7 +126,8 @@ def cmd_run(cmd: str, args: argparse.Namespace, cfg: ExperimentConfig) -> int:
     trials = build_trials(cmd, args, cfg)
     shard = Shard.parse(args.shard) if args.shard else Shard()
     jobs = check_count("--jobs", args.jobs, 1, 1024)
-    summary = run_trials(trials, cfg, args.out, jobs=jobs, bags=not args.no_bags, shard=shard)
+    runner = check_runner(args.runner, cmd)
+    summary = run_trials(trials, cfg, args.out, jobs=jobs, bags=not args.no_bags, shard=shard, runner=runner)
     return _report(cmd, summary, args.out, shard)
 
 
@@ -184,6 +185,9 @@ def parser() -> argparse.ArgumentParser:
         s.add_argument("--shard", help="K/N: run every N-th trial from the K-th (K from 0), for job arrays")
         s.add_argument("--no-bags", action="store_true", help="do not keep each trial's arrays (bags/*.npz)")
         s.add_argument("--quick", action="store_true", help="the small preset (table1: 3 controllers x 3 heights)")
+        s.add_argument("--runner", default="inprocess", choices=RUNNERS,
+                       help="inprocess (no ROS, fastest), composed (ROS nodes in one process) or processes "
+                            "(each node its own process, own ROS_DOMAIN_ID); the ROS runners record MCAP bags")
     t = sub.add_parser("tracking", help="Fig. 5: knee desired vs actual, command feed-forward vs feedback")
     t.add_argument("--bag", help="an experiment bag (.npz) to plot instead of running a walk")
     t.add_argument("--controller", help="controller of the walk (default from the config)")

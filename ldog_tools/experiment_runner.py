@@ -90,7 +90,7 @@ class Progress:
 
 
 def run_trials(trials: list[Trial], cfg: ExperimentConfig, out: Path, jobs: int = 1, bags: bool = True,
-               shard: Shard = Shard(), stream: TextIO = sys.stderr) -> RunSummary:
+               shard: Shard = Shard(), stream: TextIO = sys.stderr, runner: str = "inprocess") -> RunSummary:
     """Run the shard's unfinished trials; every trial's result (kept or new) in ``summary.results``."""
     t0 = time.perf_counter()
     summary = RunSummary()
@@ -117,12 +117,12 @@ def run_trials(trials: list[Trial], cfg: ExperimentConfig, out: Path, jobs: int 
     if jobs <= 1 or len(pending) <= 1:
         for trial in pending:
             try:
-                finish(trial, run_trial(trial, cfg, out, bags))
+                finish(trial, run_trial(trial, cfg, out, bags, runner))
             except Exception as exc:  # a broken trial must not stop the sweep; it is reported
                 finish(trial, None, f"{type(exc).__name__}: {exc}")
     else:
         with ProcessPoolExecutor(max_workers=min(jobs, len(pending))) as pool:
-            futures = {pool.submit(run_trial, t, cfg, out, bags): t for t in pending}
+            futures = {pool.submit(run_trial, t, cfg, out, bags, runner): t for t in pending}
             remaining = set(futures)
             while remaining:
                 done, remaining = wait(remaining, return_when=FIRST_COMPLETED)

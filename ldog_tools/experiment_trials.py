@@ -32,9 +32,16 @@ from ldog_sim.sim_config import SimConfig
 from ldog_sim.terrain import load_course
 from ldog_tools.experiment_config import CM, ExperimentConfig
 from ldog_tools.model_error import perturbed_robot
-from msg_defs.resources import config_path, load_yaml
+from msg_defs.resources import config_path, load_yaml, node_parameters
 
 EXPERIMENTS = ("table1", "terrains", "mismatch", "push")
+RUNNERS = ("inprocess", "composed", "processes")
+"""How a trial runs: ``inprocess`` (``batch.run_walk``: the cores called directly, no ROS),
+``composed`` (the ROS nodes in one process, ``ldog_walk --composed``) or ``processes``
+(``ldog_walk``: each node its own process, on the trial's own ROS domain)."""
+ROS_RUNNER_EXPERIMENTS = ("table1", "terrains")
+"""Experiments the ROS runners can run: a perturbed controller model and a push exist in-process only."""
+RUNS_DIR = "runs"
 TRIALS_DIR = "trials"
 BAGS_DIR = "bags"
 VARIATION_STREAM = 20090101
@@ -154,10 +161,72 @@ def _finite(x):
     return x
 
 
-def run_trial(trial: Trial, cfg: ExperimentConfig, out: Path, bags: bool) -> dict:
+def check_runner(runner: str, experiment: str) -> str:
+    """``runner`` if it can run ``experiment``; ConfigError naming the valid choices otherwise."""
+    from msg_defs.errors import ConfigError, check_choice
+
+    check_choice("runner", runner, RUNNERS)
+    if runner != "inprocess" and experiment not in ROS_RUNNER_EXPERIMENTS:
+        raise ConfigError(f"runner {runner!r} runs only {', '.join(ROS_RUNNER_EXPERIMENTS)}; "
+                          f"{experiment} needs runner 'inprocess'")
+    return runner
+
+
+def _write_result(out: Path, trial: Trial, result: dict) -> dict:
+    text = json.dumps(result, indent=1).encode()
+    _atomic_write(result_path(out, trial), lambda f: f.write(text))
+    return result
+
+
+def run_trial_ros(trial: Trial, cfg: ExperimentConfig, out: Path, composed: bool) -> dict:
+    """Run one trial through ``ldog_walk`` (ROS nodes, recorded to MCAP); its numbers come from the bag."""
+    from ldog_planner.plan import make_plan
+    from ldog_sim.physics import LittleDogSim
+    from ldog_tools.batch import PLAN_END_MARGIN, default_planner_params
+    from ldog_tools.report import compute_numbers, load_run
+    from ldog_tools.walk import BAG_DIR, OPTION_OWNED_SIM_PARAMS, WalkOptions, walk
+
+    spec = trial_spec(trial, cfg)
+    sim = SimConfig(**spec["sim"])
+    time_limit = spec["time_limit"]
+    if time_limit is None:  # as batch.run_walk: the plan's end plus a margin
+        robot = load_robot()
+        probe = LittleDogSim(sim, robot)
+        try:
+            feet = foot_positions(robot, robot.data(), probe.reset().q)
+            plan = make_plan(probe.perceived_height_map(), feet, tuple(spec["goal"]), default_planner_params())
+        finally:
+            probe.close()
+        time_limit = plan.duration + node_parameters("planner", "ldog_planner")["start_delay"] + PLAN_END_MARGIN
+    overrides = {k: v for k, v in spec["sim"].items()
+                 if k not in OPTION_OWNED_SIM_PARAMS and v != getattr(SIM_DEFAULTS, k)}
+    run_dir = out / RUNS_DIR / trial.trial_id
+    if run_dir.exists():  # an interrupted earlier attempt: its bag is not this trial's result
+        import shutil
+
+        shutil.rmtree(run_dir)
+    opts = WalkOptions(course=sim.course, goal_x=spec["goal"][0], goal_y=spec["goal"][1],
+                       controller=trial.controller, obstacle_height=sim.obstacle_height,
+                       obstacle_x=sim.obstacle_x, obstacle_y=sim.obstacle_y, seed=sim.seed, composed=composed,
+                       out=run_dir, duration=float(time_limit), report=False, sim_overrides=overrides)
+    t0 = time.perf_counter()
+    res = walk(opts)
+    wall = time.perf_counter() - t0
+    numbers, _, _ = compute_numbers(load_run(run_dir / BAG_DIR))
+    numbers["outcome"] = res.outcome
+    result = {"id": trial.trial_id, "spec": spec, "outcome": res.outcome, "passed": trial.passed(res.outcome),
+              "error": res.error, "numbers": _finite(numbers), "ticks": res.ticks, "wall_s": wall,
+              "bag": str((run_dir / BAG_DIR).relative_to(out)), "code": code_version(),
+              "runner": "composed" if composed else "processes", "ticks_per_second": res.ticks_per_second}
+    return _write_result(out, trial, result)
+
+
+def run_trial(trial: Trial, cfg: ExperimentConfig, out: Path, bags: bool, runner: str = "inprocess") -> dict:
     """Run one trial, write its bag and result file; the result."""
     from ldog_tools.batch import run_walk
 
+    if check_runner(runner, trial.experiment) != "inprocess":
+        return run_trial_ros(trial, cfg, out, composed=runner == "composed")
     spec = trial_spec(trial, cfg)
     me = spec["model_error"]
     controller_robot = None
@@ -181,7 +250,5 @@ def run_trial(trial: Trial, cfg: ExperimentConfig, out: Path, bags: bool) -> dic
         bag = str(bag_file.relative_to(out))
     result = {"id": trial.trial_id, "spec": spec, "outcome": rec.outcome, "passed": trial.passed(rec.outcome),
               "error": rec.error, "numbers": _finite(rec.numbers), "ticks": len(rec.t), "wall_s": wall, "bag": bag,
-              "code": code_version()}
-    text = json.dumps(result, indent=1).encode()
-    _atomic_write(result_path(out, trial), lambda f: f.write(text))
-    return result
+              "code": code_version(), "runner": "inprocess"}
+    return _write_result(out, trial, result)

@@ -32,6 +32,9 @@ POLL_TIMEOUT = 0.05
 BAG_DIR = "bag"
 SIM_DURATION_MARGIN = 1.0
 """The sim runs this much longer (s) than the walk's limit, so the monitor, not a stopped sim, ends it."""
+OPTION_OWNED_SIM_PARAMS = frozenset({"course", "seed", "mode", "gui", "obstacle_height", "obstacle_x",
+                                     "obstacle_y", "duration"})
+"""Simulator parameters that have their own option; ``sim_overrides`` may not set them."""
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,8 @@ class WalkOptions:
     domain_id: int | None = None
     record: bool = True
     report: bool = True
+    sim_overrides: dict = field(default_factory=dict)
+    """Further ``ldog_sim`` parameters (config/sim.yaml keys), e.g. {"joint_damping": 0.02}."""
 
     def __post_init__(self) -> None:
         from ldog_control.control_law import VARIANT_NAMES
@@ -66,6 +71,13 @@ class WalkOptions:
         check_range("duration", self.duration, 0.0, 3600.0, low_open=True)
         if self.domain_id is not None and not 0 <= self.domain_id <= 101:
             raise ConfigError(f"domain_id={self.domain_id} is out of range [0, 101]")
+        owned = sorted(OPTION_OWNED_SIM_PARAMS & set(self.sim_overrides))
+        if owned:
+            raise ConfigError(f"simulator parameters {owned} have their own options (--course, --seed, "
+                              "--mode, --gui, --obstacle-*, --duration); do not pass them as --sim-param")
+        from ldog_sim.sim_config import SimConfig
+
+        SimConfig.from_params(self.sim_params())  # names the bad key or value (type, range)
 
     @property
     def goal(self) -> tuple[float, float]:
@@ -82,7 +94,7 @@ class WalkOptions:
             params["obstacle_x"] = float(self.obstacle_x)
         if self.obstacle_y is not None:
             params["obstacle_y"] = float(self.obstacle_y)
-        return params
+        return params | dict(self.sim_overrides)
 
     def planner_params(self) -> dict:
         gx, gy = self.goal
@@ -299,6 +311,22 @@ def walk(opts: WalkOptions) -> WalkResult:
     return result
 
 
+def parse_key_values(items: list[str], option: str) -> dict:
+    """["a=1", "b=x"] -> {"a": 1, "b": "x"} (values read as YAML scalars); ConfigError naming a bad item."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"{option} takes KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{option} {item!r}: the value is not a YAML scalar ({exc})") from None
+    return out
+
+
 def parse_args(argv: list[str] | None) -> WalkOptions:
     ap = argparse.ArgumentParser(prog="ldog_walk", description=__doc__.split("\n\n")[0])
     ap.add_argument("--course", default="flat")
@@ -316,6 +344,8 @@ def parse_args(argv: list[str] | None) -> WalkOptions:
     ap.add_argument("--domain-id", type=int)
     ap.add_argument("--no-record", action="store_true")
     ap.add_argument("--no-report", action="store_true")
+    ap.add_argument("--sim-param", action="append", default=[], metavar="KEY=VALUE",
+                    help="a further ldog_sim parameter (config/sim.yaml), e.g. joint_damping=0.02; repeatable")
     a = ap.parse_args(argv)
     if a.goal is not None and len(a.goal) not in (1, 2):
         raise ConfigError(f"--goal takes X [Y], got {a.goal}")
@@ -326,7 +356,8 @@ def parse_args(argv: list[str] | None) -> WalkOptions:
                        goal_y=0.0 if a.goal is None or len(a.goal) < 2 else a.goal[1], controller=a.controller,
                        obstacle_height=a.obstacle_height, obstacle_x=a.obstacle_x, obstacle_y=a.obstacle_y,
                        seed=a.seed, mode=a.mode, gui=a.gui, composed=a.composed, duration=a.duration,
-                       domain_id=a.domain_id, record=not a.no_record, report=not a.no_report, **kwargs)
+                       domain_id=a.domain_id, record=not a.no_record, report=not a.no_report,
+                       sim_overrides=parse_key_values(a.sim_param, "--sim-param"), **kwargs)
 
 
 def summary_lines(result: WalkResult) -> list[str]:

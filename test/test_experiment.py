@@ -29,6 +29,10 @@ from msg_defs.resources import config_path
 SUMMARY = re.compile(r"table1: (\d+) trials \((\d+) computed, (\d+) kept, (\d+) failed\)")
 SWEEP_TIMEOUT = 600.0
 PNG_MAGIC = b"\x89PNG"
+AFTER_FALL_TOLERANCE = 0.005
+"""m: distance difference allowed between two bags of the same fall (they stop at different ticks)."""
+AFTER_FALL_TIME = 0.5
+"""s: ... and sim-time difference."""
 LG_PD_TOUCHDOWNS = 2
 """LG-PD falls before its third planned touch-down (the paper: it cannot take a single step)."""
 
@@ -224,3 +228,33 @@ def test_config_refuses_unknown_keys(tmp_path, cfg):
     bad.write_text(text.replace("approach:", "aproach:"))
     with pytest.raises(ConfigError, match="aproach"):
         ExperimentConfig.load(str(bad))
+
+
+def test_ros_runners_agree_and_record_a_bag(tmp_path, cfg):
+    """One short trial (LG-PD falls within seconds) as separate node processes and composed:
+    the same lockstep messages, so the same numbers from their MCAP bags; in-process (no ROS)
+    runs the same cores and falls too."""
+    results = {}
+    for runner in ("processes", "composed", "inprocess"):
+        out = tmp_path / runner
+        _run("table1", "--controllers", "LG-PD", "--heights", "0", "--trials", "1", "--jobs", "1",
+             "--runner", runner, "--out", str(out))
+        (result_file,) = (out / "trials").glob("*.json")
+        results[runner] = json.loads(result_file.read_text())
+        assert results[runner]["runner"] == runner
+    sep, com = results["processes"], results["composed"]
+    assert sep["outcome"] == com["outcome"] == results["inprocess"]["outcome"] == "fell"
+    assert sep["ticks"] == com["ticks"]  # the monitor saw the fall on the same tick
+    assert sep["numbers"]["foothold_error_mm_mean"] == pytest.approx(com["numbers"]["foothold_error_mm_mean"],
+                                                                     abs=1e-9)
+    # the bags run on for a few ticks after the fall until the nodes are stopped, by wall-clock
+    # timing, so the numbers over the whole bag agree only to the motion of those ticks
+    assert sep["numbers"]["distance_m"] == pytest.approx(com["numbers"]["distance_m"], abs=AFTER_FALL_TOLERANCE)
+    assert sep["numbers"]["sim_time_s"] == pytest.approx(com["numbers"]["sim_time_s"], abs=AFTER_FALL_TIME)
+    bag = tmp_path / "processes" / sep["bag"]
+    assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.mcap"))
+
+
+def test_ros_runners_refuse_in_process_only_experiments(tmp_path, capsys):
+    assert main(["mismatch", "--runner", "processes", "--out", str(tmp_path)]) == 2
+    assert "needs runner 'inprocess'" in capsys.readouterr().err

@@ -127,3 +127,28 @@ def test_bad_options_name_the_value(tmp_path, capsys):
     assert main(["--controller", "XX-PD", "--out", str(tmp_path / "y")]) == 2
     assert "LG-F/ID" in capsys.readouterr().err
     assert not Path(tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(("item", "needle"), [
+    ("joint_damping=-1", "joint_damping"),        # out of range
+    ("joint_dampin=0.1", "joint_dampin"),         # unknown key
+    ("seed=3", "own options"),                    # has its own option
+    ("joint_damping", "KEY=VALUE"),               # no value
+    ("foot_friction=high", "foot_friction"),      # wrong type
+])
+def test_bad_sim_params_name_the_value(item, needle, tmp_path, capsys):
+    from ldog_tools.walk import main
+
+    assert main(["--sim-param", item, "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "x").exists()
+
+
+def test_sim_params_reach_the_simulator():
+    from ldog_sim.sim_config import SimConfig
+    from ldog_tools.walk import parse_args
+
+    opts = parse_args(["--sim-param", "joint_damping=0.02", "--sim-param", "start_x=0.1", "--seed", "4"])
+    cfg = SimConfig.from_params(opts.sim_params())
+    assert (cfg.joint_damping, cfg.start_x, cfg.seed) == (0.02, 0.1, 4)
