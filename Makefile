@@ -33,10 +33,10 @@ $(VENV)/.ldog-installed: $(VENV)/.msgs-installed setup.py setup.cfg package.xml
 	touch $@
 
 # The demo walk; override e.g. `make demo COURSE=round_rocks OBSTACLE=0.02 CONTROLLER=HG-PD`.
-COURSE     ?= flat
-OBSTACLE   ?= 0.0
+COURSE     ?= logs
+OBSTACLE   ?= 0.01
 CONTROLLER ?= LG-F/ID
-DEMO_TIME  ?= 80
+DEMO_TIME  ?= 90
 
 demo: setup
 	$(VENV)/bin/ldog_walk --course $(COURSE) --obstacle-height $(OBSTACLE) --controller $(CONTROLLER) \

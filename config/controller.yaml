@@ -43,3 +43,8 @@ ldog_controller:
     # Inverse-dynamics algorithm: qr (eqs. 3-4-7 as written, the paper's) or kkt (the same
     # numbers by one LU of the KKT system, faster; see ldog_control/inverse_dynamics.py).
     id_method: qr
+    # How the ID splits the load between the stance feet: min_torque (eq. 4 as written, the
+    # smallest joint torques) or min_tangential (the same motion, internal forces chosen for
+    # the least horizontal foot forces, so raised or inclined feet do not slip; README
+    # "Method notes").
+    force_distribution: min_tangential

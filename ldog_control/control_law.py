@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ldog_control.inverse_dynamics import DIM_FOOT, ID_METHODS, NUM_FEET, FloatingBaseID
+from ldog_control.inverse_dynamics import DIM_FOOT, FORCE_DISTRIBUTIONS, ID_METHODS, NUM_FEET, FloatingBaseID
 from ldog_control.robot_model import RobotModel
 from msg_defs import contract
 from msg_defs.errors import ConfigError, check_choice, check_range
@@ -65,6 +65,8 @@ DEFAULT_DAMPING_KD = 0.05
 DEFAULT_STATE_TIMEOUT = 0.05
 DEFAULT_TILT_LIMIT = 0.8
 DEFAULT_ID_METHOD = "qr"
+DEFAULT_FORCE_DISTRIBUTION = "min_tangential"
+"""[choice] not eq. (4)'s min-torque split: the same motion with the least tangential foot forces (inverse_dynamics)."""
 MAX_TILT = math.pi
 PARAM_KP_PREFIX = "kp_"
 PARAM_KD_PREFIX = "kd_"
@@ -143,7 +145,8 @@ class ControllerConfig:
     ``damping_kd``: joint damping of the safety state (N m s/rad); ``state_timeout``: s
     without a fresh state before the safety state; ``tilt_limit``: body tilt (rad) beyond
     which the controller goes to the safety state; ``id_method``: ``qr`` (eqs. 3-4-7 as
-    written) or ``kkt`` (the same numbers by one LU, see ``inverse_dynamics``).
+    written) or ``kkt`` (the same numbers by one LU, see ``inverse_dynamics``);
+    ``force_distribution``: ``min_torque`` (eq. 4) or ``min_tangential`` (see ``inverse_dynamics``).
     """
 
     variant: Variant = field(default_factory=lambda: Variant.parse(DEFAULT_VARIANT))
@@ -155,9 +158,11 @@ class ControllerConfig:
     state_timeout: float = DEFAULT_STATE_TIMEOUT
     tilt_limit: float = DEFAULT_TILT_LIMIT
     id_method: str = DEFAULT_ID_METHOD
+    force_distribution: str = DEFAULT_FORCE_DISTRIBUTION
 
     def __post_init__(self) -> None:
         check_choice("id_method", self.id_method, ID_METHODS)
+        check_choice("force_distribution", self.force_distribution, FORCE_DISTRIBUTIONS)
         if not isinstance(self.variant, Variant):
             raise ConfigError(f"variant must be a Variant, got {self.variant!r}")
         n = len(contract.JOINTS_PER_LEG)
@@ -182,7 +187,8 @@ class ControllerConfig:
         """Every key ``from_params`` accepts."""
         joints = contract.JOINTS_PER_LEG
         return ("variant", *(PARAM_KP_PREFIX + j for j in joints), *(PARAM_KD_PREFIX + j for j in joints),
-                "kf", "effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit", "id_method")
+                "kf", "effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit", "id_method",
+                "force_distribution")
 
     @staticmethod
     def from_params(params: dict) -> ControllerConfig:
@@ -205,7 +211,7 @@ class ControllerConfig:
         kd = tuple(params.get(PARAM_KD_PREFIX + j, d) for j, d in zip(joints, defaults.kd_hg, strict=True))
         scalars = {name: params.get(name, getattr(defaults, name))
                    for name in ("kf", "effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit",
-                                "id_method")}
+                                "id_method", "force_distribution")}
         return ControllerConfig(variant=Variant.parse(variant), kp_hg=kp, kd_hg=kd, **scalars)
 
     @property
@@ -265,7 +271,7 @@ class ControlLaw:
         self._kp, self._kd, self._kf = gains.kp, gains.kd, gains.kf
         self.limit = config.effort_limit_scale * robot.effort_limit
         self._neg_limit = -self.limit
-        self._id = FloatingBaseID(robot, config.id_method)
+        self._id = FloatingBaseID(robot, config.id_method, config.force_distribution)
         self._uses_id = config.variant.uses_id
         self._uses_force = config.variant.uses_force
         self._zero_tau = np.zeros(contract.NUM_JOINTS)

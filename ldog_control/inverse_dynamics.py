@@ -40,6 +40,19 @@ i.e. the base block has rank 6). One partial-pivoting LU of this (18+k)-matrix f
 and against pinocchio's own constrained forward dynamics; ``bench/bench_controller.py``
 times both.
 
+Force distribution (**[choice]**, not in the paper). With k > 6 constraint rows, eq. (1)
+leaves k − 6 internal forces free (feet pushing against each other through the body), and
+eq. (4) picks them by the smallest ‖τ‖. That ignores friction: min-torque forces point
+along the legs, so an inclined leg on a raised foothold gets a large tangential force
+(measured on ``steps``: |λ_t|/λ_n = 0.9-1.7 on a 3 N foot with μ = 0.8; it slid and the
+robot fell). ``force_distribution="min_tangential"`` re-chooses the internal forces
+(Righetti et al. 2013 did this on the same QR decomposition): every exact solution is
+τ = τ₄ − J_jᵀ N w, λ = λ̂₇ + N w with N a basis of null(J_bᵀ) (J_b, J_j the base and
+joint columns of J_c), and w minimises ‖P_t λ‖² + ``TANGENTIAL_TORQUE_WEIGHT`` ‖τ‖²,
+P_t dropping the vertical (W z) component of every foot force. The desired accelerations
+are realised exactly as before (eq. 1 holds); only the split between the feet changes.
+``min_torque`` (the default) is eq. (4) as written.
+
 Graceful degradation. When the assumptions fail (0-2 stance feet, feet on a line, J_c
 rank-deficient) eq. (3) is replaced by its rank-revealing counterpart, the SVD
 J_cᵀ = U Σ Vᵀ (U₁ takes the role of Q₁, U₂ᵀ that of S_u Qᵀ, Σ V₁ᵀ that of R), and both
@@ -72,6 +85,13 @@ KKT_SOLUTION_MAX = 1e6
 pivot: a solution (N m, N) that is non-finite or larger than this sends the tick to the
 rank-revealing degraded path, which then measures the ranks."""
 ID_METHODS = ("qr", "kkt")
+FORCE_DISTRIBUTIONS = ("min_torque", "min_tangential")
+TANGENTIAL_TORQUE_WEIGHT = 10.0
+"""min_tangential: weight (1/m²) of ‖τ‖² (N² m²) against ‖λ_t‖² (N²): a leg lever of ~0.1 m
+makes 1 N of tangential force worth ~0.1 N m, so 10 lets the tangential forces dominate
+while keeping the torques bounded."""
+NULL_SPACE_RTOL = 1e-9
+"""min_tangential: singular values of J_b below this fraction of the largest span null(J_bᵀ)."""
 QR_RANK_RTOL = 1e-9
 """QR path: |R_ii| below this fraction of the largest means J_c is rank-deficient (eq. 5 fails)."""
 JC_SIGMA_RTOL = 1e-9
@@ -237,12 +257,36 @@ def degraded_solve(b: np.ndarray, J_c: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return tau, lam, r, int(np.count_nonzero(keep))
 
 
+def min_tangential(tau: np.ndarray, lam: np.ndarray, J_c: np.ndarray,
+                   torque_weight: float = TANGENTIAL_TORQUE_WEIGHT) -> tuple[np.ndarray, np.ndarray]:
+    """The exact solution (τ, λ) of eq. (1) with the least ‖P_t λ‖² + torque_weight ‖τ‖²
+    among those that differ from (``tau``, ``lam``) by internal forces (module docstring)."""
+    k = J_c.shape[0]
+    U, s, _ = np.linalg.svd(J_c[:, :DIM_BASE], full_matrices=True)  # J_b = U Σ Vᵀ
+    rank = int(np.count_nonzero(s > NULL_SPACE_RTOL * s[0]))
+    N = U[:, rank:]  # (k, k - rank): J_bᵀ N = 0
+    if N.shape[1] == 0:
+        return tau, lam
+    tangential = np.ones(k, dtype=bool)
+    tangential[DIM_FOOT - 1::DIM_FOOT] = False  # drop each foot's W z row
+    B = J_c[:, DIM_BASE:].T @ N  # τ(w) = τ - B w
+    Nt = N[tangential]
+    H = Nt.T @ Nt + torque_weight * (B.T @ B)
+    g = Nt.T @ lam[tangential] - torque_weight * (B.T @ tau)
+    w = -np.linalg.solve(H, g)
+    return tau - B @ w, lam + N @ w
+
+
 class FloatingBaseID:
     """Eqs. (3)-(4)-(7) for one robot model; see the module docstring."""
 
-    def __init__(self, robot: RobotModel, method: str = "qr") -> None:
+    def __init__(self, robot: RobotModel, method: str = "qr", force_distribution: str = "min_torque") -> None:
         if method not in ID_METHODS:
             raise ValueError(f"method={method!r} is not valid; choose one of: {', '.join(ID_METHODS)}")
+        if force_distribution not in FORCE_DISTRIBUTIONS:
+            raise ValueError(f"force_distribution={force_distribution!r} is not valid; choose one of: "
+                             f"{', '.join(FORCE_DISTRIBUTIONS)}")
+        self.force_distribution = force_distribution
         self.method = method
         self.robot = robot
         self._model = robot.model
@@ -287,6 +331,8 @@ class FloatingBaseID:
             solved = qr_solve(b, J_c, plan.qr_work) if self.method == "qr" else self._kkt(b, J_c, plan)
             if solved is not None:
                 tau, lam = solved
+                if self.force_distribution == "min_tangential":
+                    tau, lam = min_tangential(tau, lam, J_c)
                 if k == NUM_FEET * DIM_FOOT:
                     forces = lam.reshape(NUM_FEET, DIM_FOOT)
                 else:

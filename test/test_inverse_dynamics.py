@@ -10,7 +10,9 @@ import pytest
 
 from ldog_control.inverse_dynamics import (
     BASE_SIGMA_MIN,
+    FORCE_DISTRIBUTIONS,
     ID_METHODS,
+    TANGENTIAL_TORQUE_WEIGHT,
     FloatingBaseID,
     degraded_solve,
     reference_qr,
@@ -100,10 +102,11 @@ def test_foot_jacobians_match_finite_differences(robot, rng):
             assert not others.any()
 
 
+@pytest.mark.parametrize("distribution", FORCE_DISTRIBUTIONS)
 @pytest.mark.parametrize("method", ID_METHODS)
-def test_id_realises_consistent_accelerations_in_pinocchio(robot, rng, method):
+def test_id_realises_consistent_accelerations_in_pinocchio(robot, rng, method, distribution):
     """τ into pinocchio's constrained FD gives back a_des and the predicted forces."""
-    ident = FloatingBaseID(robot, method)
+    ident = FloatingBaseID(robot, method, distribution)
     checked = 0
     for q, v, a_raw in _random_states(robot, rng):
         J = ident.foot_jacobians(q).copy()
@@ -205,3 +208,65 @@ def test_singular_leg_in_stance_stays_finite(robot):
         a, lam = _forward(robot, q, zero, result.tau, stance)
         np.testing.assert_allclose(a, 0.0, atol=1e-7)  # a_des = 0 is consistent with v = 0
         np.testing.assert_allclose(result.contact_forces[stance], lam, atol=1e-7)
+
+
+def _min_tangential_reference(b, J_c, weight):
+    """argmin ‖P_t λ‖² + weight ‖τ‖² s.t. Sᵀτ + J_cᵀλ = b, over all (τ, λ) at once: one
+    equality-constrained least-squares KKT solve (no null-space basis, unlike the module)."""
+    k = J_c.shape[0]
+    n = 12
+    x_dim = n + k
+    H = np.zeros((x_dim, x_dim))
+    H[:n, :n] = weight * np.eye(n)
+    tangential = np.ones(k, dtype=bool)
+    tangential[2::3] = False
+    H[n:, n:] = np.diag(tangential.astype(float))
+    C = np.hstack([np.vstack([np.zeros((6, n)), np.eye(n)]), J_c.T])  # (18, n+k)
+    kkt = np.block([[H, C.T], [C, np.zeros((18, 18))]])
+    sol = np.linalg.lstsq(kkt, np.r_[np.zeros(x_dim), b], rcond=None)[0]
+    return sol[:n], sol[n:x_dim]
+
+
+def test_min_tangential_is_the_constrained_least_squares_optimum(robot, rng):
+    """The same eq. (1) solution set, the least tangential cost: equal to an independent KKT
+    solve, and never more tangential force than eq. (4)'s min-torque split."""
+    paper = FloatingBaseID(robot)
+    tangential = FloatingBaseID(robot, force_distribution="min_tangential")
+    data = robot.model.createData()
+    for q, v, a_des in _random_states(robot, rng, 8):
+        J = paper.foot_jacobians(q).copy()
+        b = pin.rnea(robot.model, data, q, v, a_des)
+        for stance in STANCE_SETS:
+            rows = stance_rows(stance)
+            r0 = paper.compute(q, v, a_des, stance)
+            r1 = tangential.compute(q, v, a_des, stance)
+            tau_ref, lam_ref = _min_tangential_reference(b, J[rows], TANGENTIAL_TORQUE_WEIGHT)
+            np.testing.assert_allclose(r1.tau, tau_ref, atol=1e-8)
+            np.testing.assert_allclose(r1.contact_forces.reshape(-1)[rows], lam_ref, atol=1e-8)
+
+            def cost(r):
+                return (np.sum(r.contact_forces[:, :2] ** 2) + TANGENTIAL_TORQUE_WEIGHT * r.tau @ r.tau)
+
+            assert cost(r1) <= cost(r0) + 1e-12
+
+
+def test_min_tangential_unloads_a_raised_inclined_foot(robot):
+    """A front foot 5 cm up and forward (a step) while standing: eq. (4) pushes it sideways
+    along the leg; min_tangential keeps the weight and cuts the largest |λ_t|/λ_n."""
+    from ldog_control.desired_state import whole_body_desired
+    from ldog_control.robot_model import foot_positions
+    from ldog_control.task_space import TaskTarget
+
+    data = robot.data()
+    feet = foot_positions(robot, data, robot.q_nominal).copy()
+    feet[0] += [0.03, 0.0, 0.05]
+    target = TaskTarget.standing(robot.q_nominal[:3].copy(), feet, 0.0)
+    q, _, _ = whole_body_desired(robot, data, target, None)
+    zero = np.zeros(robot.model.nv)
+    stance = np.ones(4, dtype=bool)
+    ratios = {}
+    for dist in FORCE_DISTRIBUTIONS:
+        f = FloatingBaseID(robot, force_distribution=dist).compute(q, zero, zero, stance).contact_forces
+        assert f[:, 2].sum() == pytest.approx(robot.total_mass * GRAVITY, rel=WEIGHT_RTOL)
+        ratios[dist] = float(np.max(np.linalg.norm(f[:, :2], axis=1) / f[:, 2]))
+    assert ratios["min_tangential"] < 0.5 * ratios["min_torque"], ratios

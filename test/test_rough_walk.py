@@ -1,0 +1,33 @@
+"""Closed loop on a rough course with an unperceived obstacle (the `make demo` setting), in-process.
+
+LG-F/ID walks `logs` (three perceived logs 3-4 cm high) with an unperceived 1 cm box under
+its left feet before the first log, and must reach the goal without a fall. The same walk
+with eq. (4)'s own force split (``force_distribution: min_torque``) is the comparison the
+README quotes; it is not asserted here (it falls at about 0.5 m).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from ldog_sim.sim_config import SimConfig
+from ldog_tools.batch import run_walk
+from ldog_tools.walk import WalkOptions
+
+pytestmark = pytest.mark.slow
+
+DEMO = WalkOptions(course="logs", obstacle_height=0.01, controller="LG-F/ID")
+MAX_FOOTHOLD_ERROR_MM = 10.0
+"""Mean touch-down error allowed (measured 1.8 mm); a walk that reaches the goal with worse
+tracking has stepped where it was not meant to."""
+
+
+def test_lg_fid_crosses_logs_with_an_unperceived_obstacle():
+    rec = run_walk(SimConfig.from_params(DEMO.sim_params() | {"duration": 0.0}), DEMO.controller, goal=DEMO.goal)
+    n = rec.numbers
+    print(f"logs + 1 cm box, LG-F/ID: {n['outcome']}, {n['distance_m']:.3f} m in {n['sim_time_s']:.1f} s, "
+          f"foothold error {n['foothold_error_mm_mean']:.2f} mm mean / {n['foothold_error_mm_max']:.2f} max, "
+          f"min margin {n['min_stability_margin_mm']:.1f} mm, feed-forward {n['feedforward_share']:.2f}")
+    assert rec.outcome == "goal", n
+    assert n["distance_m"] > 1.5
+    assert n["foothold_error_mm_mean"] < MAX_FOOTHOLD_ERROR_MM
