@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from ldog_tools.bag import BagError, BagMessage, BagReader, message_class
 from msg_defs import contract
@@ -34,7 +33,6 @@ NO_STATE = "no_state"
 CONFIG_FILE, CONFIG_NODE = "controller", "ldog_controller"
 HOLD_KEYS: tuple[str, ...] = ("sway_amplitude", "sway_period")
 """Node keys that change the commands (the hold-mode sway); ``wait_for_plan`` does not matter here."""
-PARAM_SEPARATOR = "="
 
 
 class CheckInputError(LdogError):
@@ -127,16 +125,9 @@ class _Bag:
 
 def parse_overrides(items: list[str] | tuple[str, ...]) -> dict[str, Any]:
     """``["kp_knee=20", "id_method=kkt"]`` -> ``{"kp_knee": 20, "id_method": "kkt"}`` (YAML scalars)."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, text = item.partition(PARAM_SEPARATOR)
-        if not sep or not key.strip():
-            raise CheckInputError(f"--param {item!r} must look like key{PARAM_SEPARATOR}value, e.g. kp_knee=20")
-        try:
-            out[key.strip()] = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise CheckInputError(f"--param {item!r}: the value is not a valid scalar: {exc}") from exc
-    return out
+    from msg_defs.params import parse_key_values
+
+    return parse_key_values(items, "--param", CheckInputError)
 
 
 def controller_setup(variant: str, overrides: dict[str, Any] | None = None) -> tuple[Any, float, float]:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from msg_defs import contract
 from msg_defs.errors import ConfigError, LdogError, check_range
+from msg_defs.params import parse_key_values
 from msg_defs.resources import config_path, load_yaml
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG = 0, 1, 2
@@ -309,22 +310,6 @@ def walk(opts: WalkOptions) -> WalkResult:
     record["options"] = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(opts).items()}
     (opts.out / "result.json").write_text(json.dumps(record, indent=2))
     return result
-
-
-def parse_key_values(items: list[str], option: str) -> dict:
-    """["a=1", "b=x"] -> {"a": 1, "b": "x"} (values read as YAML scalars); ConfigError naming a bad item."""
-    import yaml
-
-    out = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"{option} takes KEY=VALUE, got {item!r}")
-        try:
-            out[key.strip()] = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{option} {item!r}: the value is not a YAML scalar ({exc})") from None
-    return out
 
 
 def parse_args(argv: list[str] | None) -> WalkOptions:

@@ -85,6 +85,16 @@ def _random_states(robot, rng, n=N_CONFIGS):
         yield q, rng.standard_normal(robot.model.nv), rng.standard_normal(robot.model.nv)
 
 
+def _stance_cases(robot, rng, ident, n):
+    """(q, v, a_des, stance, J_c, b = M a_des + h) for random states and every 3/4-foot stance set."""
+    data = robot.model.createData()
+    for q, v, a_des in _random_states(robot, rng, n):
+        J = ident.foot_jacobians(q).copy()
+        b = pin.rnea(robot.model, data, q, v, a_des)
+        for stance in STANCE_SETS:
+            yield q, v, a_des, stance, J[stance_rows(stance)], b
+
+
 def _project(robot, q, v, a, stance, J):
     """a_des made constraint-consistent: a − J_c⁺ (J_c a + J̇_c v)."""
     rows = stance_rows(stance)
@@ -141,21 +151,17 @@ def test_any_a_des_gives_a_constraint_satisfying_motion(robot, rng):
 def test_both_methods_and_svd_fallback_agree_with_the_literal_qr(robot, rng, method):
     """qr (no Q formed) and kkt equal eqs. (3)-(4)-(7) computed term by term with Q."""
     ident = FloatingBaseID(robot, method=method)
-    data = robot.model.createData()
-    for q, v, a_des in _random_states(robot, rng, 5):
-        J = ident.foot_jacobians(q).copy()
-        b = pin.rnea(robot.model, data, q, v, a_des)
-        for stance in STANCE_SETS:
-            rows = stance_rows(stance)
-            result = ident.compute(q, v, a_des, stance)
-            tau_qr, lam_qr = reference_qr(b, J[rows])
-            np.testing.assert_allclose(result.tau, tau_qr, atol=1e-9)
-            np.testing.assert_allclose(result.contact_forces.reshape(-1)[rows], lam_qr, atol=1e-9)
-            # the rank-revealing fallback is the same math when eq. (5) holds
-            tau_d, lam_d, rank, _ = degraded_solve(b, J[rows])
-            assert rank == rows.size
-            np.testing.assert_allclose(tau_d, tau_qr, atol=1e-9)
-            np.testing.assert_allclose(lam_d, lam_qr, atol=1e-9)
+    for q, v, a_des, stance, J_c, b in _stance_cases(robot, rng, ident, 5):
+        rows = stance_rows(stance)
+        result = ident.compute(q, v, a_des, stance)
+        tau_qr, lam_qr = reference_qr(b, J_c)
+        np.testing.assert_allclose(result.tau, tau_qr, atol=1e-9)
+        np.testing.assert_allclose(result.contact_forces.reshape(-1)[rows], lam_qr, atol=1e-9)
+        # the rank-revealing fallback is the same math when eq. (5) holds
+        tau_d, lam_d, rank, _ = degraded_solve(b, J_c)
+        assert rank == rows.size
+        np.testing.assert_allclose(tau_d, tau_qr, atol=1e-9)
+        np.testing.assert_allclose(lam_d, lam_qr, atol=1e-9)
 
 
 def test_four_feet_standing_still_carry_the_weight(robot):
@@ -232,22 +238,17 @@ def test_min_tangential_is_the_constrained_least_squares_optimum(robot, rng):
     solve, and never more tangential force than eq. (4)'s min-torque split."""
     paper = FloatingBaseID(robot)
     tangential = FloatingBaseID(robot, force_distribution="min_tangential")
-    data = robot.model.createData()
-    for q, v, a_des in _random_states(robot, rng, 8):
-        J = paper.foot_jacobians(q).copy()
-        b = pin.rnea(robot.model, data, q, v, a_des)
-        for stance in STANCE_SETS:
-            rows = stance_rows(stance)
-            r0 = paper.compute(q, v, a_des, stance)
-            r1 = tangential.compute(q, v, a_des, stance)
-            tau_ref, lam_ref = _min_tangential_reference(b, J[rows], TANGENTIAL_TORQUE_WEIGHT)
-            np.testing.assert_allclose(r1.tau, tau_ref, atol=1e-8)
-            np.testing.assert_allclose(r1.contact_forces.reshape(-1)[rows], lam_ref, atol=1e-8)
 
-            def cost(r):
-                return (np.sum(r.contact_forces[:, :2] ** 2) + TANGENTIAL_TORQUE_WEIGHT * r.tau @ r.tau)
+    def cost(r):
+        return np.sum(r.contact_forces[:, :2] ** 2) + TANGENTIAL_TORQUE_WEIGHT * r.tau @ r.tau
 
-            assert cost(r1) <= cost(r0) + 1e-12
+    for q, v, a_des, stance, J_c, b in _stance_cases(robot, rng, paper, 8):
+        r0 = paper.compute(q, v, a_des, stance)
+        r1 = tangential.compute(q, v, a_des, stance)
+        tau_ref, lam_ref = _min_tangential_reference(b, J_c, TANGENTIAL_TORQUE_WEIGHT)
+        np.testing.assert_allclose(r1.tau, tau_ref, atol=1e-8)
+        np.testing.assert_allclose(r1.contact_forces.reshape(-1)[stance_rows(stance)], lam_ref, atol=1e-8)
+        assert cost(r1) <= cost(r0) + 1e-12
 
 
 def test_min_tangential_unloads_a_raised_inclined_foot(robot):

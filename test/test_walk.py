@@ -133,7 +133,7 @@ def test_bad_options_name_the_value(tmp_path, capsys):
     ("joint_damping=-1", "joint_damping"),        # out of range
     ("joint_dampin=0.1", "joint_dampin"),         # unknown key
     ("seed=3", "own options"),                    # has its own option
-    ("joint_damping", "KEY=VALUE"),               # no value
+    ("joint_damping", "key=value"),               # no value
     ("foot_friction=high", "foot_friction"),      # wrong type
 ])
 def test_bad_sim_params_name_the_value(item, needle, tmp_path, capsys):
