@@ -12,6 +12,11 @@ keep that consistent with a robot whose feet do not land exactly on the plan:
   ``ANCHOR_MAX_SPEED``): a lightly loaded foot that slides keeps its last anchor, so the
   leg pulls it back instead of chasing it. (Re-anchoring a sliding foot every tick let an
   unloaded hind foot slide 8.5 cm under the body before its swing, 1 cm obstacle, LG-F/ID.)
+  The first loaded tick of a stance anchors the foot where it is, still or not: a foot that
+  touches down on something higher than planned (an unperceived obstacle) stays there
+  instead of being driven down to the planned foothold. (Waiting for it to be still let
+  a hind foot landing on a 3 cm box aim 3 cm below the box top for 0.1 s; the leg lifted
+  the body and rolled it 0.13 rad; the robot fell.)
   A stance foot that is not loaded yet (a late touch-down) aims at its planned foothold:
   it must be driven down to the ground, not held where it hangs.
 - **Lift-off blending**: a swing starts where the foot really is. The offset between the
@@ -77,9 +82,10 @@ class FootTargets:
             self._swing_window[i] = swing_window(i, t)
         self._was_stance = target.stance.copy()
         self.anchored &= target.stance  # a swing ends the foot's anchor
-        still = target.stance & (np.linalg.norm(foot_forces, axis=1) > ANCHOR_MIN_FORCE) & (speed < ANCHOR_MAX_SPEED)
-        self.anchors[still] = p_W_feet[still]
-        self.anchored |= still
+        loaded = target.stance & (np.linalg.norm(foot_forces, axis=1) > ANCHOR_MIN_FORCE)
+        update = loaded & (~self.anchored | (speed < ANCHOR_MAX_SPEED))  # touch-down, or still
+        self.anchors[update] = p_W_feet[update]
+        self.anchored |= update
         feet[self.anchored] = self.anchors[self.anchored]
         for i in np.flatnonzero(~target.stance):
             t0, t1 = self._swing_window[i]

@@ -103,3 +103,26 @@ def test_a_swing_starts_at_the_real_foot_and_lands_on_the_plan():
     np.testing.assert_allclose(velocities[2:-2], fd[2:-2], atol=2e-3)
     np.testing.assert_allclose(positions[-1], PLANNED[0], atol=1e-6)
     assert np.abs(velocities).max() > 0.01  # the blend really moves the foot
+
+
+def test_a_foot_landing_high_is_anchored_at_touch_down_even_while_moving():
+    """A foot that lands on an unperceived box (2 cm above its planned foothold, still sinking)
+    is held where it touched down on its first loaded tick, not driven down to the plan; a
+    slide after that keeps the touch-down anchor."""
+    ft = FootTargets(4)
+    feet = PLANNED.copy()
+    feet[3, 2] += 0.02
+    swing = [1, 1, 1, 0]
+    unloaded = _forces((True, True, True, False))
+    for k in range(3):  # lowering onto the box, fast (10 x ANCHOR_MAX_SPEED)
+        feet = feet.copy()
+        feet[3, 2] -= 10.0 * ANCHOR_MAX_SPEED * DT
+        ft.adapt(_target(k * DT, swing), feet, unloaded, k * DT, lambda i, t: SWING)
+    touch = feet.copy()
+    touch[3, 2] -= 10.0 * ANCHOR_MAX_SPEED * DT  # still moving at the first loaded tick
+    out = ft.adapt(_target(3 * DT, [1, 1, 1, 1]), touch, _forces(), 3 * DT, None)
+    np.testing.assert_allclose(out.p_W_feet[3], touch[3])
+    sliding = touch.copy()
+    sliding[3, 0] += 5.0 * ANCHOR_MAX_SPEED * DT
+    out = ft.adapt(_target(4 * DT, [1, 1, 1, 1]), sliding, _forces(), 4 * DT, None)
+    np.testing.assert_allclose(out.p_W_feet[3], touch[3])
