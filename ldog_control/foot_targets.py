@@ -12,11 +12,13 @@ keep that consistent with a robot whose feet do not land exactly on the plan:
   ``ANCHOR_MAX_SPEED``): a lightly loaded foot that slides keeps its last anchor, so the
   leg pulls it back instead of chasing it. (Re-anchoring a sliding foot every tick let an
   unloaded hind foot slide 8.5 cm under the body before its swing, 1 cm obstacle, LG-F/ID.)
-  The first loaded tick of a stance anchors the foot where it is, still or not: a foot that
-  touches down on something higher than planned (an unperceived obstacle) stays there
-  instead of being driven down to the planned foothold. (Waiting for it to be still let
-  a hind foot landing on a 3 cm box aim 3 cm below the box top for 0.1 s; the leg lifted
-  the body and rolled it 0.13 rad; the robot fell.)
+  The first loaded tick of a stance fixes the foot's *height* where it touched down, still
+  or not: a foot that lands on something higher than planned (an unperceived obstacle)
+  stays there instead of being driven down to the planned foothold; until it is still its
+  horizontal target stays the planned one. (Waiting for stillness let a hind foot landing
+  on a 3 cm box aim 3 cm below the box top for 0.1 s; the leg lifted the body and rolled it
+  0.13 rad; the robot fell. Anchoring all three coordinates at the first contact instead
+  made HG-PD fall on flat ground in 3/3 trials: its feet still slide when they touch down.)
   A stance foot that is not loaded yet (a late touch-down) aims at its planned foothold:
   it must be driven down to the ground, not held where it hangs.
 - **Lift-off blending**: a swing starts where the foot really is. The offset between the
@@ -64,6 +66,8 @@ class FootTargets:
         self._was_stance = np.ones(num_feet, dtype=bool)
         self._swing_offset = np.zeros((num_feet, 3))
         self._swing_window = np.zeros((num_feet, 2))
+        self._touch_z = np.full(num_feet, np.nan)
+        """Height of each stance foot at its first loaded tick (NaN: not touched down yet)."""
         self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=SPEED_WINDOW_TICKS)
 
     def adapt(self, target: TaskTarget, p_W_feet: np.ndarray, foot_forces: np.ndarray, t: float,
@@ -82,10 +86,15 @@ class FootTargets:
             self._swing_window[i] = swing_window(i, t)
         self._was_stance = target.stance.copy()
         self.anchored &= target.stance  # a swing ends the foot's anchor
+        self._touch_z[~target.stance] = np.nan
         loaded = target.stance & (np.linalg.norm(foot_forces, axis=1) > ANCHOR_MIN_FORCE)
-        update = loaded & (~self.anchored | (speed < ANCHOR_MAX_SPEED))  # touch-down, or still
-        self.anchors[update] = p_W_feet[update]
-        self.anchored |= update
+        touching = loaded & np.isnan(self._touch_z)
+        self._touch_z[touching] = p_W_feet[touching, 2]
+        still = loaded & (speed < ANCHOR_MAX_SPEED)
+        self.anchors[still] = p_W_feet[still]
+        self.anchored |= still
+        landed = target.stance & ~self.anchored & ~np.isnan(self._touch_z)
+        feet[landed, 2] = self._touch_z[landed]
         feet[self.anchored] = self.anchors[self.anchored]
         for i in np.flatnonzero(~target.stance):
             t0, t1 = self._swing_window[i]

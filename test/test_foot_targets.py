@@ -105,10 +105,10 @@ def test_a_swing_starts_at_the_real_foot_and_lands_on_the_plan():
     assert np.abs(velocities).max() > 0.01  # the blend really moves the foot
 
 
-def test_a_foot_landing_high_is_anchored_at_touch_down_even_while_moving():
+def test_a_foot_landing_high_keeps_its_touch_down_height_even_while_moving():
     """A foot that lands on an unperceived box (2 cm above its planned foothold, still sinking)
-    is held where it touched down on its first loaded tick, not driven down to the plan; a
-    slide after that keeps the touch-down anchor."""
+    keeps the height of its first loaded tick instead of being driven down to the plan, and
+    aims at the planned foothold horizontally until it is still."""
     ft = FootTargets(4)
     feet = PLANNED.copy()
     feet[3, 2] += 0.02
@@ -119,10 +119,13 @@ def test_a_foot_landing_high_is_anchored_at_touch_down_even_while_moving():
         feet[3, 2] -= 10.0 * ANCHOR_MAX_SPEED * DT
         ft.adapt(_target(k * DT, swing), feet, unloaded, k * DT, lambda i, t: SWING)
     touch = feet.copy()
-    touch[3, 2] -= 10.0 * ANCHOR_MAX_SPEED * DT  # still moving at the first loaded tick
+    touch[3] += [5.0 * ANCHOR_MAX_SPEED * DT, 0.0, -10.0 * ANCHOR_MAX_SPEED * DT]  # still moving
     out = ft.adapt(_target(3 * DT, [1, 1, 1, 1]), touch, _forces(), 3 * DT, None)
-    np.testing.assert_allclose(out.p_W_feet[3], touch[3])
+    np.testing.assert_allclose(out.p_W_feet[3], [*PLANNED[3, :2], touch[3, 2]])
     sliding = touch.copy()
-    sliding[3, 0] += 5.0 * ANCHOR_MAX_SPEED * DT
+    sliding[3] += [5.0 * ANCHOR_MAX_SPEED * DT, 0.0, -0.001]
     out = ft.adapt(_target(4 * DT, [1, 1, 1, 1]), sliding, _forces(), 4 * DT, None)
-    np.testing.assert_allclose(out.p_W_feet[3], touch[3])
+    np.testing.assert_allclose(out.p_W_feet[3], [*PLANNED[3, :2], touch[3, 2]])
+    for k in range(5, 5 + 12):  # comes to rest: anchored where it stands
+        out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), sliding, _forces(), k * DT, None)
+    np.testing.assert_allclose(out.p_W_feet[3], sliding[3])
