@@ -151,7 +151,7 @@ def _plots(run: RunData, feet: np.ndarray, com: np.ndarray, out_dir: Path) -> li
 
     paths = []
     # top view
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, ax = plt.subplots(figsize=(12, 3.6))
     if run.plan is not None:
         from ldog_planner.markers import diagonal_segments
 
@@ -172,8 +172,8 @@ def _plots(run: RunData, feet: np.ndarray, com: np.ndarray, out_dir: Path) -> li
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.legend(fontsize=7, ncol=4, loc="upper left")
-    ax.set_title("Top view")
+    ax.legend(fontsize=7, ncol=7, loc="upper center", bbox_to_anchor=(0.5, -0.6))  # below: the walk fills the axes
+    ax.set_title("Top view (equal axes)")
     paths.append(_save(fig, out_dir / "top_view.png"))
     # knee tracking and command split (paper Fig. 5)
     j = contract.JOINT_NAMES.index(KNEE_JOINT)
