@@ -119,8 +119,8 @@ def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
     falls before its third planned touch-down (at 2.8-3.1 s; the plan starts at 0.5 s), while
     LG-F/ID stays up through more touch-downs, and without an obstacle reaches the goal with a
     smaller foothold error than LG-PD. The body distance at a fall is not used for "no step":
-    a robot that topples forward moves its body up to 7 cm. (The paper's main finding, LG-F/ID passing
-    heights that HG-PD fails, is not asserted: at 1 cm and more every controller falls here.)
+    a robot that topples forward moves its body up to 7 cm. The paper's main finding, LG-F/ID
+    passing heights that HG-PD fails, is the next test.
     """
     seen, errors = [], {"LG-F/ID": [], "LG-PD": []}
     for h in cfg.quick.heights_cm:
@@ -130,10 +130,12 @@ def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
                     f"{n_pd['distance_m']:.3f} m; LG-F/ID {lg_fid['outcome']} after {n_fid['steps_evaluated']} "
                     f"touch-downs, {n_fid['distance_m']:.3f} m")
         assert lg_pd["outcome"] == "fell" and n_pd["steps_evaluated"] <= LG_PD_TOUCHDOWNS, seen
-        # without an obstacle LG-F/ID walks to the goal; with one it falls too, but only after
-        # more touch-downs than LG-PD (distances of two falls say little: a robot that topples
+        # LG-F/ID walks to the goal or, if it falls on a high obstacle, falls only after more
+        # touch-downs than LG-PD (distances of two falls say little: a robot that topples
         # backwards off the obstacle ends behind its start)
-        assert lg_fid["outcome"] == "goal" if h == 0 else n_fid["steps_evaluated"] > n_pd["steps_evaluated"], seen
+        assert lg_fid["outcome"] == "goal" or n_fid["steps_evaluated"] > n_pd["steps_evaluated"], seen
+        if h == 0:
+            assert lg_fid["outcome"] == "goal", seen
         errors["LG-F/ID"].append(n_fid["foothold_error_mm_mean"])
         errors["LG-PD"].append(n_pd["foothold_error_mm_mean"])
     # with the same low gains, ID is what makes the feet land where planned (0 cm: both
@@ -141,6 +143,19 @@ def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
     # falling robot say nothing about its gains, so HG-PD's error is not compared
     assert errors["LG-F/ID"][0] < errors["LG-PD"][0], errors
     print("\n".join(seen), errors)
+
+
+def test_findings_low_gain_id_passes_an_obstacle_that_high_gain_pd_fails(sweep):
+    """Paper Sec. V (Table I): lower gains tolerate higher unperceived obstacles, LG-F/ID most.
+    Measured here (README "Experiments", 3 seeds): at 1 cm LG-F/ID passes 3/3, HG-PD 0/3, while
+    both reach the goal without the obstacle; from 2 cm on both fail."""
+    hg_pd, lg_fid = (_cell(sweep, c, 1.0) for c in ("HG-PD", "LG-F/ID"))
+    flat = [_cell(sweep, c, 0.0)["outcome"] for c in ("HG-PD", "LG-F/ID")]
+    seen = (f"1 cm: HG-PD {hg_pd['outcome']} after {hg_pd['numbers']['distance_m']:.3f} m, LG-F/ID "
+            f"{lg_fid['outcome']} after {lg_fid['numbers']['distance_m']:.3f} m; 0 cm: {flat}")
+    assert flat == ["goal", "goal"], seen
+    assert lg_fid["outcome"] == "goal" and hg_pd["outcome"] == "fell", seen
+    print(seen)
 
 
 def test_tracking_from_bags(sweep, tmp_path, capsys):
