@@ -6,3 +6,11 @@ NODE_KEYS: tuple[str, ...] = ("goal_x", "goal_y", "planner", "start_delay", "map
 def planner_section(params: dict) -> dict:
     """The PlannerParams part of the ``ldog_planner`` parameter mapping."""
     return {k: v for k, v in params.items() if k not in NODE_KEYS}
+
+
+def default_start_delay() -> float:
+    """The ``ldog_planner`` node's ``start_delay`` from config/planner.yaml: plan time 0 is this
+    long (s of sim time) after the start state."""
+    from msg_defs.resources import node_parameters
+
+    return float(node_parameters("planner", "ldog_planner")["start_delay"])

@@ -16,7 +16,7 @@ from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
 from ldog_control.node_keys import controller_section
 from ldog_control.robot_model import RobotModel, foot_positions, load_robot
-from ldog_planner.node_keys import planner_section
+from ldog_planner.node_keys import default_start_delay, planner_section
 from ldog_planner.plan import PlannerParams, WalkPlan, make_plan
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
@@ -55,6 +55,18 @@ def default_controller_params() -> dict:
     return controller_section(node_parameters("controller", "ldog_controller"))
 
 
+def initial_plan(sim: LittleDogSim, q: np.ndarray, goal: tuple[float, float], robot: RobotModel,
+                 planner_params: PlannerParams | None = None):
+    """The walk plan from the sim's perceived height map and the feet at configuration ``q``."""
+    feet = foot_positions(robot, robot.data(), q)
+    return make_plan(sim.perceived_height_map(), feet, goal, planner_params or default_planner_params())
+
+
+def plan_time_limit(plan, start_delay: float) -> float:
+    """A walk's default sim-time limit: the plan's end plus ``PLAN_END_MARGIN``."""
+    return plan.duration + start_delay + PLAN_END_MARGIN
+
+
 def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | None = None,
              controller_overrides: dict | None = None, planner_params: PlannerParams | None = None,
              time_limit: float | None = None, robot: RobotModel | None = None,
@@ -71,16 +83,15 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
     try:
         s = sim.reset()
         goal = goal or (load_course(sim_config.course).goal_x, 0.0)
-        feet = foot_positions(robot, robot.data(), s.q)
-        delay = node_parameters("planner", "ldog_planner")["start_delay"] if start_delay is None else start_delay
+        delay = default_start_delay() if start_delay is None else start_delay
         try:
-            plan = make_plan(sim.perceived_height_map(), feet, goal, planner_params or default_planner_params())
+            plan = initial_plan(sim, s.q, goal, robot, planner_params)
         except Exception as exc:
             return WalkRecord("plan_failed", None, 0.0, *(np.zeros((0,)) for _ in range(8)), error=str(exc))
         params = default_controller_params() | {"variant": variant} | (controller_overrides or {})
         ctrl = WholeBodyController(controller_robot or robot, ControllerConfig.from_params(params))
         ctrl.set_plan(plan, s.t + delay)
-        limit = time_limit if time_limit is not None else plan.duration + delay + PLAN_END_MARGIN
+        limit = time_limit if time_limit is not None else plan_time_limit(plan, delay)
         rows = []
         outcome = "time_limit"
         while s.t < limit:

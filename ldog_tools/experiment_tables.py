@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ldog_control.control_law import VARIANT_NAMES
-from msg_defs.resources import node_parameters
+from ldog_planner.node_keys import default_start_delay
 
 TABLE1_COLUMNS = ("controller", "height_cm", "trials", "passes", "foothold_error_mm_mean", "foothold_error_mm_max")
 TRIAL_COLUMNS = ("id", "experiment", "controller", "course", "height_cm", "model_error", "com_offset_x",
@@ -40,7 +40,7 @@ def _max(values: Iterable[float | None]) -> float | None:
 
 @functools.cache
 def _start_delay() -> float:
-    return float(node_parameters("planner", "ldog_planner")["start_delay"])
+    return default_start_delay()
 
 
 def trial_row(result: dict) -> dict:

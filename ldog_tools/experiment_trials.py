@@ -32,7 +32,7 @@ from ldog_sim.sim_config import SimConfig
 from ldog_sim.terrain import load_course
 from ldog_tools.experiment_config import CM, ExperimentConfig
 from ldog_tools.model_error import perturbed_robot
-from msg_defs.resources import config_path, load_yaml, node_parameters
+from msg_defs.resources import config_path, load_yaml
 
 EXPERIMENTS = ("table1", "terrains", "mismatch", "push")
 RUNNERS = ("inprocess", "composed", "processes")
@@ -180,9 +180,9 @@ def _write_result(out: Path, trial: Trial, result: dict) -> dict:
 
 def run_trial_ros(trial: Trial, cfg: ExperimentConfig, out: Path, composed: bool) -> dict:
     """Run one trial through ``ldog_walk`` (ROS nodes, recorded to MCAP); its numbers come from the bag."""
-    from ldog_planner.plan import make_plan
+    from ldog_planner.node_keys import default_start_delay
     from ldog_sim.physics import LittleDogSim
-    from ldog_tools.batch import PLAN_END_MARGIN, default_planner_params
+    from ldog_tools.batch import initial_plan, plan_time_limit
     from ldog_tools.report import compute_numbers, load_run
     from ldog_tools.walk import BAG_DIR, OPTION_OWNED_SIM_PARAMS, WalkOptions, walk
 
@@ -193,11 +193,10 @@ def run_trial_ros(trial: Trial, cfg: ExperimentConfig, out: Path, composed: bool
         robot = load_robot()
         probe = LittleDogSim(sim, robot)
         try:
-            feet = foot_positions(robot, robot.data(), probe.reset().q)
-            plan = make_plan(probe.perceived_height_map(), feet, tuple(spec["goal"]), default_planner_params())
+            plan = initial_plan(probe, probe.reset().q, tuple(spec["goal"]), robot)
         finally:
             probe.close()
-        time_limit = plan.duration + node_parameters("planner", "ldog_planner")["start_delay"] + PLAN_END_MARGIN
+        time_limit = plan_time_limit(plan, default_start_delay())
     overrides = {k: v for k, v in spec["sim"].items()
                  if k not in OPTION_OWNED_SIM_PARAMS and v != getattr(SIM_DEFAULTS, k)}
     run_dir = out / RUNS_DIR / trial.trial_id
