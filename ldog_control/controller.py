@@ -12,6 +12,7 @@ row, latches a damping-only command; shorter spells hold the last trackable post
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,7 +117,7 @@ class WholeBodyController:
             # the finite part of v and go on; it does not latch, the next good state is tracked
             return TickOutput(self.damping(np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)), None, None, None,
                               None, SAFETY_BAD_STATE, "non-finite robot state (q, v or foot forces)", plan_time)
-        tilt = float(np.arccos(np.clip(quat_to_matrix(q[3:7])[2, 2], -1.0, 1.0)))
+        tilt = math.acos(min(1.0, max(-1.0, float(quat_to_matrix(q[3:7])[2, 2]))))
         if tilt > self.config.tilt_limit and self.safety_state == SAFETY_OK:
             self.set_safety("tilt", f"body tilt {tilt:.2f} rad exceeds tilt_limit {self.config.tilt_limit} rad")
         if self.safety_state != SAFETY_OK:

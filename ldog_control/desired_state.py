@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ldog_control.fastmath import cross3, inv3, mat3_vec
 from ldog_control.leg_ik import LegIK
 from ldog_control.robot_model import RobotModel
 from ldog_control.task_space import TaskTarget
@@ -34,6 +35,12 @@ IK_ACCEPT_ERROR = 0.005
 """A target at most this far (m) out of reach gives the nearest configuration within the
 joint limits instead of an error: a foot that landed a little long (and is anchored where
 it landed) must not stop the controller."""
+IK_STALL_ITERATIONS = 5
+"""Newton stops after this many iterations without getting the worst foot closer by
+``IK_STALL_GAIN`` and returns the best iterate: a target out of reach (a stretched leg)
+makes the steps circle the nearest point instead of converging."""
+IK_STALL_GAIN = 1e-7
+"""Improvement (m) of the worst foot's distance that counts as progress."""
 IK_MAX_STEP = 0.3
 """Largest joint step (rad) per Newton iteration, so a far target does not overshoot."""
 IK_DAMPING = 1e-6
@@ -63,25 +70,34 @@ def leg_inverse_kinematics(robot: RobotModel, data: pin.Data, p_B_feet: np.ndarr
     q[NB_Q:] = robot.q_nominal[NB_Q:] if q_guess is None else np.clip(q_guess, lower, upper)
     target = np.asarray(p_B_feet, dtype=float)
     eye = np.eye(DIM_FOOT)
-    err = np.full_like(target, np.inf)
+    best_q, best_err, best_dist, stalled = q[NB_Q:].copy(), np.full_like(target, np.inf), np.inf, 0
+    iterations = 0
     for _ in range(IK_MAX_ITER):
+        iterations += 1
         pin.computeJointJacobians(model, data, q)  # also the forward kinematics
         pin.updateFramePlacements(model, data)
         err = target - np.array([data.oMf[f].translation for f in robot.foot_frames])
         if np.abs(err).max() < IK_TOL:
             return q[NB_Q:].copy()
+        dist = float(np.linalg.norm(err, axis=1).max())
+        if dist < best_dist - IK_STALL_GAIN:
+            best_q, best_err, best_dist, stalled = q[NB_Q:].copy(), err, dist, 0
+        else:
+            stalled += 1  # a target out of reach: Newton circles the nearest point
+            if stalled >= IK_STALL_ITERATIONS:
+                break
         D = np.array([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3, s]
                       for f, s in zip(robot.foot_frames, robot.leg_v_slices, strict=True)])
         Dt = D.transpose(0, 2, 1)
         step = (Dt @ np.linalg.solve(D @ Dt + IK_DAMPING**2 * eye, err[:, :, None]))[:, :, 0]
         scale = min(1.0, IK_MAX_STEP / max(np.abs(step).max(), IK_MAX_STEP * 1e-12))
         q[NB_Q:] = np.clip(q[NB_Q:] + scale * step.reshape(-1), lower, upper)
-    worst = int(np.argmax(np.linalg.norm(err, axis=1)))
-    if np.linalg.norm(err[worst]) <= IK_ACCEPT_ERROR:
-        return q[NB_Q:].copy()  # the nearest configuration within the limits: close enough
+    worst = int(np.argmax(np.linalg.norm(best_err, axis=1)))
+    if best_dist <= IK_ACCEPT_ERROR:
+        return best_q  # the nearest configuration within the limits that Newton found: close enough
     raise UnreachableTargetError(
         f"foot {contract.FOOT_FRAMES[worst]} target {target[worst]} (in B) is out of reach within the joint "
-        f"limits: {np.linalg.norm(err[worst]):.3g} m short after {IK_MAX_ITER} Newton steps")
+        f"limits: {best_dist:.3g} m short after {iterations} Newton steps")
 
 
 _IK_CACHE: dict[int, LegIK] = {}
@@ -115,25 +131,25 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
     v_d = np.zeros(contract.NV)
     v_d[:3], v_d[3:NB_V] = v_B, w_B
     a_d = np.zeros(contract.NV)
-    a_d[:3] = R.T @ target.a_W_body - np.cross(w_B, v_B)  # d/dt of the B-frame linear velocity
+    a_d[:3] = R.T @ target.a_W_body - cross3(w_B, v_B)  # d/dt of the B-frame linear velocity
     a_d[3:NB_V] = R.T @ target.alpha_W
 
     pin.computeJointJacobians(model, data, q_d)
     jac = np.array([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3] for f in robot.foot_frames])
-    D = np.array([jac[i][:, s] for i, s in enumerate(robot.leg_v_slices)])  # (4, 3, 3) leg blocks
-    dets = np.abs(np.linalg.det(D))  # the four legs in one call (numpy's per-call cost dominates)
-    if dets.min() < MIN_LEG_DET:
-        raise UnreachableTargetError(f"leg {contract.LEGS[int(np.argmin(dets))]} is singular (stretched) at its target")
-    base = jac[:, :, :NB_V]  # (4, 3, 6)
-    rhs = target.v_W_feet - base @ v_d[:NB_V]
-    v_legs = np.linalg.solve(D, rhs[:, :, None])[:, :, 0]
+    legs = []  # (inverse, slice) of each leg's 3×3 block, in floats (numpy's per-call cost dominates)
     for i, s in enumerate(robot.leg_v_slices):
-        v_d[s] = v_legs[i]
+        inv, det = inv3(jac[i][:, s].tolist())
+        if abs(det) < MIN_LEG_DET:
+            raise UnreachableTargetError(f"leg {contract.LEGS[i]} is singular (stretched) at its target")
+        legs.append((inv, s))
+    base = jac[:, :, :NB_V]  # (4, 3, 6)
+    rhs = (target.v_W_feet - base @ v_d[:NB_V]).tolist()
+    for (inv, s), r in zip(legs, rhs, strict=True):
+        v_d[s] = mat3_vec(inv, r)
     pin.forwardKinematics(model, data, q_d, v_d, np.zeros(contract.NV))
     drift = np.array([pin.getFrameClassicalAcceleration(model, data, f, pin.LOCAL_WORLD_ALIGNED).linear
                       for f in robot.foot_frames])
-    rhs = target.a_W_feet - drift - base @ a_d[:NB_V]
-    a_legs = np.linalg.solve(D, rhs[:, :, None])[:, :, 0]
-    for i, s in enumerate(robot.leg_v_slices):
-        a_d[s] = a_legs[i]
+    rhs = (target.a_W_feet - drift - base @ a_d[:NB_V]).tolist()
+    for (inv, s), r in zip(legs, rhs, strict=True):
+        a_d[s] = mat3_vec(inv, r)
     return q_d, v_d, a_d

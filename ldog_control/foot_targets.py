@@ -31,6 +31,7 @@ keep that consistent with a robot whose feet do not land exactly on the plan:
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -58,17 +59,22 @@ def quintic_fade(s: float, duration: float) -> tuple[float, float, float]:
 
 
 class FootTargets:
-    """Per-foot state for ``adapt``: anchors of stance feet and lift-off offsets of swing feet."""
+    """Per-foot state for ``adapt``: anchors of stance feet and lift-off offsets of swing feet.
+
+    Kept in plain lists and floats: four feet of three numbers each, where numpy's per-call
+    cost would be most of the time.
+    """
 
     def __init__(self, num_feet: int) -> None:
-        self.anchors = np.zeros((num_feet, 3))
-        self.anchored = np.zeros(num_feet, dtype=bool)
-        self._was_stance = np.ones(num_feet, dtype=bool)
-        self._swing_offset = np.zeros((num_feet, 3))
-        self._swing_window = np.zeros((num_feet, 2))
-        self._touch_z = np.full(num_feet, np.nan)
-        """Height of each stance foot at its first loaded tick (NaN: not touched down yet)."""
-        self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=SPEED_WINDOW_TICKS)
+        self.num_feet = num_feet
+        self.anchors = [[0.0, 0.0, 0.0] for _ in range(num_feet)]
+        self.anchored = [False] * num_feet
+        self._was_stance = [True] * num_feet
+        self._swing_offset = [[0.0, 0.0, 0.0] for _ in range(num_feet)]
+        self._swing_window = [(0.0, 0.0)] * num_feet
+        self._touch_z: list[float | None] = [None] * num_feet
+        """Height of each stance foot at its first loaded tick (None: not touched down yet)."""
+        self._history: deque[tuple[float, list]] = deque(maxlen=SPEED_WINDOW_TICKS)
 
     def adapt(self, target: TaskTarget, p_W_feet: np.ndarray, foot_forces: np.ndarray, t: float,
               swing_window) -> TaskTarget:
@@ -77,41 +83,54 @@ class FootTargets:
         ``p_W_feet`` are the measured foot positions, ``t`` the plan time, and
         ``swing_window(i, t)`` gives (t_liftoff, t_touchdown) of foot i's swing at t.
         """
-        speed = self._speeds(p_W_feet, t)
-        feet, v_feet, a_feet = target.p_W_feet.copy(), target.v_W_feet.copy(), target.a_W_feet.copy()
-        lifting = self._was_stance & ~target.stance
-        for i in np.flatnonzero(lifting):
-            start = self.anchors[i] if self.anchored[i] else feet[i]
-            self._swing_offset[i] = start - feet[i]
-            self._swing_window[i] = swing_window(i, t)
-        self._was_stance = target.stance.copy()
-        self.anchored &= target.stance  # a swing ends the foot's anchor
-        self._touch_z[~target.stance] = np.nan
-        loaded = target.stance & (np.linalg.norm(foot_forces, axis=1) > ANCHOR_MIN_FORCE)
-        touching = loaded & np.isnan(self._touch_z)
-        self._touch_z[touching] = p_W_feet[touching, 2]
-        still = loaded & (speed < ANCHOR_MAX_SPEED)
-        self.anchors[still] = p_W_feet[still]
-        self.anchored |= still
-        landed = target.stance & ~self.anchored & ~np.isnan(self._touch_z)
-        feet[landed, 2] = self._touch_z[landed]
-        feet[self.anchored] = self.anchors[self.anchored]
-        for i in np.flatnonzero(~target.stance):
-            t0, t1 = self._swing_window[i]
-            w, dw, ddw = quintic_fade((t - t0) / (t1 - t0), t1 - t0)
-            if w:
-                feet[i] += w * self._swing_offset[i]
-                v_feet[i] += dw * self._swing_offset[i]
-                a_feet[i] += ddw * self._swing_offset[i]
+        measured = np.asarray(p_W_feet, dtype=float).tolist()
+        speed = self._speeds(measured, t)
+        stance = target.stance.tolist()
+        feet = target.p_W_feet.tolist()
+        v_feet = a_feet = None
+        for i, (on, p, f) in enumerate(zip(stance, measured, foot_forces.tolist(), strict=True)):
+            if self._was_stance[i] and not on:  # lifting off: the swing starts where the foot is
+                start = self.anchors[i] if self.anchored[i] else feet[i]
+                self._swing_offset[i] = [start[j] - feet[i][j] for j in range(3)]
+                self._swing_window[i] = swing_window(i, t)
+            self._was_stance[i] = on
+            if not on:
+                self.anchored[i] = False  # a swing ends the foot's anchor
+                self._touch_z[i] = None
+                t0, t1 = self._swing_window[i]
+                w, dw, ddw = quintic_fade((t - t0) / (t1 - t0), t1 - t0)
+                if w:
+                    if v_feet is None:
+                        v_feet, a_feet = target.v_W_feet.copy(), target.a_W_feet.copy()
+                    off = self._swing_offset[i]
+                    for j in range(3):
+                        feet[i][j] += w * off[j]
+                        v_feet[i, j] += dw * off[j]
+                        a_feet[i, j] += ddw * off[j]
+                continue
+            if math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) > ANCHOR_MIN_FORCE:  # loaded
+                if self._touch_z[i] is None:
+                    self._touch_z[i] = p[2]
+                if speed[i] < ANCHOR_MAX_SPEED:
+                    self.anchors[i] = p
+                    self.anchored[i] = True
+            if self.anchored[i]:
+                feet[i] = list(self.anchors[i])
+            elif self._touch_z[i] is not None:
+                feet[i][2] = self._touch_z[i]
         return TaskTarget.trusted(target.t, target.p_W_body, target.v_W_body, target.a_W_body, target.quat_WB,
-                                  target.omega_W, target.alpha_W, feet, v_feet, a_feet, target.stance)
+                                  target.omega_W, target.alpha_W, np.array(feet),
+                                  target.v_W_feet if v_feet is None else v_feet,
+                                  target.a_W_feet if a_feet is None else a_feet, target.stance)
 
-    def _speeds(self, p_W_feet: np.ndarray, t: float) -> np.ndarray:
+    def _speeds(self, p_W_feet: list, t: float) -> list[float]:
         """Foot speeds over the last ``SPEED_WINDOW_TICKS`` ticks (infinite until there are two)."""
         if self._history and t <= self._history[-1][0]:
             self._history.clear()  # time went backwards: a new run
-        self._history.append((t, p_W_feet.copy()))
+        self._history.append((t, p_W_feet))
         t0, p0 = self._history[0]
         if t <= t0:
-            return np.full(len(p_W_feet), np.inf)
-        return np.linalg.norm(p_W_feet - p0, axis=1) / (t - t0)
+            return [math.inf] * len(p_W_feet)
+        dt = t - t0
+        return [math.sqrt(sum((a - b) ** 2 for a, b in zip(p, q, strict=True))) / dt
+                for p, q in zip(p_W_feet, p0, strict=True)]

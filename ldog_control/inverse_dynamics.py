@@ -47,9 +47,9 @@ along the legs, so an inclined leg on a raised foothold gets a large tangential 
 (measured on ``steps``: |λ_t|/λ_n = 0.9-1.7 on a 3 N foot with μ = 0.8; it slid and the
 robot fell). ``force_distribution="min_tangential"`` re-chooses the internal forces
 (Righetti et al. 2013 did this on the same QR decomposition): every exact solution is
-τ = τ₄ − J_jᵀ N w, λ = λ̂₇ + N w with N a basis of null(J_bᵀ) (J_b, J_j the base and
-joint columns of J_c), and w minimises ‖P_t λ‖² + ``TANGENTIAL_TORQUE_WEIGHT`` ‖τ‖²,
-P_t dropping the vertical (W z) component of every foot force. The desired accelerations
+τ = τ₄ − J_jᵀ d, λ = λ̂₇ + d with d an internal force, J_bᵀ d = 0 (J_b, J_j the base and
+joint columns of J_c), and d minimises ‖P_t λ‖² + ``TANGENTIAL_TORQUE_WEIGHT`` ‖τ‖²,
+P_t dropping the vertical (W z) component of every foot force: one small KKT solve. The desired accelerations
 are realised exactly as before (eq. 1 holds); only the split between the feet changes.
 ``min_torque`` (the default) is eq. (4) as written.
 
@@ -90,8 +90,6 @@ TANGENTIAL_TORQUE_WEIGHT = 10.0
 """min_tangential: weight (1/m²) of ‖τ‖² (N² m²) against ‖λ_t‖² (N²): a leg lever of ~0.1 m
 makes 1 N of tangential force worth ~0.1 N m, so 10 lets the tangential forces dominate
 while keeping the torques bounded."""
-NULL_SPACE_RTOL = 1e-9
-"""min_tangential: singular values of J_b below this fraction of the largest span null(J_bᵀ)."""
 QR_RANK_RTOL = 1e-9
 """QR path: |R_ii| below this fraction of the largest means J_c is rank-deficient (eq. 5 fails)."""
 JC_SIGMA_RTOL = 1e-9
@@ -260,21 +258,32 @@ def degraded_solve(b: np.ndarray, J_c: np.ndarray) -> tuple[np.ndarray, np.ndarr
 def min_tangential(tau: np.ndarray, lam: np.ndarray, J_c: np.ndarray,
                    torque_weight: float = TANGENTIAL_TORQUE_WEIGHT) -> tuple[np.ndarray, np.ndarray]:
     """The exact solution (τ, λ) of eq. (1) with the least ‖P_t λ‖² + torque_weight ‖τ‖²
-    among those that differ from (``tau``, ``lam``) by internal forces (module docstring)."""
+    among those that differ from (``tau``, ``lam``) by internal forces (module docstring).
+
+    Internal forces d (J_bᵀ d = 0) change λ to λ + d and τ to τ − J_jᵀ d. The optimum solves
+
+        [P_t + c J_j J_jᵀ   J_b] [d]   [c J_j τ − P_t λ]
+        [J_bᵀ                0 ] [μ] = [       0       ]
+
+    (c = ``torque_weight``). J_j J_jᵀ is positive definite (every leg's 3×3 Jacobian is
+    nonsingular), so the matrix is nonsingular whenever J_b has rank 6, which the eq. (4)
+    solve has already checked; a non-finite or huge d leaves (``tau``, ``lam``) unchanged.
+    """
     k = J_c.shape[0]
-    U, s, _ = np.linalg.svd(J_c[:, :DIM_BASE], full_matrices=True)  # J_b = U Σ Vᵀ
-    rank = int(np.count_nonzero(s > NULL_SPACE_RTOL * s[0]))
-    N = U[:, rank:]  # (k, k - rank): J_bᵀ N = 0
-    if N.shape[1] == 0:
+    J_b, J_j = J_c[:, :DIM_BASE], J_c[:, DIM_BASE:]
+    kkt = np.zeros((k + DIM_BASE, k + DIM_BASE))
+    kkt[:k, :k] = torque_weight * (J_j @ J_j.T)
+    tangential = np.arange(k)[np.arange(k) % DIM_FOOT != DIM_FOOT - 1]  # drop each foot's W z row
+    kkt[tangential, tangential] += 1.0
+    kkt[:k, k:] = J_b
+    kkt[k:, :k] = J_b.T
+    rhs = np.zeros(k + DIM_BASE)
+    rhs[:k] = torque_weight * (J_j @ tau)
+    rhs[tangential] -= lam[tangential]
+    d = eigenpy.PartialPivLU(kkt).solve(rhs)[:k]
+    if not d.dot(d) < KKT_SOLUTION_MAX**2:
         return tau, lam
-    tangential = np.ones(k, dtype=bool)
-    tangential[DIM_FOOT - 1::DIM_FOOT] = False  # drop each foot's W z row
-    B = J_c[:, DIM_BASE:].T @ N  # τ(w) = τ - B w
-    Nt = N[tangential]
-    H = Nt.T @ Nt + torque_weight * (B.T @ B)
-    g = Nt.T @ lam[tangential] - torque_weight * (B.T @ tau)
-    w = -np.linalg.solve(H, g)
-    return tau - B @ w, lam + N @ w
+    return tau - J_j.T @ d, lam + d
 
 
 class FloatingBaseID:

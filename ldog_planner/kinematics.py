@@ -109,10 +109,10 @@ def rotation_zyx(yaw, pitch, roll) -> np.ndarray:
 
 
 def quaternion_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of ``rotation_zyx(yaw, pitch, roll)``."""
-    cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-    cp, sp = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
-    cr, sr = np.cos(0.5 * roll), np.sin(0.5 * roll)
+    """Unit quaternion (x, y, z, w) of ``rotation_zyx(yaw, pitch, roll)`` (scalar angles)."""
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
     return np.array([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
                      cr * cp * cy + sr * sp * sy])
 

@@ -26,7 +26,9 @@ length (+ ``REACH_TOL``) of its hip-pitch joint, at the planned body pose, every
 
 from __future__ import annotations
 
+import bisect
 import json
+import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -123,6 +125,9 @@ class WalkPlan:
     com_offset_B: np.ndarray = field(default_factory=lambda: np.zeros(3))
     attitude: PiecewisePolynomial | None = None
     _legs: tuple = field(init=False, repr=False, compare=False)
+    _legs_lists: tuple = field(init=False, repr=False, compare=False)
+    """``_legs`` with lift-off times as lists, for ``bisect`` on the per-tick path."""
+    _heading_cos_sin: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if tuple(self.feet) != contract.LEGS:
@@ -138,6 +143,8 @@ class WalkPlan:
             mine = [s for s in self.steps if s.leg == leg]
             per_leg.append((np.array([s.t_liftoff for s in mine]), mine))
         object.__setattr__(self, "_legs", tuple(per_leg))
+        object.__setattr__(self, "_legs_lists", tuple((t_lift.tolist(), mine) for t_lift, mine in per_leg))
+        object.__setattr__(self, "_heading_cos_sin", (math.cos(self.heading), math.sin(self.heading)))
 
     def footholds_at(self, t: float) -> np.ndarray:
         """The foothold of each foot last touched down by time t (swinging feet: their start)."""
@@ -182,18 +189,24 @@ class WalkPlan:
         return self.cog.evaluate(ts) - R @ self.com_offset_B, R
 
     def _orientation(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """R, quaternion (x, y, z, w), omega_W and alpha_W at t (see the module docstring)."""
+        """R, quaternion (x, y, z, w), omega_W and alpha_W at t (see the module docstring).
+
+        Scalar math: with a_p = Rz e_y = (-sin ψ, cos ψ, 0), a_r = Rz Ry e_x =
+        (cos ψ cos θ, sin ψ cos θ, -sin θ) and a_p × a_r = (-cos ψ sin θ, -sin ψ sin θ, -cos θ).
+        """
         if self.attitude is None:
-            pitch = roll = 0.0
-            rate = acc = np.zeros(2)
+            pitch = roll = r_p = r_r = c_p = c_r = 0.0
         else:
             ang, rate, acc = self.attitude.evaluate3(t)
-            pitch, roll = float(ang[0]), float(ang[1])
-        Rz = rotation_zyx(self.heading, 0.0, 0.0)
-        a_p = Rz[:, 1]
-        a_r = rotation_zyx(self.heading, pitch, 0.0)[:, 0]
-        omega = rate[0] * a_p + rate[1] * a_r
-        alpha = acc[0] * a_p + acc[1] * a_r + rate[0] * rate[1] * cross3(a_p, a_r)
+            (pitch, roll), (r_p, r_r), (c_p, c_r) = ang.tolist(), rate.tolist(), acc.tolist()
+        cy, sy = self._heading_cos_sin
+        cp, sp = math.cos(pitch), math.sin(pitch)
+        a_p = (-sy, cy, 0.0)
+        a_r = (cy * cp, sy * cp, -sp)
+        a_pr = (-cy * sp, -sy * sp, -cp)
+        rr = r_p * r_r
+        omega = np.array([r_p * a_p[j] + r_r * a_r[j] for j in range(3)])
+        alpha = np.array([c_p * a_p[j] + c_r * a_r[j] + rr * a_pr[j] for j in range(3)])
         return (rotation_zyx(self.heading, pitch, roll), quaternion_zyx(self.heading, pitch, roll), omega, alpha)
 
     def swing_at(self, i: int, t: float) -> Footstep | None:
@@ -212,7 +225,7 @@ class WalkPlan:
 
     def sample(self, t: float) -> TaskTarget:
         """Task-space target at time t (clamped to [0, duration])."""
-        t = float(np.clip(t, 0.0, self.duration))
+        t = min(max(float(t), 0.0), self.duration)
         R, quat, omega, alpha = self._orientation(t)
         p, v, a = self.cog.evaluate3(t)
         c = R @ self.com_offset_B
@@ -222,8 +235,8 @@ class WalkPlan:
         v_feet = np.zeros((4, 3))
         a_feet = np.zeros((4, 3))
         stance = np.ones(4, dtype=bool)
-        for i, (t_lift, mine) in enumerate(self._legs):
-            k = int(np.searchsorted(t_lift, t, side="right")) - 1
+        for i, (t_lift, mine) in enumerate(self._legs_lists):
+            k = bisect.bisect_right(t_lift, t) - 1
             if k < 0:
                 continue
             step = mine[k]

@@ -16,6 +16,7 @@ onto those numbers. This module imports neither library, so it is cheap to test.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,9 +24,15 @@ import numpy as np
 from ldog_control.fastmath import cross3
 
 
-def quat_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = np.asarray(quat_xyzw, dtype=float) / np.linalg.norm(quat_xyzw)
+def quat_to_matrix(quat_xyzw) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (x, y, z, w), normalised first.
+
+    Float arithmetic, not numpy: this runs several times per tick on 4 numbers, where
+    numpy's per-call cost is ten times the work.
+    """
+    x, y, z, w = (float(c) for c in quat_xyzw)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
@@ -48,12 +55,17 @@ def bullet_to_pin(base: BulletBaseState, joint_q: np.ndarray, joint_v: np.ndarra
     """PyBullet base and joint readings (contract order) -> pinocchio (q, v)."""
     R_WB = quat_to_matrix(base.quat_WB)
     r_W_com = R_WB @ np.asarray(r_B_com, dtype=float)
-    p_W_B = np.asarray(base.p_W_com, dtype=float) - r_W_com
     omega_W = np.asarray(base.omega_W, dtype=float)
-    v_W_B = np.asarray(base.v_W_com, dtype=float) - cross3(omega_W, r_W_com)
-    quat = np.asarray(base.quat_WB, dtype=float)
-    q = np.concatenate([p_W_B, quat / np.linalg.norm(quat), np.asarray(joint_q, dtype=float)])
-    v = np.concatenate([R_WB.T @ v_W_B, R_WB.T @ omega_W, np.asarray(joint_v, dtype=float)])
+    q = np.empty(7 + len(joint_q))
+    q[0:3] = np.asarray(base.p_W_com, dtype=float) - r_W_com
+    quat = [float(c) for c in base.quat_WB]
+    n = math.sqrt(sum(c * c for c in quat))
+    q[3:7] = [c / n for c in quat]
+    q[7:] = joint_q
+    v = np.empty(6 + len(joint_v))
+    v[0:3] = (np.asarray(base.v_W_com, dtype=float) - cross3(omega_W, r_W_com)) @ R_WB  # R_WBᵀ v_W_B
+    v[3:6] = omega_W @ R_WB
+    v[6:] = joint_v
     return q, v
 
 

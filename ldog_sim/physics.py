@@ -13,6 +13,7 @@ by default, so a run is reproducible from its config.
 from __future__ import annotations
 
 import collections
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,9 +91,7 @@ class LittleDogSim:
                     self.course.floor, self.course.floor - 2 * FLOOR_HALF_THICKNESS)
         for prim in (floor, *self.course.primitives):
             self.terrain_bodies.append(self._add_primitive(prim, TERRAIN_COLOR))
-        for ob in self.course.obstacles:
-            base = float(self.course.height(ob.x, ob.y))
-            box = Box(ob.x, ob.y, ob.sx, ob.sy, base + ob.height, self.course.floor)
+        for box in self.course.obstacle_boxes:
             self.obstacle_bodies.append(self._add_primitive(box, OBSTACLE_COLOR))
         for body in self.terrain_bodies + self.obstacle_bodies:
             self._pb(pb.changeDynamics, body, -1, lateralFriction=c.foot_friction, restitution=0.0)
@@ -142,8 +141,10 @@ class LittleDogSim:
             by_name[info[12].decode()] = j  # child link name -> link index
         self.joint_ids = [by_name[n] for n in contract.JOINT_NAMES]
         self.foot_links = [by_name[f] for f in contract.FOOT_FRAMES]
+        self._foot_index = {link: i for i, link in enumerate(self.foot_links)}
         self.r_B_com = np.asarray(self._pb(pb.getDynamicsInfo, self.body, -1)[3])
         self.effort_limit = self.robot.effort_limit.copy()
+        self._effort_limits = self.effort_limit.tolist()
         for link in [-1, *range(self._pb(pb.getNumJoints, self.body))]:
             self._pb(pb.changeDynamics, self.body, link, linearDamping=0.0, angularDamping=0.0,
                      jointDamping=c.joint_damping)
@@ -166,11 +167,18 @@ class LittleDogSim:
 
     def true_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free (q, v) in pinocchio conventions."""
-        pos, quat = self._pb(pb.getBasePositionAndOrientation, self.body)
-        lin, ang = self._pb(pb.getBaseVelocity, self.body)
-        js = self._pb(pb.getJointStates, self.body, self.joint_ids)
-        base = BulletBaseState(np.asarray(pos), np.asarray(quat), np.asarray(lin), np.asarray(ang))
-        return bullet_to_pin(base, np.array([s[0] for s in js]), np.array([s[1] for s in js]), self.r_B_com)
+        q, v, _ = self._true_state()
+        return q, v
+
+    def _true_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Noise-free (q, v) and PyBullet's base COM velocity in W."""
+        client, body = self.client, self.body
+        pos, quat = pb.getBasePositionAndOrientation(body, physicsClientId=client)
+        lin, ang = pb.getBaseVelocity(body, physicsClientId=client)
+        js = pb.getJointStates(body, self.joint_ids, physicsClientId=client)
+        base = BulletBaseState(pos, quat, lin, ang)
+        q, v = bullet_to_pin(base, [s[0] for s in js], [s[1] for s in js], self.r_B_com)
+        return q, v, np.array(lin)
 
     def standing_configuration(self, x: float | None = None, y: float | None = None) -> np.ndarray:
         """The nominal posture with the lowest foot just above the terrain at (x, y)."""
@@ -195,28 +203,31 @@ class LittleDogSim:
         self._tau = np.zeros(contract.NUM_JOINTS)
         self._history.clear()
         self._rng = np.random.default_rng(self.config.seed)
-        state = self._measure(np.zeros((4, 3)), np.zeros(3))
+        state = self._measure([[0.0, 0.0, 0.0] for _ in self.foot_links], self._last_v_W)
         self._history.append(state)
         return state
 
     def step(self, tau: np.ndarray) -> SimState:
         """Apply joint torques (contract order) for one control period; the new measured state."""
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (contract.NUM_JOINTS,) or not np.all(np.isfinite(tau)):
+        if tau.shape != (contract.NUM_JOINTS,) or not np.isfinite(tau).all():
             raise ValueError(f"tau must be {contract.NUM_JOINTS} finite torques, got {tau!r}")
-        self._tau = np.clip(tau, -self.effort_limit, self.effort_limit)
-        forces = np.zeros((4, 3))
-        v_before = np.asarray(self._pb(pb.getBaseVelocity, self.body)[0])
+        # Per-tick work on a dozen numbers is done in floats: after a physics step numpy's
+        # per-call cost (~10-30 µs each, cold caches) is many times the arithmetic.
+        torques = [min(max(t, -lim), lim) for t, lim in zip(tau.tolist(), self._effort_limits, strict=True)]
+        self._tau = np.array(torques)
+        client, body = self.client, self.body
+        forces = [[0.0, 0.0, 0.0] for _ in self.foot_links]
         for _ in range(self.config.substeps):
-            self._pb(pb.setJointMotorControlArray, self.body, self.joint_ids, pb.TORQUE_CONTROL,
-                     forces=self._tau.tolist())
-            self._pb(pb.stepSimulation)
-            forces += self._foot_forces()
-        forces /= self.config.substeps
-        v_after = np.asarray(self._pb(pb.getBaseVelocity, self.body)[0])
+            pb.setJointMotorControlArray(body, self.joint_ids, pb.TORQUE_CONTROL, forces=torques,
+                                         physicsClientId=client)
+            pb.stepSimulation(physicsClientId=client)
+            self._add_foot_forces(forces)
+        n = self.config.substeps
+        forces = [[f / n for f in foot] for foot in forces]
+        v_before = self._last_v_W
         self._tick += 1
-        accel_W = (v_after - v_before) / self.config.control_period
-        state = self._measure(forces, accel_W)
+        state = self._measure(forces, v_before)
         self._history.append(state)
         return self._history[0]
 
@@ -225,21 +236,26 @@ class LittleDogSim:
         pos = self._pb(pb.getBasePositionAndOrientation, self.body)[0]
         self._pb(pb.applyExternalForce, self.body, -1, list(map(float, force_W)), list(pos), pb.WORLD_FRAME)
 
-    def _foot_forces(self) -> np.ndarray:
-        """Force of the ground (and obstacles) on each foot, W frame, this physics step."""
-        out = np.zeros((4, 3))
-        for i, link in enumerate(self.foot_links):
-            for cp in self._pb(pb.getContactPoints, bodyA=self.body, linkIndexA=link):
-                # contactNormalOnB points from B (ground) towards A (the foot), so the normal
-                # force on the foot is +n; the lateral friction forces are reported as acting
-                # on B, so on the foot they count negatively (test_sim_core checks this with a
-                # steady push: the feet's horizontal forces sum to minus the push).
-                out[i] += cp[9] * np.asarray(cp[7]) - cp[10] * np.asarray(cp[11]) - cp[12] * np.asarray(cp[13])
-        return out
+    def _add_foot_forces(self, sums: list[list[float]]) -> None:
+        """Add this physics step's force of the ground (and obstacles) on each foot (W) to ``sums``."""
+        # One query for the whole robot (not one per foot), summed in plain floats.
+        for cp in pb.getContactPoints(bodyA=self.body, physicsClientId=self.client):
+            i = self._foot_index.get(cp[3])
+            if i is None:
+                continue  # a shank or the trunk touching something: not a foot sensor
+            # contactNormalOnB points from B (ground) towards A (the foot), so the normal
+            # force on the foot is +n; the lateral friction forces are reported as acting
+            # on B, so on the foot they count negatively (test_sim_core checks this with a
+            # steady push: the feet's horizontal forces sum to minus the push).
+            fn, n, f1, d1, f2, d2 = cp[9], cp[7], cp[10], cp[11], cp[12], cp[13]
+            acc = sums[i]
+            for a in range(3):
+                acc[a] += fn * n[a] - f1 * d1[a] - f2 * d2[a]
 
-    def _measure(self, forces: np.ndarray, accel_W: np.ndarray) -> SimState:
+    def _measure(self, forces: list[list[float]], v_before_W: np.ndarray) -> SimState:
+        """The sensors' view of the state after a tick; ``v_before_W`` the body COM velocity a tick ago."""
         c, rng = self.config, self._rng
-        q, v = self.true_state()
+        q, v, v_W_com = self._true_state()
         R_WB = quat_to_matrix(q[3:7])
         n = contract.NUM_JOINTS
         qm, vm = q.copy(), v.copy()
@@ -247,24 +263,32 @@ class LittleDogSim:
             qm[7:] += rng.normal(0.0, c.noise_joint_angle, n)
         if c.noise_joint_velocity:
             vm[6:] += rng.normal(0.0, c.noise_joint_velocity, n)
-        fm = forces + (rng.normal(0.0, c.noise_foot_force, (4, 3)) if c.noise_foot_force else 0.0)
-        gyro = v[3:6] + (rng.normal(0.0, c.noise_gyro, 3) if c.noise_gyro else 0.0)
-        accel = R_WB.T @ (accel_W + np.array([0.0, 0.0, GRAVITY]))
+        f = np.array(forces)
+        fm = f + rng.normal(0.0, c.noise_foot_force, (4, 3)) if c.noise_foot_force else f
+        gyro = v[3:6] + rng.normal(0.0, c.noise_gyro, 3) if c.noise_gyro else v[3:6].copy()
+        accel_W = (v_W_com - v_before_W) / c.control_period
+        accel_W[2] += GRAVITY
+        accel = accel_W @ R_WB  # R_WBᵀ (a_W + g)
         if c.noise_accel:
             accel = accel + rng.normal(0.0, c.noise_accel, 3)
-        mocap = q[0:3] + (rng.normal(0.0, c.noise_mocap_position, 3) if c.noise_mocap_position else 0.0)
+        mocap = q[0:3] + rng.normal(0.0, c.noise_mocap_position, 3) if c.noise_mocap_position else q[0:3].copy()
         qm[0:3] = mocap
+        self._last_v_W = v_W_com
+        threshold2 = c.contact_threshold * c.contact_threshold
+        contact = np.array([fx * fx + fy * fy + fz * fz > threshold2 for fx, fy, fz in forces])
+        quat = q[3:7]
         return SimState(
             tick=self._tick, t=self._tick * c.control_period, q=qm, v=vm, tau_measured=self._tau.copy(),
-            foot_forces=fm, contact=np.linalg.norm(forces, axis=1) > c.contact_threshold,
-            imu_quat=q[3:7].copy(), imu_gyro=gyro, imu_accel=accel, mocap_position=mocap,
-            mocap_quat=q[3:7].copy(), truth_q=q, truth_v=v, fallen=self._fallen(q, R_WB),
+            foot_forces=fm, contact=contact, imu_quat=quat.copy(), imu_gyro=gyro, imu_accel=accel,
+            mocap_position=mocap, mocap_quat=quat.copy(), truth_q=q, truth_v=v,
+            fallen=self._fallen(q, float(R_WB[2, 2])),
         )
 
-    def _fallen(self, q: np.ndarray, R_WB: np.ndarray) -> bool:
-        clearance = q[2] - float(self.course.height(q[0], q[1], perceived=False))
-        tilt = float(np.arccos(np.clip(R_WB[2, 2], -1.0, 1.0)))
-        return bool(clearance < self.config.fall_height or tilt > self.config.fall_tilt)
+    def _fallen(self, q: np.ndarray, cos_tilt: float) -> bool:
+        x, y, z = q[0:3].tolist()
+        clearance = z - self.course.height_at(x, y, perceived=False)
+        tilt = math.acos(min(1.0, max(-1.0, cos_tilt)))
+        return clearance < self.config.fall_height or tilt > self.config.fall_tilt
 
     # -- exports -------------------------------------------------------------------------
     def perceived_height_map(self, resolution: float | None = None) -> HeightMap:

@@ -11,6 +11,7 @@ not know about) are added to the physics world only, never to the map.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -45,6 +46,10 @@ class Box:
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         inside = (np.abs(x - self.x) <= self.sx / 2) & (np.abs(y - self.y) <= self.sy / 2)
         return np.where(inside, self.top, -np.inf)
+
+    def contains(self, x: float, y: float) -> bool:
+        """Whether the point (x, y) lies over the footprint (edges included, as in ``height``)."""
+        return abs(x - self.x) <= self.sx / 2 and abs(y - self.y) <= self.sy / 2
 
 
 @dataclass(frozen=True)
@@ -115,10 +120,26 @@ class Course:
         for prim in self.primitives:
             h = np.maximum(h, prim.height(xs, ys))
         if not perceived:
-            for ob in self.obstacles:
-                base = self.height(ob.x, ob.y, perceived=True)
-                h = np.maximum(h, Box(ob.x, ob.y, ob.sx, ob.sy, float(base) + ob.height, self.floor).height(xs, ys))
+            for box in self.obstacle_boxes:
+                h = np.maximum(h, box.height(xs, ys))
         return h
+
+    def height_at(self, x: float, y: float, perceived: bool = True) -> float:
+        """``height`` at one point, for per-tick callers (the same numbers, without array set-up)."""
+        h = self.floor
+        for prim in self.primitives:
+            h = max(h, float(prim.height(x, y)))
+        if not perceived:
+            for box in self.obstacle_boxes:
+                if box.contains(x, y):
+                    h = max(h, box.top)
+        return h
+
+    @cached_property
+    def obstacle_boxes(self) -> tuple[Box, ...]:
+        """The unperceived obstacles as boxes standing on the perceived terrain (built once)."""
+        return tuple(Box(ob.x, ob.y, ob.sx, ob.sy, float(self.height(ob.x, ob.y)) + ob.height, self.floor)
+                     for ob in self.obstacles)
 
     def height_map(self, resolution: float = DEFAULT_MAP_RESOLUTION, perceived: bool = True) -> HeightMap:
         """The course sampled on a grid (the map handed to the planner when perceived)."""

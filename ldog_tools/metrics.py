@@ -81,17 +81,32 @@ def foothold_errors(plan: WalkPlan, t_plan: np.ndarray, feet_W: np.ndarray) -> F
     return FootholdErrors(tuple(legs), np.array(e3), np.array(exy))
 
 
+def signed_distances_to_triangles(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """``signed_distance_to_triangle`` for n points (n, 2) and triangles (n, 3, 2) at once."""
+    a = tri
+    edge = np.roll(tri, -1, axis=1) - a  # (n, 3, 2): edge i from vertex i to vertex i+1
+    area2 = edge[:, 0, 0] * (tri[:, 2, 1] - tri[:, 0, 1]) - edge[:, 0, 1] * (tri[:, 2, 0] - tri[:, 0, 0])
+    orient = np.where(area2 >= 0, 1.0, -1.0)[:, None]
+    rel = p[:, None, :] - a  # (n, 3, 2)
+    length = np.linalg.norm(edge, axis=2)
+    inside = (orient * (edge[:, :, 0] * rel[:, :, 1] - edge[:, :, 1] * rel[:, :, 0]) / length).min(axis=1)
+    s = np.clip(np.einsum("nij,nij->ni", rel, edge) / length**2, 0.0, 1.0)
+    outside = np.linalg.norm(rel - s[:, :, None] * edge, axis=2).min(axis=1)
+    return np.where(inside >= 0, inside, -outside)
+
+
 def stability_margins(plan: WalkPlan, t_plan: np.ndarray, cog_W: np.ndarray) -> np.ndarray:
     """Signed margin of the actual COG at each sample that lies in a planned single-leg swing (NaN elsewhere)."""
+    t_plan = np.asarray(t_plan, dtype=float)
     out = np.full(t_plan.shape, np.nan)
-    for k, t in enumerate(t_plan):
-        if not 0.0 <= t <= plan.duration:
-            continue
-        stance = plan.sample(t).stance
-        if stance.sum() != 3:
-            continue
-        tri = plan.footholds_at(t)[stance][:, :2]
-        out[k] = signed_distance_to_triangle(cog_W[k, :2], tri)
+    during = (t_plan >= 0.0) & (t_plan <= plan.duration)
+    footholds, stance = plan.contacts_at(t_plan[during])
+    three = stance.sum(axis=1) == 3
+    if not three.any():
+        return out
+    tri = footholds[three][stance[three]].reshape(-1, 3, 3)[:, :, :2]  # stance feet in contract order
+    rows = np.flatnonzero(during)[three]
+    out[rows] = signed_distances_to_triangles(cog_W[rows, :2], tri)
     return out
 
 

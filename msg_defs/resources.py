@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import yaml
@@ -38,18 +39,32 @@ def config_path(name: str) -> Path:
     return package_root() / "config" / file
 
 
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""libyaml's loader when PyYAML has it (the same documents, ~10x faster than pure Python)."""
+_yaml_cache: dict[tuple[str, int, int], dict] = {}
+
+
 def load_yaml(path: Path | str) -> dict:
-    """Read a YAML mapping; a missing or malformed file raises ConfigError."""
+    """Read a YAML mapping; a missing or malformed file raises ConfigError.
+
+    Parsed files are cached per process by (path, modification time, size), and every
+    caller gets its own copy: a batch of trials reads the same config files hundreds of times.
+    """
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file {path} does not exist")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ConfigError(f"config file {path} must hold a mapping, not {type(data).__name__}")
-    return data
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    data = _yaml_cache.get(key)
+    if data is None:
+        try:
+            data = yaml.load(path.read_text(), Loader=_YAML_LOADER)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
+        if not isinstance(data, dict):
+            raise ConfigError(f"config file {path} must hold a mapping, not {type(data).__name__}")
+        _yaml_cache[key] = data
+    return copy.deepcopy(data)
 
 
 def node_parameters(file: str, node: str) -> dict:

@@ -1,0 +1,52 @@
+"""Walk metrics against geometry computed another way."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ldog_planner.plan import make_plan
+from ldog_sim.terrain import course_height_map
+from ldog_tools.batch import default_planner_params
+from ldog_tools.metrics import signed_distance_to_triangle, signed_distances_to_triangles, stability_margins
+
+EDGE_SAMPLES = 20001
+
+
+def _reference_signed_distance(p: np.ndarray, tri: np.ndarray) -> float:
+    """Sign from barycentric coordinates, magnitude from a dense sampling of the boundary."""
+    T = np.array([tri[0] - tri[2], tri[1] - tri[2]]).T
+    lam = np.linalg.solve(T, p - tri[2])
+    inside = lam.min() >= 0 and lam.sum() <= 1
+    s = np.linspace(0.0, 1.0, EDGE_SAMPLES)[:, None]
+    boundary = np.vstack([tri[i] + s * (tri[(i + 1) % 3] - tri[i]) for i in range(3)])
+    d = np.linalg.norm(boundary - p, axis=1).min()
+    return d if inside else -d
+
+
+def test_signed_distance_to_triangle_matches_a_sampled_boundary(rng):
+    for _ in range(40):
+        tri = rng.uniform(-0.1, 0.1, (3, 2))
+        p = rng.uniform(-0.15, 0.15, 2)
+        assert signed_distance_to_triangle(p, tri) == pytest.approx(_reference_signed_distance(p, tri), abs=2e-5)
+
+
+def test_vectorised_distances_equal_the_scalar_ones(rng):
+    points, tris = rng.normal(size=(300, 2)), rng.normal(size=(300, 3, 2))
+    ref = [signed_distance_to_triangle(p, t) for p, t in zip(points, tris, strict=True)]
+    np.testing.assert_allclose(signed_distances_to_triangles(points, tris), ref, atol=1e-14)
+
+
+def test_stability_margins_equal_a_per_sample_evaluation(rng):
+    plan = make_plan(course_height_map("steps"), (0.0, 0.0, 0.0), (0.6, 0.0), default_planner_params())
+    ts = np.arange(-0.3, plan.duration + 0.3, 0.01)
+    cog = np.c_[np.linspace(0.0, 0.6, ts.size), rng.normal(0.0, 0.02, ts.size), np.zeros(ts.size)]
+    margins = stability_margins(plan, ts, cog)
+    for k, t in enumerate(ts):
+        stance = plan.sample(t).stance if 0.0 <= t <= plan.duration else None
+        if stance is None or stance.sum() != 3:
+            assert np.isnan(margins[k])
+            continue
+        tri = plan.footholds_at(t)[stance][:, :2]
+        assert margins[k] == pytest.approx(signed_distance_to_triangle(cog[k, :2], tri), abs=1e-14)
+    assert np.isfinite(margins).sum() > ts.size / 3  # a crawl spends most of its time on three feet
