@@ -25,6 +25,8 @@ WALKING_PLAN_TIME = 1.0
 HELD_PLAN_TIME = 1.0
 """Plan time the controller must track on its own while the planner is dead (s)."""
 AFTER_REPLAN_TICKS = 250
+FASTDDS_TRANSPORTS_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
+UDP_ONLY = "UDPv4"
 """Ticks of the new plan watched after the switch."""
 
 
@@ -32,7 +34,12 @@ def _planner(domain: int, log_dir, name: str) -> ros_util.NodeProcess:
     return ros_util.start(["ldog_planner", "--ros-args", "-p", f"goal_x:={GOAL_X}"], domain, log_dir, name)
 
 
-def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path):
+def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path, monkeypatch):
+    # Fast DDS's shared-memory transport can leave a SIGKILLed participant's port state behind,
+    # and a restarted process then never hears the others (eProsima/Fast-DDS#5053, #2811): seen
+    # once in CI, the restarted planner silent for 120 s. Every participant here (the probe and
+    # the node processes, which inherit this environment) talks UDP over loopback instead.
+    monkeypatch.setenv(FASTDDS_TRANSPORTS_ENV, UDP_ONLY)
     domain = ros_util.fresh_domain_id()
     probe = LoopProbe(domain)
     diag = probe.ctrl_diag

@@ -21,6 +21,7 @@ import pytest
 import ros_util
 from ldog_msgs.msg import SimStatus
 from rclpy.serialization import deserialize_message
+from test_reliability_planner import FASTDDS_TRANSPORTS_ENV, UDP_ONLY
 
 from ldog_tools.bag import BagReader
 from ldog_tools.fault_report import record_row
@@ -28,13 +29,14 @@ from msg_defs import contract
 
 pytestmark = [pytest.mark.ros, pytest.mark.reliability]
 STARTUP_TIMEOUT = 90.0
-FILE_LIMIT = 200_000
-"""Bytes the full-disk recorder's bag file may reach."""
+FILE_LIMIT = 600_000
+"""Bytes the full-disk recorder's bag file may reach (~600 ticks of every topic, so that DDS
+matching of the robot state on a loaded machine is done long before the disk is full)."""
 FLUSH_PERIOD = 0.2
 KILL_AT_TICK = 400
 KILL_AT_BYTES = 50_000
 """The killed recorder has flushed at least this much before the SIGKILL."""
-END_TICK = 900
+END_TICK = 1800
 LIMITED = ("import os, resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
            "resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[1]), int(sys.argv[1]))); "
            "os.execv(sys.argv[2], sys.argv[2:])")
@@ -67,7 +69,11 @@ def _replay(bag: Path, domain: int) -> subprocess.CompletedProcess:
                           env=ros_util.ros_env(domain), capture_output=True, text=True, timeout=120)
 
 
-def test_killed_and_full_disk_recorders_keep_an_unbroken_prefix(tmp_path):
+def test_killed_and_full_disk_recorders_keep_an_unbroken_prefix(tmp_path, monkeypatch):
+    # A SIGKILLed Fast DDS participant can disturb the others' shared-memory transport
+    # (eProsima/Fast-DDS#5469; seen once in CI: the full-disk recorder's bag had no robot state at
+    # all). Every participant here talks UDP over loopback instead.
+    monkeypatch.setenv(FASTDDS_TRANSPORTS_ENV, UDP_ONLY)
     domain = ros_util.fresh_domain_id()
     bags = {name: tmp_path / name for name in ("reference", "killed", "full")}
     rec_ref = ros_util.start(["ldog_record", *_recorder_argv(bags["reference"])], domain, tmp_path, "rec_ref")
