@@ -66,7 +66,6 @@ class FootTargets:
     """
 
     def __init__(self, num_feet: int) -> None:
-        self.num_feet = num_feet
         self.anchors = [[0.0, 0.0, 0.0] for _ in range(num_feet)]
         self.anchored = [False] * num_feet
         self._was_stance = [True] * num_feet

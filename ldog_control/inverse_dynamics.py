@@ -65,6 +65,7 @@ One instance per user (it owns its pinocchio ``Data``); not thread-safe.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import eigenpy
@@ -255,6 +256,14 @@ def degraded_solve(b: np.ndarray, J_c: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return tau, lam, r, int(np.count_nonzero(keep))
 
 
+@functools.cache
+def _tangential_rows(k: int) -> np.ndarray:
+    """Row indices of the horizontal (W x, y) force components among k stacked foot rows."""
+    rows = np.arange(k)[np.arange(k) % DIM_FOOT != DIM_FOOT - 1]  # drop each foot's W z row
+    rows.setflags(write=False)
+    return rows
+
+
 def min_tangential(tau: np.ndarray, lam: np.ndarray, J_c: np.ndarray,
                    torque_weight: float = TANGENTIAL_TORQUE_WEIGHT) -> tuple[np.ndarray, np.ndarray]:
     """The exact solution (τ, λ) of eq. (1) with the least ‖P_t λ‖² + torque_weight ‖τ‖²
@@ -273,7 +282,7 @@ def min_tangential(tau: np.ndarray, lam: np.ndarray, J_c: np.ndarray,
     J_b, J_j = J_c[:, :DIM_BASE], J_c[:, DIM_BASE:]
     kkt = np.zeros((k + DIM_BASE, k + DIM_BASE))
     kkt[:k, :k] = torque_weight * (J_j @ J_j.T)
-    tangential = np.arange(k)[np.arange(k) % DIM_FOOT != DIM_FOOT - 1]  # drop each foot's W z row
+    tangential = _tangential_rows(k)
     kkt[tangential, tangential] += 1.0
     kkt[:k, k:] = J_b
     kkt[k:, :k] = J_b.T

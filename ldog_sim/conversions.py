@@ -53,20 +53,28 @@ class BulletBaseState:
 def bullet_to_pin(base: BulletBaseState, joint_q: np.ndarray, joint_v: np.ndarray,
                   r_B_com: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """PyBullet base and joint readings (contract order) -> pinocchio (q, v)."""
-    R_WB = quat_to_matrix(base.quat_WB)
+    q, v, _ = bullet_to_pin_with_rotation(base, joint_q, joint_v, r_B_com)
+    return q, v
+
+
+def bullet_to_pin_with_rotation(base: BulletBaseState, joint_q: np.ndarray, joint_v: np.ndarray,
+                                r_B_com: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``bullet_to_pin`` and the rotation R_WB it computed on the way (for per-tick callers)."""
+    x, y, z, w = (float(c) for c in base.quat_WB)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    quat = [x / n, y / n, z / n, w / n]
+    R_WB = quat_to_matrix(quat)
     r_W_com = R_WB @ np.asarray(r_B_com, dtype=float)
     omega_W = np.asarray(base.omega_W, dtype=float)
     q = np.empty(7 + len(joint_q))
     q[0:3] = np.asarray(base.p_W_com, dtype=float) - r_W_com
-    quat = [float(c) for c in base.quat_WB]
-    n = math.sqrt(sum(c * c for c in quat))
-    q[3:7] = [c / n for c in quat]
+    q[3:7] = quat
     q[7:] = joint_q
     v = np.empty(6 + len(joint_v))
     v[0:3] = (np.asarray(base.v_W_com, dtype=float) - cross3(omega_W, r_W_com)) @ R_WB  # R_WBᵀ v_W_B
     v[3:6] = omega_W @ R_WB
     v[6:] = joint_v
-    return q, v
+    return q, v, R_WB
 
 
 def pin_to_bullet(q: np.ndarray, v: np.ndarray, r_B_com: np.ndarray

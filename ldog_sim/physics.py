@@ -20,7 +20,7 @@ import numpy as np
 import pybullet as pb
 
 from ldog_control.robot_model import RobotModel, load_robot
-from ldog_sim.conversions import BulletBaseState, bullet_to_pin, pin_to_bullet, quat_to_matrix
+from ldog_sim.conversions import BulletBaseState, bullet_to_pin_with_rotation, pin_to_bullet
 from ldog_sim.sim_config import SimConfig
 from ldog_sim.terrain import Box, Course, Field, Log, load_course, obstacle
 from msg_defs import contract
@@ -167,18 +167,18 @@ class LittleDogSim:
 
     def true_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free (q, v) in pinocchio conventions."""
-        q, v, _ = self._true_state()
+        q, v, _, _ = self._true_state()
         return q, v
 
-    def _true_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Noise-free (q, v) and PyBullet's base COM velocity in W."""
+    def _true_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Noise-free (q, v), R_WB and PyBullet's base COM velocity in W."""
         client, body = self.client, self.body
         pos, quat = pb.getBasePositionAndOrientation(body, physicsClientId=client)
         lin, ang = pb.getBaseVelocity(body, physicsClientId=client)
         js = pb.getJointStates(body, self.joint_ids, physicsClientId=client)
         base = BulletBaseState(pos, quat, lin, ang)
-        q, v = bullet_to_pin(base, [s[0] for s in js], [s[1] for s in js], self.r_B_com)
-        return q, v, np.array(lin)
+        q, v, R_WB = bullet_to_pin_with_rotation(base, [s[0] for s in js], [s[1] for s in js], self.r_B_com)
+        return q, v, R_WB, np.array(lin)
 
     def standing_configuration(self, x: float | None = None, y: float | None = None) -> np.ndarray:
         """The nominal posture with the lowest foot just above the terrain at (x, y)."""
@@ -255,8 +255,7 @@ class LittleDogSim:
     def _measure(self, forces: list[list[float]], v_before_W: np.ndarray) -> SimState:
         """The sensors' view of the state after a tick; ``v_before_W`` the body COM velocity a tick ago."""
         c, rng = self.config, self._rng
-        q, v, v_W_com = self._true_state()
-        R_WB = quat_to_matrix(q[3:7])
+        q, v, R_WB, v_W_com = self._true_state()
         n = contract.NUM_JOINTS
         qm, vm = q.copy(), v.copy()
         if c.noise_joint_angle:

@@ -8,7 +8,13 @@ import pybullet as pb
 import pytest
 
 from ldog_control.robot_model import build_pin_model, make_robot_model
-from ldog_sim.conversions import BulletBaseState, bullet_to_pin, pin_to_bullet, quat_to_matrix
+from ldog_sim.conversions import (
+    BulletBaseState,
+    bullet_to_pin,
+    bullet_to_pin_with_rotation,
+    pin_to_bullet,
+    quat_to_matrix,
+)
 from msg_defs import contract
 from msg_defs.resources import urdf_path
 
@@ -38,6 +44,8 @@ def test_round_trip_with_com_offset(robot, rng):
         q2, v2 = bullet_to_pin(base, jq, jv, r)
         np.testing.assert_allclose(q2, q, atol=1e-12)
         np.testing.assert_allclose(v2, v, atol=1e-12)
+        _, _, R = bullet_to_pin_with_rotation(base, jq, jv, r)
+        np.testing.assert_allclose(R, pin.Quaternion(q[6], *q[3:6]).toRotationMatrix(), atol=1e-12)
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ldog_control.fastmath import cross3
+from ldog_control.fastmath import cross3, inv3, mat3_vec
 from ldog_control.task_space import TRUSTED_FIELDS, TaskTarget
 from ldog_planner.kinematics import rotation_zyx
 from ldog_planner.plan import make_plan
@@ -32,6 +32,17 @@ def test_cross3_equals_numpy_cross(rng):
     for _ in range(50):
         a, b = rng.normal(size=3), rng.normal(size=3)
         np.testing.assert_allclose(cross3(a, b), np.cross(a, b), atol=1e-15)
+
+
+def test_inv3_and_mat3_vec_equal_numpy(rng):
+    for _ in range(50):
+        m, x = rng.normal(size=(3, 3)), rng.normal(size=3)
+        inv, det = inv3(m.tolist())
+        assert det == pytest.approx(np.linalg.det(m), abs=1e-13)
+        np.testing.assert_allclose(inv, np.linalg.inv(m), rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(mat3_vec(inv, x.tolist()), np.linalg.solve(m, x), rtol=1e-10, atol=1e-12)
+    inv, det = inv3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]])  # rank 2
+    assert det == 0.0 and np.isnan(inv).all()
 
 
 def test_scalar_rotation_zyx_equals_the_vectorised_one(rng):

@@ -80,3 +80,19 @@ def test_unknown_course_lists_the_valid_ones():
         load_course("moon")
     for name in course_names():
         assert name in str(err.value)
+
+
+@pytest.mark.parametrize("name", course_names())
+def test_scalar_height_equals_the_vectorised_one(name, rng):
+    """``Course.height_at`` (the sim's per-tick fall test) gives ``height``'s numbers, obstacle edges included."""
+    from ldog_sim.terrain import obstacle
+
+    course = load_course(name, (obstacle(0.45, 0.06, 0.03),))
+    box = course.obstacle_boxes[0]
+    edges = [(box.x + sx * box.sx / 2, box.y + sy * box.sy / 2) for sx in (-1, 0, 1) for sy in (-1, 0, 1)]
+    x_min, x_max, y_min, y_max = course.extent
+    points = [*edges, *zip(rng.uniform(x_min, x_max, 200), rng.uniform(y_min, y_max, 200), strict=True)]
+    for x, y in points:
+        for perceived in (True, False):
+            assert course.height_at(float(x), float(y), perceived) == float(course.height(x, y, perceived))
+    assert course.height_at(box.x, box.y, perceived=False) == box.top > course.height_at(box.x, box.y)
