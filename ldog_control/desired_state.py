@@ -18,10 +18,11 @@ leg also raises ``UnreachableTargetError``.
 
 from __future__ import annotations
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
-from ldog_control.fastmath import cross3, inv3, mat3_vec
+from ldog_control.fastmath import cross3, rotation_rows, transpose_times, unit_quaternion
 from ldog_control.leg_ik import LegIK
 from ldog_control.robot_model import RobotModel
 from ldog_control.task_space import TaskTarget
@@ -48,17 +49,15 @@ IK_DAMPING = 1e-6
 MIN_LEG_DET = 1e-9
 """|det J_f| (m³) below which a leg counts as singular when mapping rates (legs ~1e-4)."""
 DIM_FOOT = 3
+NUM_FOOT_ROWS = DIM_FOOT * len(contract.LEGS)
 NB_V = contract.NV - contract.NUM_JOINTS
 NB_Q = contract.NQ - contract.NUM_JOINTS
+_ZERO_ACCELERATION = np.zeros(contract.NV)
+_ZERO_ACCELERATION.setflags(write=False)
 
 
 class UnreachableTargetError(MessageError):
     """A foot target lies out of the leg's reach (or beyond its joint limits)."""
-
-
-def _quat_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
-    x, y, z, w = quat_xyzw
-    return pin.Quaternion(w, x, y, z).toRotationMatrix()
 
 
 def leg_inverse_kinematics(robot: RobotModel, data: pin.Data, p_B_feet: np.ndarray,
@@ -111,6 +110,18 @@ def _closed_form_ik(robot: RobotModel) -> LegIK:
     return ik
 
 
+def leg_jacobian_lu(J_legs: np.ndarray) -> tuple[eigenpy.PartialPivLU, list[float]]:
+    """LU of the feet's (12, 12) joint Jacobian and each leg's |det J_f| (contract order).
+
+    The matrix is block diagonal (each foot moves with its own leg only), so a partial-
+    pivoting LU never pivots across legs: it is the four legs' 3×3 LUs at once, and a leg's
+    |det J_f| is the product of its three |U_jj|.
+    """
+    lu = eigenpy.PartialPivLU(J_legs)
+    u = np.abs(lu.matrixLU().diagonal()).tolist()
+    return lu, [u[i] * u[i + 1] * u[i + 2] for i in range(0, len(u), DIM_FOOT)]
+
+
 def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
                        q_guess: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q_d (19,), v_d (18,), a_d (18,)) realising ``target``; see the module docstring.
@@ -118,38 +129,37 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
     ``q_guess`` (12,) warm-starts the IK (default ``q_nominal``); ``data`` is the caller's.
     """
     model = robot.model
-    R = _quat_matrix(target.quat_WB)
-    p_B_feet = (target.p_W_feet - target.p_W_body) @ R  # rows: Rᵀ (p_W_foot − p_W_body)
-    q_d = np.empty(contract.NQ)
-    q_d[:3] = target.p_W_body
-    q_d[3:NB_Q] = target.quat_WB
+    # Floats for the base's 3-vectors, numpy for the stacked Jacobians: on a dozen numbers
+    # numpy's per-call cost is many times the arithmetic.
+    R = rotation_rows(*unit_quaternion(target.quat_WB))
+    p_body = target.p_W_body.tolist()
+    p_B_feet = [transpose_times(R, [a - b for a, b in zip(p, p_body, strict=True)])
+                for p in target.p_W_feet.tolist()]  # Rᵀ (p_W_foot − p_W_body)
     q_legs, _ = _closed_form_ik(robot).solve(p_B_feet, q_guess)
-    q_d[NB_Q:] = q_legs if q_legs is not None else leg_inverse_kinematics(robot, data, p_B_feet, q_guess)
+    if q_legs is None:
+        q_legs = leg_inverse_kinematics(robot, data, np.array(p_B_feet), q_guess)
+    q_d = np.concatenate((target.p_W_body, target.quat_WB, q_legs))
 
-    v_B = R.T @ target.v_W_body
-    w_B = R.T @ target.omega_W
-    v_d = np.zeros(contract.NV)
-    v_d[:3], v_d[3:NB_V] = v_B, w_B
-    a_d = np.zeros(contract.NV)
-    a_d[:3] = R.T @ target.a_W_body - cross3(w_B, v_B)  # d/dt of the B-frame linear velocity
-    a_d[3:NB_V] = R.T @ target.alpha_W
+    v_B = transpose_times(R, target.v_W_body.tolist())
+    w_B = transpose_times(R, target.omega_W.tolist())
+    v_base = v_B + w_B
+    a_base = [a - c for a, c in zip(transpose_times(R, target.a_W_body.tolist()), cross3(w_B, v_B),
+                                    strict=True)]  # d/dt of the B-frame linear velocity
+    a_base += transpose_times(R, target.alpha_W.tolist())
 
     pin.computeJointJacobians(model, data, q_d)
-    jac = np.array([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3] for f in robot.foot_frames])
-    legs = []  # (inverse, slice) of each leg's 3×3 block, in floats (numpy's per-call cost dominates)
-    for i, s in enumerate(robot.leg_v_slices):
-        inv, det = inv3(jac[i][:, s].tolist())
-        if abs(det) < MIN_LEG_DET:
-            raise UnreachableTargetError(f"leg {contract.LEGS[i]} is singular (stretched) at its target")
-        legs.append((inv, s))
-    base = jac[:, :, :NB_V]  # (4, 3, 6)
-    rhs = (target.v_W_feet - base @ v_d[:NB_V]).tolist()
-    for (inv, s), r in zip(legs, rhs, strict=True):
-        v_d[s] = mat3_vec(inv, r)
-    pin.forwardKinematics(model, data, q_d, v_d, np.zeros(contract.NV))
+    J = np.array([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3]
+                  for f in robot.foot_frames]).reshape(NUM_FOOT_ROWS, contract.NV)
+    lu, dets = leg_jacobian_lu(J[:, NB_V:])
+    for leg, det in zip(contract.LEGS, dets, strict=True):
+        if det < MIN_LEG_DET:
+            raise UnreachableTargetError(f"leg {leg} is singular (stretched) at its target")
+    J_base = J[:, :NB_V]
+    v_base = np.array(v_base)
+    v_d = np.concatenate((v_base, lu.solve(target.v_W_feet.reshape(-1) - J_base @ v_base)))
+    pin.forwardKinematics(model, data, q_d, v_d, _ZERO_ACCELERATION)
     drift = np.array([pin.getFrameClassicalAcceleration(model, data, f, pin.LOCAL_WORLD_ALIGNED).linear
-                      for f in robot.foot_frames])
-    rhs = (target.a_W_feet - drift - base @ a_d[:NB_V]).tolist()
-    for (inv, s), r in zip(legs, rhs, strict=True):
-        a_d[s] = mat3_vec(inv, r)
+                      for f in robot.foot_frames]).reshape(-1)
+    a_base = np.array(a_base)
+    a_d = np.concatenate((a_base, lu.solve(target.a_W_feet.reshape(-1) - drift - J_base @ a_base)))
     return q_d, v_d, a_d

@@ -1,34 +1,34 @@
-"""Small-vector helpers for per-tick code (numpy's general routines cost ~10-200 µs per call here)."""
+"""Small-vector helpers in plain floats for per-tick code (numpy's per-call cost, ~1-30 µs, is many
+times the arithmetic on 3- and 4-vectors)."""
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
+
+def cross3(a, b) -> list[float]:
+    """a × b for two 3-sequences, as a list of floats."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for 3-vectors, the same numbers as ``numpy.cross``."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+def unit_quaternion(quat_xyzw) -> tuple[float, float, float, float]:
+    """The quaternion (x, y, z, w) divided by its norm, as floats."""
+    x, y, z, w = (float(c) for c in quat_xyzw)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    return x / n, y / n, z / n, w / n
 
 
-def inv3(m) -> tuple[list[list[float]], float]:
-    """(inverse, determinant) of a 3×3 matrix given as nested lists, by the adjugate.
-
-    A singular matrix (det exactly 0) gives NaN entries; callers check the determinant first.
-    """
-    (a, b, c), (d, e, f), (g, h, i) = m
-    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g  # cofactors of the first row
-    det = a * A + b * B + c * C
-    if det == 0.0:
-        return [[math.nan] * 3 for _ in range(3)], 0.0
-    s = 1.0 / det
-    return [[A * s, (c * h - b * i) * s, (b * f - c * e) * s],
-            [B * s, (a * i - c * g) * s, (c * d - a * f) * s],
-            [C * s, (b * g - a * h) * s, (a * e - b * d) * s]], det
+def rotation_rows(x: float, y: float, z: float, w: float) -> tuple[tuple[float, float, float], ...]:
+    """Rows of the rotation matrix of the unit quaternion (x, y, z, w), in floats."""
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+            (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+            (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
 
 
-def mat3_vec(m: list[list[float]], x) -> list[float]:
-    """m x for a 3×3 nested list and a 3-sequence, in floats."""
+def transpose_times(R, x) -> list[float]:
+    """Rᵀ x for R given as three rows (nested sequences) and a 3-sequence, in floats."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
     x0, x1, x2 = x
-    return [r[0] * x0 + r[1] * x1 + r[2] * x2 for r in m]
+    return [r00 * x0 + r10 * x1 + r20 * x2, r01 * x0 + r11 * x1 + r21 * x2, r02 * x0 + r12 * x1 + r22 * x2]

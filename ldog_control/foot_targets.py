@@ -131,5 +131,5 @@ class FootTargets:
         if t <= t0:
             return [math.inf] * len(p_W_feet)
         dt = t - t0
-        return [math.sqrt(sum((a - b) ** 2 for a, b in zip(p, q, strict=True))) / dt
-                for p, q in zip(p_W_feet, p0, strict=True)]
+        return [math.sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1])
+                          + (p[2] - q[2]) * (p[2] - q[2])) / dt for p, q in zip(p_W_feet, p0, strict=True)]

@@ -101,6 +101,8 @@ which bounds the torques by ‖M v̇_d + h‖ / BASE_SIGMA_MIN."""
 FORCE_SIGMA_MIN = 1e-4
 """Degraded path: floor (m, or 1 for base translation) on the kept singular values of J_c
 used in eq. (7), which bounds the predicted forces."""
+_SOLUTION_MAX_SQUARED = KKT_SOLUTION_MAX**2
+_SUCCESS = eigenpy.ComputationInfo.Success
 
 
 @dataclass(frozen=True)
@@ -192,22 +194,30 @@ def qr_solve(b: np.ndarray, J_c: np.ndarray, work: np.ndarray | None = None
     aug = qr_workspace(k) if work is None else work
     aug[:, :k] = J_c.T
     aug[:, k + contract.NUM_JOINTS] = b
-    T = np.triu(eigenpy.HouseholderQR(aug).matrixQR())  # eq. (3), reflections applied to Sᵀ and b
-    diag = np.abs(T.diagonal()[:k])
-    if diag.min() <= QR_RANK_RTOL * diag.max():
+    T = eigenpy.HouseholderQR(aug).matrixQR()  # eq. (3), reflections applied to Sᵀ and b
+    T *= _upper_mask(T.shape)  # drop the reflectors stored below the diagonal (as numpy.triu)
+    diag = [abs(x) for x in T.diagonal()[:k].tolist()]
+    if min(diag) <= QR_RANK_RTOL * max(diag):
         return None  # J_c rank-deficient
     n = contract.NUM_JOINTS
     A = T[k:, k:k + n]  # W S_u Qᵀ Sᵀ
-    G = A @ A.T
-    llt = eigenpy.LLT(G)
+    llt = eigenpy.LLT(A @ A.T)
     z = llt.solve(T[k:, k + n])  # (A Aᵀ)⁻¹ W S_u Qᵀ (M v̇_d + h)
-    if llt.info() != eigenpy.ComputationInfo.Success or not z.dot(z) < KKT_SOLUTION_MAX**2:
+    if llt.info() != _SUCCESS or not z.dot(z) < _SOLUTION_MAX_SQUARED:
         return None  # A lost row rank: the base block of J_c has rank < 6
     tau = A.T @ z  # eq. (4): right pseudo-inverse
     lam = eigenpy.PartialPivLU(T[:k, :k]).solve(T[:k, k + n] - T[:k, k:k + n] @ tau)  # eq. (7)
-    if not lam.dot(lam) < KKT_SOLUTION_MAX**2:
+    if not lam.dot(lam) < _SOLUTION_MAX_SQUARED:
         return None
     return tau, lam
+
+
+@functools.cache
+def _upper_mask(shape: tuple[int, int]) -> np.ndarray:
+    """1 on and above the diagonal, 0 below: ``T * mask`` is ``numpy.triu(T)`` in one multiply."""
+    mask = np.triu(np.ones(shape))
+    mask.setflags(write=False)
+    return mask
 
 
 def qr_workspace(k: int) -> np.ndarray:
@@ -257,11 +267,15 @@ def degraded_solve(b: np.ndarray, J_c: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 @functools.cache
-def _tangential_rows(k: int) -> np.ndarray:
-    """Row indices of the horizontal (W x, y) force components among k stacked foot rows."""
-    rows = np.arange(k)[np.arange(k) % DIM_FOOT != DIM_FOOT - 1]  # drop each foot's W z row
-    rows.setflags(write=False)
-    return rows
+def _tangential_selector(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """P_t for k stacked foot rows: its diagonal (1 for the horizontal W x, y rows, 0 for
+    each foot's W z row) and the (k + 6)-square matrix with P_t in its top-left block."""
+    diag = (np.arange(k) % DIM_FOOT != DIM_FOOT - 1).astype(float)
+    block = np.zeros((k + DIM_BASE, k + DIM_BASE))
+    block[:k, :k] = np.diag(diag)
+    for a in (diag, block):
+        a.setflags(write=False)
+    return diag, block
 
 
 def min_tangential(tau: np.ndarray, lam: np.ndarray, J_c: np.ndarray,
@@ -280,17 +294,15 @@ def min_tangential(tau: np.ndarray, lam: np.ndarray, J_c: np.ndarray,
     """
     k = J_c.shape[0]
     J_b, J_j = J_c[:, :DIM_BASE], J_c[:, DIM_BASE:]
-    kkt = np.zeros((k + DIM_BASE, k + DIM_BASE))
-    kkt[:k, :k] = torque_weight * (J_j @ J_j.T)
-    tangential = _tangential_rows(k)
-    kkt[tangential, tangential] += 1.0
+    p_t, P_t = _tangential_selector(k)
+    kkt = P_t.copy()
+    kkt[:k, :k] += torque_weight * (J_j @ J_j.T)
     kkt[:k, k:] = J_b
     kkt[k:, :k] = J_b.T
     rhs = np.zeros(k + DIM_BASE)
-    rhs[:k] = torque_weight * (J_j @ tau)
-    rhs[tangential] -= lam[tangential]
+    rhs[:k] = torque_weight * (J_j @ tau) - p_t * lam
     d = eigenpy.PartialPivLU(kkt).solve(rhs)[:k]
-    if not d.dot(d) < KKT_SOLUTION_MAX**2:
+    if not d.dot(d) < _SOLUTION_MAX_SQUARED:
         return tau, lam
     return tau - J_j.T @ d, lam + d
 
@@ -380,6 +392,6 @@ class FloatingBaseID:
         rhs[:nv] = b
         lu.compute(kkt)
         sol = lu.solve(rhs)
-        if not sol.dot(sol) < KKT_SOLUTION_MAX**2:  # eq. (5) fails (also for NaN/inf)
+        if not sol.dot(sol) < _SOLUTION_MAX_SQUARED:  # eq. (5) fails (also for NaN/inf)
             return None
         return sol[DIM_BASE:nv], sol[nv:]

@@ -117,10 +117,10 @@ class LegIK:
         self.robot = robot
         self.legs = leg_geometries(robot)
 
-    def solve(self, p_B_feet: np.ndarray, q_guess: np.ndarray | None = None) -> tuple[np.ndarray | None, int]:
+    def solve(self, p_B_feet: np.ndarray | list, q_guess: np.ndarray | None = None) -> tuple[np.ndarray | None, int]:
         """(joint angles (12,), -1) or (None, index of the first leg without a solution)."""
         guess = (self.robot.q_nominal[7:] if q_guess is None else q_guess).tolist()
-        feet = np.asarray(p_B_feet, dtype=float).tolist()
+        feet = p_B_feet if isinstance(p_B_feet, list) else np.asarray(p_B_feet, dtype=float).tolist()
         out = []
         for i, g in enumerate(self.legs):
             q = solve_leg(g, feet[i], guess[3 * i:3 * i + 3])

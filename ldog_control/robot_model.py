@@ -95,6 +95,10 @@ def load_robot(path: str | None = None) -> RobotModel:
 
 
 def foot_positions(robot: RobotModel, data: pin.Data, q: np.ndarray) -> np.ndarray:
-    """Foot (sphere centre) positions in W, (4, 3), contract order."""
-    pin.framesForwardKinematics(robot.model, data, q)
-    return np.array([data.oMf[f].translation for f in robot.foot_frames])
+    """Foot (sphere centre) positions in W, (4, 3), contract order.
+
+    Updates the joint placements and the foot frames only (not every frame of ``data``).
+    """
+    model = robot.model
+    pin.forwardKinematics(model, data, q)
+    return np.array([pin.updateFramePlacement(model, data, f).translation for f in robot.foot_frames])

@@ -70,9 +70,8 @@ class TaskTarget:
         refuses anything else), so the checks of ``__post_init__`` would only cost time.
         """
         obj = object.__new__(cls)
-        for name, value in zip(TRUSTED_FIELDS, (t, p_W_body, v_W_body, a_W_body, quat_WB, omega_W, alpha_W,
-                                                p_W_feet, v_W_feet, a_W_feet, stance), strict=True):
-            object.__setattr__(obj, name, value)
+        obj.__dict__.update(zip(TRUSTED_FIELDS, (t, p_W_body, v_W_body, a_W_body, quat_WB, omega_W, alpha_W,
+                                                 p_W_feet, v_W_feet, a_W_feet, stance), strict=True))
         return obj
 
     @staticmethod

@@ -94,11 +94,7 @@ def rotation_zyx(yaw, pitch, roll) -> np.ndarray:
     several times cheaper than the broadcast and gives the same numbers.
     """
     if isinstance(yaw, float | int) and isinstance(pitch, float | int) and isinstance(roll, float | int):
-        cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
-        cr, sr = math.cos(roll), math.sin(roll)
-        return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                         [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                         [-sp, cp * sr, cp * cr]])
+        return np.array(rotation_zyx_rows(yaw, pitch, roll))
     y, p, r = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (yaw, pitch, roll)))
     cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
     R = np.empty(y.shape + (3, 3))
@@ -106,6 +102,15 @@ def rotation_zyx(yaw, pitch, roll) -> np.ndarray:
     R[..., 1, 0], R[..., 1, 1], R[..., 1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
     R[..., 2, 0], R[..., 2, 1], R[..., 2, 2] = -sp, cp * sr, cp * cr
     return R
+
+
+def rotation_zyx_rows(yaw: float, pitch: float, roll: float) -> tuple[tuple[float, float, float], ...]:
+    """The rows of ``rotation_zyx`` for scalar angles, as floats."""
+    cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+    cr, sr = math.cos(roll), math.sin(roll)
+    return ((cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+            (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+            (-sp, cp * sr, cp * cr))
 
 
 def quaternion_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:

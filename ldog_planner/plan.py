@@ -38,7 +38,7 @@ from ldog_control.task_space import TaskTarget
 from ldog_planner.body_pose import BodyParams, plan_body
 from ldog_planner.cog_planner import CogParams, CogPlan, plan_cog_line
 from ldog_planner.footholds import FootholdParams, FootholdPlan, nominal_footholds, plan_footholds
-from ldog_planner.kinematics import LegGeometry, leg_geometry, quaternion_zyx, rotation_zyx
+from ldog_planner.kinematics import LegGeometry, leg_geometry, quaternion_zyx, rotation_zyx, rotation_zyx_rows
 from ldog_planner.polygon_planner import plan_cog_polygon
 from ldog_planner.splines import PiecewisePolynomial
 from ldog_planner.swing import SwingParams, swing_trajectory
@@ -56,6 +56,7 @@ REACH_CHECK_FRACTION = 1.0
 REACH_TOL = 0.006
 """Tolerance (m) of that check: the foothold search only estimates the body path."""
 PLAN_JSON_VERSION = 1
+_ZERO3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,8 @@ class WalkPlan:
     _legs_lists: tuple = field(init=False, repr=False, compare=False)
     """``_legs`` with lift-off times as lists, for ``bisect`` on the per-tick path."""
     _heading_cos_sin: tuple = field(init=False, repr=False, compare=False)
+    _com_offset_list: list = field(init=False, repr=False, compare=False)
+    _initial_foothold_rows: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if tuple(self.feet) != contract.LEGS:
@@ -145,6 +148,8 @@ class WalkPlan:
         object.__setattr__(self, "_legs", tuple(per_leg))
         object.__setattr__(self, "_legs_lists", tuple((t_lift.tolist(), mine) for t_lift, mine in per_leg))
         object.__setattr__(self, "_heading_cos_sin", (math.cos(self.heading), math.sin(self.heading)))
+        object.__setattr__(self, "_com_offset_list", self.com_offset_B.tolist())
+        object.__setattr__(self, "_initial_foothold_rows", tuple(self.initial_footholds.tolist()))
 
     def footholds_at(self, t: float) -> np.ndarray:
         """The foothold of each foot last touched down by time t (swinging feet: their start)."""
@@ -188,8 +193,8 @@ class WalkPlan:
         R = rotation_zyx(self.heading, pitch, roll)
         return self.cog.evaluate(ts) - R @ self.com_offset_B, R
 
-    def _orientation(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """R, quaternion (x, y, z, w), omega_W and alpha_W at t (see the module docstring).
+    def _orientation(self, t: float) -> tuple[tuple, np.ndarray, list[float], list[float]]:
+        """R (rows, floats), quaternion (x, y, z, w), omega_W and alpha_W (floats) at t.
 
         Scalar math: with a_p = Rz e_y = (-sin ψ, cos ψ, 0), a_r = Rz Ry e_x =
         (cos ψ cos θ, sin ψ cos θ, -sin θ) and a_p × a_r = (-cos ψ sin θ, -sin ψ sin θ, -cos θ).
@@ -197,17 +202,16 @@ class WalkPlan:
         if self.attitude is None:
             pitch = roll = r_p = r_r = c_p = c_r = 0.0
         else:
-            ang, rate, acc = self.attitude.evaluate3(t)
-            (pitch, roll), (r_p, r_r), (c_p, c_r) = ang.tolist(), rate.tolist(), acc.tolist()
+            (pitch, roll), (r_p, r_r), (c_p, c_r) = self.attitude.evaluate3_lists(t)
         cy, sy = self._heading_cos_sin
         cp, sp = math.cos(pitch), math.sin(pitch)
         a_p = (-sy, cy, 0.0)
         a_r = (cy * cp, sy * cp, -sp)
         a_pr = (-cy * sp, -sy * sp, -cp)
         rr = r_p * r_r
-        omega = np.array([r_p * a_p[j] + r_r * a_r[j] for j in range(3)])
-        alpha = np.array([c_p * a_p[j] + c_r * a_r[j] + rr * a_pr[j] for j in range(3)])
-        return (rotation_zyx(self.heading, pitch, roll), quaternion_zyx(self.heading, pitch, roll), omega, alpha)
+        omega = [r_p * a_p[j] + r_r * a_r[j] for j in range(3)]
+        alpha = [c_p * a_p[j] + c_r * a_r[j] + rr * a_pr[j] for j in range(3)]
+        return rotation_zyx_rows(self.heading, pitch, roll), quaternion_zyx(self.heading, pitch, roll), omega, alpha
 
     def swing_at(self, i: int, t: float) -> Footstep | None:
         """Foot i's swing under way at time t (lifted off, not yet down), or None."""
@@ -224,28 +228,37 @@ class WalkPlan:
         return out
 
     def sample(self, t: float) -> TaskTarget:
-        """Task-space target at time t (clamped to [0, duration])."""
+        """Task-space target at time t (clamped to [0, duration]).
+
+        The per-tick path, in floats: one array is built per field at the end.
+        """
         t = min(max(float(t), 0.0), self.duration)
         R, quat, omega, alpha = self._orientation(t)
-        p, v, a = self.cog.evaluate3(t)
-        c = R @ self.com_offset_B
+        p, v, a = self.cog.evaluate3_lists(t)
+        off = self._com_offset_list
+        c = [r[0] * off[0] + r[1] * off[1] + r[2] * off[2] for r in R]  # R r_B_com
         wc = cross3(omega, c)
-        p, v, a = p - c, v - wc, a - cross3(alpha, c) - cross3(omega, wc)
-        feet = self.initial_footholds.copy()
-        v_feet = np.zeros((4, 3))
-        a_feet = np.zeros((4, 3))
-        stance = np.ones(4, dtype=bool)
+        ac = cross3(alpha, c)
+        wwc = cross3(omega, wc)
+        p = [p[j] - c[j] for j in range(3)]
+        v = [v[j] - wc[j] for j in range(3)]
+        a = [a[j] - ac[j] - wwc[j] for j in range(3)]
+        feet = list(self._initial_foothold_rows)
+        v_feet = [_ZERO3] * len(feet)
+        a_feet = [_ZERO3] * len(feet)
+        stance = [True] * len(feet)
         for i, (t_lift, mine) in enumerate(self._legs_lists):
             k = bisect.bisect_right(t_lift, t) - 1
             if k < 0:
                 continue
             step = mine[k]
             if t < step.t_touchdown:
-                feet[i], v_feet[i], a_feet[i] = step.swing.evaluate3(t)
+                feet[i], v_feet[i], a_feet[i] = step.swing.evaluate3_lists(t)
                 stance[i] = False
             else:
                 feet[i] = step.target
-        return TaskTarget.trusted(t, p, v, a, quat, omega, alpha, feet, v_feet, a_feet, stance)
+        return TaskTarget.trusted(t, np.array(p), np.array(v), np.array(a), quat, np.array(omega), np.array(alpha),
+                                  np.array(feet, dtype=float), np.array(v_feet), np.array(a_feet), np.array(stance))
 
     def to_dict(self) -> dict:
         n = max(2, int(np.ceil(self.duration / JSON_SAMPLE_PERIOD)) + 1)

@@ -50,6 +50,8 @@ class PiecewisePolynomial:
     coefficients: np.ndarray
     _t_list: list = field(init=False, repr=False, compare=False)
     _dur_list: list = field(init=False, repr=False, compare=False)
+    _coef_lists: list = field(init=False, repr=False, compare=False)
+    """Per segment, the rows of c_j, j c_j and j (j − 1) c_j as lists (``evaluate3_lists``)."""
 
     def __post_init__(self) -> None:
         t0 = np.asarray(self.t_start, dtype=float).reshape(-1)
@@ -67,6 +69,9 @@ class PiecewisePolynomial:
         object.__setattr__(self, "coefficients", c)
         object.__setattr__(self, "_t_list", t0.tolist())
         object.__setattr__(self, "_dur_list", dur.tolist())
+        n = c.shape[2]
+        object.__setattr__(self, "_coef_lists", [(seg.tolist(), (seg[:, 1:] * _D1[1:n]).tolist(),
+                                                  (seg[:, 2:] * _D2[2:n]).tolist()) for seg in c])
 
     @property
     def dim(self) -> int:
@@ -94,15 +99,25 @@ class PiecewisePolynomial:
         The same numbers as ``evaluate(t, 0|1|2)`` with a fraction of the calls: one bisection,
         one power vector, three small dot products.
         """
+        p, v, a = self.evaluate3_lists(t)
+        return np.array(p), np.array(v), np.array(a)
+
+    def evaluate3_lists(self, t: float) -> tuple[list[float], list[float], list[float]]:
+        """``evaluate3`` as lists of floats: one bisection and the power sums in plain floats
+        (on a quintic in 2-3 dimensions numpy's per-call cost would be most of the time)."""
         i = bisect.bisect_right(self._t_list, t) - 1
         i = 0 if i < 0 else i
         tau = t - self._t_list[i]
         dur = self._dur_list[i]
         tau = 0.0 if tau < 0.0 else dur if tau > dur else tau
-        c = self.coefficients[i]
-        n = c.shape[1]
-        pw = tau ** _POWERS[:n]
-        return c @ pw, c[:, 1:] @ (_D1[1:n] * pw[:n - 1]), c[:, 2:] @ (_D2[2:n] * pw[:n - 2])
+        c0, c1, c2 = self._coef_lists[i]
+        pw = [1.0]
+        for _ in range(len(c0[0]) - 1):
+            pw.append(pw[-1] * tau)
+        # derivative rows are shorter than pw: zip stops at the row's end (tau^0 ... tau^(len-1))
+        return ([sum(a * b for a, b in zip(row, pw, strict=False)) for row in c0],
+                [sum(a * b for a, b in zip(row, pw, strict=False)) for row in c1],
+                [sum(a * b for a, b in zip(row, pw, strict=False)) for row in c2])
 
     def evaluate(self, t: np.ndarray | float, derivative: int = 0) -> np.ndarray:
         """Value (or 1st/2nd derivative) at ``t``: shape (dim,) for scalar t, else (len(t), dim)."""

@@ -16,12 +16,11 @@ onto those numbers. This module imports neither library, so it is cheap to test.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ldog_control.fastmath import cross3
+from ldog_control.fastmath import rotation_rows, transpose_times, unit_quaternion
 
 
 def quat_to_matrix(quat_xyzw) -> np.ndarray:
@@ -30,14 +29,7 @@ def quat_to_matrix(quat_xyzw) -> np.ndarray:
     Float arithmetic, not numpy: this runs several times per tick on 4 numbers, where
     numpy's per-call cost is ten times the work.
     """
-    x, y, z, w = (float(c) for c in quat_xyzw)
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(rotation_rows(*unit_quaternion(quat_xyzw)))
 
 
 @dataclass(frozen=True)
@@ -57,24 +49,25 @@ def bullet_to_pin(base: BulletBaseState, joint_q: np.ndarray, joint_v: np.ndarra
     return q, v
 
 
-def bullet_to_pin_with_rotation(base: BulletBaseState, joint_q: np.ndarray, joint_v: np.ndarray,
-                                r_B_com: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``bullet_to_pin`` and the rotation R_WB it computed on the way (for per-tick callers)."""
-    x, y, z, w = (float(c) for c in base.quat_WB)
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    quat = [x / n, y / n, z / n, w / n]
-    R_WB = quat_to_matrix(quat)
-    r_W_com = R_WB @ np.asarray(r_B_com, dtype=float)
-    omega_W = np.asarray(base.omega_W, dtype=float)
-    q = np.empty(7 + len(joint_q))
-    q[0:3] = np.asarray(base.p_W_com, dtype=float) - r_W_com
-    q[3:7] = quat
-    q[7:] = joint_q
-    v = np.empty(6 + len(joint_v))
-    v[0:3] = (np.asarray(base.v_W_com, dtype=float) - cross3(omega_W, r_W_com)) @ R_WB  # R_WBᵀ v_W_B
-    v[3:6] = omega_W @ R_WB
-    v[6:] = joint_v
-    return q, v, R_WB
+def bullet_to_pin_with_rotation(base: BulletBaseState, joint_q, joint_v,
+                                r_B_com) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``bullet_to_pin`` and the rotation R_WB it computed on the way (for per-tick callers).
+
+    In floats (the formulas of the module docstring written out), with one array built per
+    output: it runs every tick on a few dozen numbers.
+    """
+    quat = unit_quaternion(base.quat_WB)
+    R = rotation_rows(*quat)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    cx, cy, cz = (float(c) for c in r_B_com)
+    rx, ry, rz = r00 * cx + r01 * cy + r02 * cz, r10 * cx + r11 * cy + r12 * cz, r20 * cx + r21 * cy + r22 * cz
+    px, py, pz = (float(c) for c in base.p_W_com)
+    wx, wy, wz = (float(c) for c in base.omega_W)
+    lx, ly, lz = (float(c) for c in base.v_W_com)
+    ux, uy, uz = lx - (wy * rz - wz * ry), ly - (wz * rx - wx * rz), lz - (wx * ry - wy * rx)  # v_W_B
+    q = np.array([px - rx, py - ry, pz - rz, *quat, *joint_q])
+    v = np.array([*transpose_times(R, (ux, uy, uz)), *transpose_times(R, (wx, wy, wz)), *joint_v])  # R_WBᵀ v, ω
+    return q, v, np.array(R)
 
 
 def pin_to_bullet(q: np.ndarray, v: np.ndarray, r_B_com: np.ndarray
@@ -86,6 +79,6 @@ def pin_to_bullet(q: np.ndarray, v: np.ndarray, r_B_com: np.ndarray
     R_WB = quat_to_matrix(quat)
     r_W_com = R_WB @ np.asarray(r_B_com, dtype=float)
     omega_W = R_WB @ v[3:6]
-    v_W_com = R_WB @ v[0:3] + cross3(omega_W, r_W_com)
+    v_W_com = R_WB @ v[0:3] + np.cross(omega_W, r_W_com)
     base = BulletBaseState(p_W_com=q[0:3] + r_W_com, quat_WB=quat, v_W_com=v_W_com, omega_W=omega_W)
     return base, q[7:].copy(), v[6:].copy()

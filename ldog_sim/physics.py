@@ -33,6 +33,10 @@ OBSTACLE_COLOR = (0.85, 0.2, 0.2, 1.0)
 FLOOR_HALF_THICKNESS = 0.05
 RESET_CLEARANCE = 0.0005
 """Gap between the feet and the terrain at reset (m), so nothing starts interpenetrating."""
+NOISE_CHANNELS: tuple[tuple[str, int], ...] = (
+    ("joint_angle", contract.NUM_JOINTS), ("joint_velocity", contract.NUM_JOINTS),
+    ("foot_force", len(contract.FOOT_FRAMES) * 3), ("gyro", 3), ("accel", 3), ("mocap_position", 3))
+"""Sensor noise channels (SimConfig ``noise_<name>`` standard deviations) and their sizes, in draw order."""
 
 
 @dataclass(frozen=True)
@@ -73,6 +77,13 @@ class LittleDogSim:
         self._tau = np.zeros(contract.NUM_JOINTS)
         self._history: collections.deque[SimState] = collections.deque(maxlen=self.config.latency_ticks + 1)
         self._last_v_W = np.zeros(3)
+        self._noise_layout: list[tuple[str, float, int, int]] = []
+        for name, size in NOISE_CHANNELS:
+            sigma = getattr(self.config, f"noise_{name}")
+            if sigma:
+                start = self._noise_layout[-1][3] if self._noise_layout else 0
+                self._noise_layout.append((name, sigma, start, start + size))
+        self._noise_size = self._noise_layout[-1][3] if self._noise_layout else 0
 
     # -- world -------------------------------------------------------------------------
     def _pb(self, fn, *args, **kwargs):
@@ -210,11 +221,12 @@ class LittleDogSim:
     def step(self, tau: np.ndarray) -> SimState:
         """Apply joint torques (contract order) for one control period; the new measured state."""
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (contract.NUM_JOINTS,) or not np.isfinite(tau).all():
-            raise ValueError(f"tau must be {contract.NUM_JOINTS} finite torques, got {tau!r}")
         # Per-tick work on a dozen numbers is done in floats: after a physics step numpy's
         # per-call cost (~10-30 µs each, cold caches) is many times the arithmetic.
-        torques = [min(max(t, -lim), lim) for t, lim in zip(tau.tolist(), self._effort_limits, strict=True)]
+        values = tau.tolist() if tau.shape == (contract.NUM_JOINTS,) else None
+        if values is None or not all(map(math.isfinite, values)):
+            raise ValueError(f"tau must be {contract.NUM_JOINTS} finite torques, got {tau!r}")
+        torques = [min(max(t, -lim), lim) for t, lim in zip(values, self._effort_limits, strict=True)]
         self._tau = np.array(torques)
         client, body = self.client, self.body
         forces = [[0.0, 0.0, 0.0] for _ in self.foot_links]
@@ -254,23 +266,23 @@ class LittleDogSim:
 
     def _measure(self, forces: list[list[float]], v_before_W: np.ndarray) -> SimState:
         """The sensors' view of the state after a tick; ``v_before_W`` the body COM velocity a tick ago."""
-        c, rng = self.config, self._rng
+        c = self.config
         q, v, R_WB, v_W_com = self._true_state()
-        n = contract.NUM_JOINTS
+        noise = self._noise()
         qm, vm = q.copy(), v.copy()
         if c.noise_joint_angle:
-            qm[7:] += rng.normal(0.0, c.noise_joint_angle, n)
+            qm[7:] += noise["joint_angle"]
         if c.noise_joint_velocity:
-            vm[6:] += rng.normal(0.0, c.noise_joint_velocity, n)
+            vm[6:] += noise["joint_velocity"]
         f = np.array(forces)
-        fm = f + rng.normal(0.0, c.noise_foot_force, (4, 3)) if c.noise_foot_force else f
-        gyro = v[3:6] + rng.normal(0.0, c.noise_gyro, 3) if c.noise_gyro else v[3:6].copy()
+        fm = f + noise["foot_force"].reshape(f.shape) if c.noise_foot_force else f
+        gyro = v[3:6] + noise["gyro"] if c.noise_gyro else v[3:6].copy()
         accel_W = (v_W_com - v_before_W) / c.control_period
         accel_W[2] += GRAVITY
         accel = accel_W @ R_WB  # R_WBᵀ (a_W + g)
         if c.noise_accel:
-            accel = accel + rng.normal(0.0, c.noise_accel, 3)
-        mocap = q[0:3] + rng.normal(0.0, c.noise_mocap_position, 3) if c.noise_mocap_position else q[0:3].copy()
+            accel = accel + noise["accel"]
+        mocap = q[0:3] + noise["mocap_position"] if c.noise_mocap_position else q[0:3].copy()
         qm[0:3] = mocap
         self._last_v_W = v_W_com
         threshold2 = c.contact_threshold * c.contact_threshold
@@ -282,6 +294,17 @@ class LittleDogSim:
             mocap_position=mocap, mocap_quat=quat.copy(), truth_q=q, truth_v=v,
             fallen=self._fallen(q, float(R_WB[2, 2])),
         )
+
+    def _noise(self) -> dict[str, np.ndarray]:
+        """This tick's sensor noise, one draw per tick: the enabled channels of ``NOISE_CHANNELS``.
+
+        One ``standard_normal`` call for all channels, cut in channel order and scaled: the
+        same numbers as one ``normal(0, sigma, size)`` call per channel in that order.
+        """
+        if not self._noise_layout:
+            return {}
+        z = self._rng.standard_normal(self._noise_size)
+        return {name: sigma * z[start:stop] for name, sigma, start, stop in self._noise_layout}
 
     def _fallen(self, q: np.ndarray, cos_tilt: float) -> bool:
         x, y, z = q[0:3].tolist()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ldog_control.fastmath import cross3, inv3, mat3_vec
+from ldog_control.fastmath import cross3, rotation_rows, transpose_times, unit_quaternion
 from ldog_control.task_space import TRUSTED_FIELDS, TaskTarget
 from ldog_planner.kinematics import rotation_zyx
 from ldog_planner.plan import make_plan
@@ -34,15 +34,49 @@ def test_cross3_equals_numpy_cross(rng):
         np.testing.assert_allclose(cross3(a, b), np.cross(a, b), atol=1e-15)
 
 
-def test_inv3_and_mat3_vec_equal_numpy(rng):
+def test_float_rotation_helpers_equal_numpy_and_pinocchio(rng):
+    import pinocchio as pin
+
     for _ in range(50):
-        m, x = rng.normal(size=(3, 3)), rng.normal(size=3)
-        inv, det = inv3(m.tolist())
-        assert det == pytest.approx(np.linalg.det(m), abs=1e-13)
-        np.testing.assert_allclose(inv, np.linalg.inv(m), rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(mat3_vec(inv, x.tolist()), np.linalg.solve(m, x), rtol=1e-10, atol=1e-12)
-    inv, det = inv3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]])  # rank 2
-    assert det == 0.0 and np.isnan(inv).all()
+        quat = rng.normal(size=4) * rng.uniform(0.5, 2.0)  # not unit: unit_quaternion normalises
+        R = np.array(rotation_rows(*unit_quaternion(quat)))
+        x, y, z, w = quat / np.linalg.norm(quat)
+        np.testing.assert_allclose(R, pin.Quaternion(w, x, y, z).toRotationMatrix(), atol=1e-15)
+        v = rng.normal(size=3)
+        np.testing.assert_allclose(transpose_times(R.tolist(), v.tolist()), R.T @ v, atol=1e-15)
+
+
+def test_leg_jacobian_lu_solves_and_gives_each_legs_determinant(rng):
+    import pinocchio as pin
+
+    from ldog_control.desired_state import leg_jacobian_lu
+    from ldog_control.robot_model import load_robot
+
+    robot = load_robot()
+    data = robot.data()
+    for _ in range(20):
+        q = robot.q_nominal.copy()
+        q[7:] = rng.uniform(robot.lower_limit, robot.upper_limit)
+        pin.computeJointJacobians(robot.model, data, q)
+        J = np.vstack([pin.getFrameJacobian(robot.model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3, 6:]
+                       for f in robot.foot_frames])
+        lu, dets = leg_jacobian_lu(J)
+        expected = [abs(np.linalg.det(J[3 * i:3 * i + 3, s.start - 6:s.stop - 6]))
+                    for i, s in enumerate(robot.leg_v_slices)]
+        np.testing.assert_allclose(dets, expected, rtol=1e-10, atol=1e-15)
+        b = rng.normal(size=12)
+        np.testing.assert_allclose(J @ lu.solve(b), b, atol=1e-9)
+    # a stretched leg (foot on the line through the hip pitch and knee axes): det J_f vanishes
+    from ldog_control.leg_ik import leg_geometries
+
+    g = leg_geometries(robot)[0]
+    q = robot.q_nominal.copy()
+    q[robot.leg_q_slices[0].start + 2] = np.arctan2(-g.b_x, g.b_z)  # R_y(θ3) (b_x, b_z) has no x part
+    pin.computeJointJacobians(robot.model, data, q)
+    J = np.vstack([pin.getFrameJacobian(robot.model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3, 6:]
+                   for f in robot.foot_frames])
+    _, dets = leg_jacobian_lu(J)
+    assert dets[0] < 1e-9 * min(dets[1:])
 
 
 def test_scalar_rotation_zyx_equals_the_vectorised_one(rng):
