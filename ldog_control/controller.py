@@ -19,10 +19,10 @@ import numpy as np
 
 from ldog_control.control_law import CommandTerms, ControlLaw, ControllerConfig, damping_command
 from ldog_control.desired_state import whole_body_desired
+from ldog_control.fastmath import rotation_rows, unit_quaternion
 from ldog_control.foot_targets import FootTargets
 from ldog_control.robot_model import RobotModel, foot_positions
 from ldog_control.task_space import TaskTarget
-from ldog_sim.conversions import quat_to_matrix
 from msg_defs.errors import LdogError
 
 SAFETY_OK = "ok"
@@ -117,7 +117,7 @@ class WholeBodyController:
             # the finite part of v and go on; it does not latch, the next good state is tracked
             return TickOutput(self.damping(np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)), None, None, None,
                               None, SAFETY_BAD_STATE, "non-finite robot state (q, v or foot forces)", plan_time)
-        tilt = math.acos(min(1.0, max(-1.0, float(quat_to_matrix(q[3:7])[2, 2]))))
+        tilt = math.acos(min(1.0, max(-1.0, rotation_rows(*unit_quaternion(q[3:7].tolist()))[2][2])))
         if tilt > self.config.tilt_limit and self.safety_state == SAFETY_OK:
             self.set_safety("tilt", f"body tilt {tilt:.2f} rad exceeds tilt_limit {self.config.tilt_limit} rad")
         if self.safety_state != SAFETY_OK:

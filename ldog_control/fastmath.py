@@ -15,7 +15,7 @@ def cross3(a, b) -> list[float]:
 
 def unit_quaternion(quat_xyzw) -> tuple[float, float, float, float]:
     """The quaternion (x, y, z, w) divided by its norm, as floats."""
-    x, y, z, w = (float(c) for c in quat_xyzw)
+    x, y, z, w = map(float, quat_xyzw)
     n = math.sqrt(x * x + y * y + z * z + w * w)
     return x / n, y / n, z / n, w / n
 

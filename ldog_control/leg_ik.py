@@ -15,6 +15,7 @@ the up to four solutions the one within the joint limits nearest the guess is re
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -39,6 +40,12 @@ class LegGeometry:
     b_z: float
     lower: tuple[float, float, float]
     upper: tuple[float, float, float]
+
+    @functools.cached_property
+    def shank_terms(self) -> tuple[float, float, float]:
+        """|b|², |b| and the angle atan2(−b_z, b_x) of the knee-to-foot offset b."""
+        b2 = self.b_x * self.b_x + self.b_z * self.b_z
+        return b2, math.sqrt(b2), math.atan2(-self.b_z, self.b_x)
 
 
 def leg_geometries(robot: RobotModel) -> tuple[LegGeometry, ...]:
@@ -72,15 +79,14 @@ def solve_leg(g: LegGeometry, p_B, guess) -> tuple[float, float, float] | None:
 
     Plain floats throughout: on 3-vectors numpy's per-call cost would be most of the time.
     """
-    px, py, pz = p_B[0] - g.r_roll[0], p_B[1] - g.r_roll[1], p_B[2] - g.r_roll[2]
+    (rx, ry, rz), w, L1, b_x, b_z = g.r_roll, g.w, g.L1, g.b_x, g.b_z
+    px, py, pz = p_B[0] - rx, p_B[1] - ry, p_B[2] - rz
     rho = math.hypot(py, pz)
-    if rho < abs(g.w):
+    if rho < abs(w):
         return None
     phi = math.atan2(pz, py)
-    d1 = math.acos(max(-1.0, min(1.0, g.w / rho)))
-    b2 = g.b_x * g.b_x + g.b_z * g.b_z
-    bn = math.sqrt(b2)
-    gamma = math.atan2(-g.b_z, g.b_x)
+    d1 = math.acos(max(-1.0, min(1.0, w / rho)))
+    b2, bn, gamma = g.shank_terms
     (lo1, lo2, lo3), (hi1, hi2, hi3) = g.lower, g.upper
     g1, g2, g3 = guess[0], guess[1], guess[2]
     best, best_cost = None, math.inf
@@ -90,7 +96,7 @@ def solve_leg(g: LegGeometry, p_B, guess) -> tuple[float, float, float] | None:
         c1, s1 = math.cos(t1), math.sin(t1)
         uz = -s1 * py + c1 * pz
         ux = px
-        k = (ux * ux + uz * uz - g.L1 * g.L1 - b2) / (2.0 * g.L1)  # = b_x sin θ3 − b_z cos θ3
+        k = (ux * ux + uz * uz - L1 * L1 - b2) / (2.0 * L1)  # = b_x sin θ3 − b_z cos θ3
         r = k / bn
         if abs(r) > 1.0 + REACH_EPS:
             continue
@@ -99,8 +105,8 @@ def solve_leg(g: LegGeometry, p_B, guess) -> tuple[float, float, float] | None:
             if not lo3 <= t3 <= hi3:
                 continue
             c3, s3 = math.cos(t3), math.sin(t3)
-            vx = c3 * g.b_x + s3 * g.b_z
-            vz = -g.L1 - s3 * g.b_x + c3 * g.b_z
+            vx = c3 * b_x + s3 * b_z
+            vz = -L1 - s3 * b_x + c3 * b_z
             t2 = math.atan2(vz * ux - vx * uz, vx * ux + vz * uz)
             if not lo2 <= t2 <= hi2:
                 continue

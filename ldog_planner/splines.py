@@ -12,6 +12,7 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass, field
 from math import comb
+from operator import mul
 
 import numpy as np
 
@@ -114,10 +115,9 @@ class PiecewisePolynomial:
         pw = [1.0]
         for _ in range(len(c0[0]) - 1):
             pw.append(pw[-1] * tau)
-        # derivative rows are shorter than pw: zip stops at the row's end (tau^0 ... tau^(len-1))
-        return ([sum(a * b for a, b in zip(row, pw, strict=False)) for row in c0],
-                [sum(a * b for a, b in zip(row, pw, strict=False)) for row in c1],
-                [sum(a * b for a, b in zip(row, pw, strict=False)) for row in c2])
+        # derivative rows are shorter than pw: map stops at the row's end (tau^0 ... tau^(len-1))
+        return ([sum(map(mul, row, pw)) for row in c0], [sum(map(mul, row, pw)) for row in c1],
+                [sum(map(mul, row, pw)) for row in c2])
 
     def evaluate(self, t: np.ndarray | float, derivative: int = 0) -> np.ndarray:
         """Value (or 1st/2nd derivative) at ``t``: shape (dim,) for scalar t, else (len(t), dim)."""

@@ -59,11 +59,11 @@ def bullet_to_pin_with_rotation(base: BulletBaseState, joint_q, joint_v,
     quat = unit_quaternion(base.quat_WB)
     R = rotation_rows(*quat)
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-    cx, cy, cz = (float(c) for c in r_B_com)
+    cx, cy, cz = map(float, r_B_com)
     rx, ry, rz = r00 * cx + r01 * cy + r02 * cz, r10 * cx + r11 * cy + r12 * cz, r20 * cx + r21 * cy + r22 * cz
-    px, py, pz = (float(c) for c in base.p_W_com)
-    wx, wy, wz = (float(c) for c in base.omega_W)
-    lx, ly, lz = (float(c) for c in base.v_W_com)
+    px, py, pz = map(float, base.p_W_com)
+    wx, wy, wz = map(float, base.omega_W)
+    lx, ly, lz = map(float, base.v_W_com)
     ux, uy, uz = lx - (wy * rz - wz * ry), ly - (wz * rx - wx * rz), lz - (wx * ry - wy * rx)  # v_W_B
     q = np.array([px - rx, py - ry, pz - rz, *quat, *joint_q])
     v = np.array([*transpose_times(R, (ux, uy, uz)), *transpose_times(R, (wx, wy, wz)), *joint_v])  # R_WBᵀ v, ω

@@ -8,6 +8,8 @@ the experiments and to cross-check the node-based walk.
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +28,9 @@ from msg_defs.resources import node_parameters
 
 PLAN_END_MARGIN = 2.0
 """The walk may run this long (s) past the plan's end before it counts as timed out."""
+PLAN_CACHE_SIZE = 8
+"""Plans ``initial_plan`` keeps per process (a sweep needs one per seed and course)."""
+_PLANS: OrderedDict[tuple, WalkPlan] = OrderedDict()
 
 
 @dataclass
@@ -56,10 +61,25 @@ def default_controller_params() -> dict:
 
 
 def initial_plan(sim: LittleDogSim, q: np.ndarray, goal: tuple[float, float], robot: RobotModel,
-                 planner_params: PlannerParams | None = None):
-    """The walk plan from the sim's perceived height map and the feet at configuration ``q``."""
+                 planner_params: PlannerParams | None = None) -> WalkPlan:
+    """The walk plan from the sim's perceived height map and the feet at configuration ``q``.
+
+    Plans are kept per process (``PLAN_CACHE_SIZE``, keyed by the map's contents, the feet,
+    the goal and the parameters): the trials of a sweep that share a seed share their start
+    state and, the obstacle being unperceived, their plan. Consumers only read a plan.
+    """
     feet = foot_positions(robot, robot.data(), q)
-    return make_plan(sim.perceived_height_map(), feet, goal, planner_params or default_planner_params())
+    params = planner_params or default_planner_params()
+    height_map = sim.perceived_height_map()
+    key = (height_map.x0, height_map.y0, height_map.resolution, height_map.heights.shape,
+           hashlib.blake2b(height_map.heights.tobytes()).digest(), feet.tobytes(), tuple(map(float, goal)), params)
+    plan = _PLANS.get(key)
+    if plan is None:
+        plan = make_plan(height_map, feet, goal, params)
+        _PLANS[key] = plan
+        while len(_PLANS) > PLAN_CACHE_SIZE:
+            _PLANS.popitem(last=False)
+    return plan
 
 
 def plan_time_limit(plan, start_delay: float) -> float:

@@ -105,3 +105,21 @@ def test_plan_samples_would_pass_validation(steps_plan):
         for name in TRUSTED_FIELDS[1:]:
             np.testing.assert_allclose(np.asarray(getattr(checked, name), dtype=float),
                                        np.asarray(getattr(fast, name), dtype=float), atol=1e-12)
+
+
+def test_initial_plan_cache_returns_the_plan_make_plan_makes():
+    from ldog_control.robot_model import foot_positions, load_robot
+    from ldog_sim.physics import LittleDogSim
+    from ldog_sim.sim_config import SimConfig
+    from ldog_tools.batch import initial_plan
+
+    robot = load_robot()
+    with LittleDogSim(SimConfig(start_x=0.013), robot) as sim:
+        q = sim.reset().q
+        first = initial_plan(sim, q, (0.4, 0.0), robot)
+        assert initial_plan(sim, q, (0.4, 0.0), robot) is first
+        other = initial_plan(sim, q, (0.5, 0.0), robot)
+        assert other is not first and other.cog.end > first.cog.end
+        fresh = make_plan(sim.perceived_height_map(), foot_positions(robot, robot.data(), q), (0.4, 0.0),
+                          default_planner_params())
+    assert fresh.to_json() == first.to_json()
