@@ -123,3 +123,20 @@ def test_initial_plan_cache_returns_the_plan_make_plan_makes():
         fresh = make_plan(sim.perceived_height_map(), foot_positions(robot, robot.data(), q), (0.4, 0.0),
                           default_planner_params())
     assert fresh.to_json() == first.to_json()
+
+
+def test_one_noise_draw_per_tick_equals_one_normal_draw_per_channel():
+    from ldog_sim.physics import NOISE_CHANNELS, LittleDogSim
+    from ldog_sim.sim_config import SimConfig
+
+    sigmas = {name: 0.001 * (i + 1) for i, (name, _) in enumerate(NOISE_CHANNELS)}
+    sigmas["accel"] = 0.0  # a channel that is off draws nothing
+    config = SimConfig(seed=11, **{f"noise_{name}": s for name, s in sigmas.items()})
+    with LittleDogSim(config) as sim:
+        rng = np.random.default_rng(config.seed)
+        for _ in range(3):
+            noise = sim._noise()
+            for name, size in NOISE_CHANNELS:
+                if sigmas[name]:
+                    np.testing.assert_array_equal(noise[name], rng.normal(0.0, sigmas[name], size))
+            assert set(noise) == {name for name in sigmas if sigmas[name]}
