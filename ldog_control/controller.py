@@ -12,14 +12,13 @@ row, latches a damping-only command; shorter spells hold the last trackable post
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ldog_control.control_law import CommandTerms, ControlLaw, ControllerConfig, damping_command
 from ldog_control.desired_state import whole_body_desired
-from ldog_control.fastmath import rotation_rows, unit_quaternion
+from ldog_control.fastmath import rotation_rows, tilt_angle, unit_quaternion
 from ldog_control.foot_targets import FootTargets
 from ldog_control.robot_model import RobotModel, foot_positions
 from ldog_control.task_space import TaskTarget
@@ -117,7 +116,7 @@ class WholeBodyController:
             # the finite part of v and go on; it does not latch, the next good state is tracked
             return TickOutput(self.damping(np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)), None, None, None,
                               None, SAFETY_BAD_STATE, "non-finite robot state (q, v or foot forces)", plan_time)
-        tilt = math.acos(min(1.0, max(-1.0, rotation_rows(*unit_quaternion(q[3:7].tolist()))[2][2])))
+        tilt = tilt_angle(rotation_rows(*unit_quaternion(q[3:7].tolist()))[2][2])
         if tilt > self.config.tilt_limit and self.safety_state == SAFETY_OK:
             self.set_safety("tilt", f"body tilt {tilt:.2f} rad exceeds tilt_limit {self.config.tilt_limit} rad")
         if self.safety_state != SAFETY_OK:

@@ -27,6 +27,17 @@ def rotation_rows(x: float, y: float, z: float, w: float) -> tuple[tuple[float, 
             (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
 
 
+def times(R, x) -> list[float]:
+    """R x for R given as three rows (nested sequences) and a 3-sequence, in floats."""
+    x0, x1, x2 = x
+    return [r[0] * x0 + r[1] * x1 + r[2] * x2 for r in R]
+
+
+def tilt_angle(cos_tilt: float) -> float:
+    """The angle (rad) between the body's z axis and W's from its cosine, R_WB[2][2] (clamped)."""
+    return math.acos(min(1.0, max(-1.0, cos_tilt)))
+
+
 def transpose_times(R, x) -> list[float]:
     """Rᵀ x for R given as three rows (nested sequences) and a 3-sequence, in floats."""
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from ldog_control.fastmath import cross3
+from ldog_control.fastmath import cross3, times
 from ldog_control.task_space import TaskTarget
 from ldog_planner.body_pose import BodyParams, plan_body
 from ldog_planner.cog_planner import CogParams, CogPlan, plan_cog_line
@@ -235,8 +235,7 @@ class WalkPlan:
         t = min(max(float(t), 0.0), self.duration)
         R, quat, omega, alpha = self._orientation(t)
         p, v, a = self.cog.evaluate3_lists(t)
-        off = self._com_offset_list
-        c = [r[0] * off[0] + r[1] * off[1] + r[2] * off[2] for r in R]  # R r_B_com
+        c = times(R, self._com_offset_list)  # R r_B_com
         wc = cross3(omega, c)
         ac = cross3(alpha, c)
         wwc = cross3(omega, wc)

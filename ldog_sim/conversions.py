@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ldog_control.fastmath import rotation_rows, transpose_times, unit_quaternion
+from ldog_control.fastmath import rotation_rows, times, transpose_times, unit_quaternion
 
 
 def quat_to_matrix(quat_xyzw) -> np.ndarray:
@@ -58,9 +58,7 @@ def bullet_to_pin_with_rotation(base: BulletBaseState, joint_q, joint_v,
     """
     quat = unit_quaternion(base.quat_WB)
     R = rotation_rows(*quat)
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-    cx, cy, cz = map(float, r_B_com)
-    rx, ry, rz = r00 * cx + r01 * cy + r02 * cz, r10 * cx + r11 * cy + r12 * cz, r20 * cx + r21 * cy + r22 * cz
+    rx, ry, rz = times(R, list(map(float, r_B_com)))  # R_WB r_B_com
     px, py, pz = map(float, base.p_W_com)
     wx, wy, wz = map(float, base.omega_W)
     lx, ly, lz = map(float, base.v_W_com)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
+from ldog_control.fastmath import tilt_angle
 from ldog_control.robot_model import RobotModel, load_robot
 from ldog_sim.conversions import BulletBaseState, bullet_to_pin_with_rotation, pin_to_bullet
 from ldog_sim.sim_config import SimConfig
@@ -309,8 +310,7 @@ class LittleDogSim:
     def _fallen(self, q: np.ndarray, cos_tilt: float) -> bool:
         x, y, z = q[0:3].tolist()
         clearance = z - self.course.height_at(x, y, perceived=False)
-        tilt = math.acos(min(1.0, max(-1.0, cos_tilt)))
-        return clearance < self.config.fall_height or tilt > self.config.fall_tilt
+        return clearance < self.config.fall_height or tilt_angle(cos_tilt) > self.config.fall_tilt
 
     # -- exports -------------------------------------------------------------------------
     def perceived_height_map(self, resolution: float | None = None) -> HeightMap:

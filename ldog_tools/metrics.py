@@ -38,28 +38,6 @@ class FootholdErrors:
         return float(1000 * self.error_3d.max()) if self.error_3d.size else float("nan")
 
 
-def signed_distance_to_triangle(p: np.ndarray, tri: np.ndarray) -> float:
-    """Signed distance (m) of 2-D point p to triangle ``tri`` (3, 2): >0 inside, <0 outside."""
-    area2 = (tri[1, 0] - tri[0, 0]) * (tri[2, 1] - tri[0, 1]) - (tri[1, 1] - tri[0, 1]) * (tri[2, 0] - tri[0, 0])
-    orient = 1.0 if area2 >= 0 else -1.0
-    dists = []
-    for i in range(3):
-        a, b = tri[i], tri[(i + 1) % 3]
-        edge = b - a
-        normal = orient * np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)  # inward
-        dists.append(float(normal @ (p - a)))
-    inside = min(dists)
-    if inside >= 0:
-        return inside
-    # outside: the true Euclidean distance to the triangle, negated
-    best = np.inf
-    for i in range(3):
-        a, b = tri[i], tri[(i + 1) % 3]
-        s = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
-        best = min(best, float(np.linalg.norm(p - (a + s * (b - a)))))
-    return -best
-
-
 def foothold_errors(plan: WalkPlan, t_plan: np.ndarray, feet_W: np.ndarray) -> FootholdErrors:
     """Foothold error of every step whose touch-down lies within the recorded times.
 
@@ -82,7 +60,8 @@ def foothold_errors(plan: WalkPlan, t_plan: np.ndarray, feet_W: np.ndarray) -> F
 
 
 def signed_distances_to_triangles(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """``signed_distance_to_triangle`` for n points (n, 2) and triangles (n, 3, 2) at once."""
+    """Signed distances (m) of 2-D points p (n, 2) to triangles ``tri`` (n, 3, 2): >0 inside,
+    <0 outside (then the Euclidean distance to the triangle, negated)."""
     a = tri
     edge = np.roll(tri, -1, axis=1) - a  # (n, 3, 2): edge i from vertex i to vertex i+1
     area2 = edge[:, 0, 0] * (tri[:, 2, 1] - tri[:, 0, 1]) - edge[:, 0, 1] * (tri[:, 2, 0] - tri[:, 0, 0])

@@ -140,3 +140,16 @@ def test_one_noise_draw_per_tick_equals_one_normal_draw_per_channel():
                 if sigmas[name]:
                     np.testing.assert_array_equal(noise[name], rng.normal(0.0, sigmas[name], size))
             assert set(noise) == {name for name in sigmas if sigmas[name]}
+
+
+def test_times_and_tilt_angle_equal_numpy(rng):
+    from ldog_control.fastmath import tilt_angle, times
+
+    for _ in range(50):
+        quat = rng.normal(size=4)
+        R = np.array(rotation_rows(*unit_quaternion(quat)))
+        v = rng.normal(size=3)
+        np.testing.assert_allclose(times(R.tolist(), v.tolist()), R @ v, atol=1e-15)
+        z = R @ np.array([0.0, 0.0, 1.0])  # the body's z axis in W
+        assert tilt_angle(R[2, 2]) == pytest.approx(np.arccos(np.clip(z[2], -1.0, 1.0)), abs=1e-12)
+    assert tilt_angle(1.0 + 1e-12) == 0.0 and tilt_angle(-1.0 - 1e-12) == pytest.approx(np.pi)

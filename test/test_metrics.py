@@ -8,7 +8,7 @@ import pytest
 from ldog_planner.plan import make_plan
 from ldog_sim.terrain import course_height_map
 from ldog_tools.batch import default_planner_params
-from ldog_tools.metrics import signed_distance_to_triangle, signed_distances_to_triangles, stability_margins
+from ldog_tools.metrics import signed_distances_to_triangles, stability_margins
 
 EDGE_SAMPLES = 20001
 
@@ -24,16 +24,39 @@ def _reference_signed_distance(p: np.ndarray, tri: np.ndarray) -> float:
     return d if inside else -d
 
 
+def _scalar_signed_distance(p: np.ndarray, tri: np.ndarray) -> float:
+    """One point, one triangle, edge by edge (the scalar form the vectorised code replaced)."""
+    area2 = (tri[1, 0] - tri[0, 0]) * (tri[2, 1] - tri[0, 1]) - (tri[1, 1] - tri[0, 1]) * (tri[2, 0] - tri[0, 0])
+    orient = 1.0 if area2 >= 0 else -1.0
+    dists = []
+    for i in range(3):
+        a, b = tri[i], tri[(i + 1) % 3]
+        edge = b - a
+        normal = orient * np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)  # inward
+        dists.append(float(normal @ (p - a)))
+    inside = min(dists)
+    if inside >= 0:
+        return inside
+    # outside: the true Euclidean distance to the triangle, negated
+    best = np.inf
+    for i in range(3):
+        a, b = tri[i], tri[(i + 1) % 3]
+        s = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+        best = min(best, float(np.linalg.norm(p - (a + s * (b - a)))))
+    return -best
+
+
 def test_signed_distance_to_triangle_matches_a_sampled_boundary(rng):
     for _ in range(40):
         tri = rng.uniform(-0.1, 0.1, (3, 2))
         p = rng.uniform(-0.15, 0.15, 2)
-        assert signed_distance_to_triangle(p, tri) == pytest.approx(_reference_signed_distance(p, tri), abs=2e-5)
+        d = signed_distances_to_triangles(p[None], tri[None])[0]
+        assert d == pytest.approx(_reference_signed_distance(p, tri), abs=2e-5)
 
 
 def test_vectorised_distances_equal_the_scalar_ones(rng):
     points, tris = rng.normal(size=(300, 2)), rng.normal(size=(300, 3, 2))
-    ref = [signed_distance_to_triangle(p, t) for p, t in zip(points, tris, strict=True)]
+    ref = [_scalar_signed_distance(p, t) for p, t in zip(points, tris, strict=True)]
     np.testing.assert_allclose(signed_distances_to_triangles(points, tris), ref, atol=1e-14)
 
 
@@ -48,5 +71,5 @@ def test_stability_margins_equal_a_per_sample_evaluation(rng):
             assert np.isnan(margins[k])
             continue
         tri = plan.footholds_at(t)[stance][:, :2]
-        assert margins[k] == pytest.approx(signed_distance_to_triangle(cog[k, :2], tri), abs=1e-14)
+        assert margins[k] == pytest.approx(_scalar_signed_distance(cog[k, :2], tri), abs=1e-14)
     assert np.isfinite(margins).sum() > ts.size / 3  # a crawl spends most of its time on three feet
