@@ -66,9 +66,10 @@ class ControllerNode(Node):
         self._last_v = np.zeros(contract.NV)
         self._last_tick: int | None = None
         t, qos = contract.TOPICS, contract.sensor_qos()
-        self.pub_cmd = self.create_publisher(TorqueCommand, t.torque_command, qos)
-        self.pub_diag = self.create_publisher(ControllerDiagnostics, t.controller_diagnostics, qos)
-        self.pub_status = self.create_publisher(DiagnosticArray, t.diagnostics, qos)
+        out = contract.stream_publisher_qos()
+        self.pub_cmd = self.create_publisher(TorqueCommand, t.torque_command, out)
+        self.pub_diag = self.create_publisher(ControllerDiagnostics, t.controller_diagnostics, out)
+        self.pub_status = self.create_publisher(DiagnosticArray, t.diagnostics, out)
         self.create_subscription(RobotState, t.robot_state, self._on_state, qos)
         self.create_subscription(WalkPlanMsg, t.plan, self._on_plan, contract.latched_qos())
         self.create_timer(SAFETY_CHECK_PERIOD, self._check_staleness)

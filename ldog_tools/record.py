@@ -42,10 +42,12 @@ DRAIN_MAX_S = 1.0
 """At shutdown, never spend longer than this taking already-delivered messages."""
 STATS_FILE = "record_stats.json"
 IGNORED_TOPICS = ("/rosout", "/parameter_events")
+"""Topics left out of discovery unless named with ``--topics``."""
 LATCHED_SUFFIX = "@latched"
 EXPECTED_OFFER_DEPTH = 10
 """Depth written as the offered QoS of an ``--expect``-ed topic (its publisher's is not known yet)."""
-"""Topics left out of discovery unless named with ``--topics``."""
+LOST_LOG_THROTTLE_S = 1.0
+"""At most one warning per this many seconds about messages the middleware lost."""
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
@@ -278,6 +280,9 @@ class Recorder:
 
     def _on_lost(self, topic: str, status: Any) -> None:
         self.stats.lost[topic] += int(status.total_count_change)
+        self.logger.warning(f"the middleware lost {self.stats.lost[topic]} message(s) of {topic} so far: a "
+                            "publisher's history overflowed while this recorder fell behind",
+                            throttle_duration_sec=LOST_LOG_THROTTLE_S)
 
     def close(self) -> RecordStats:
         """Stop recording, finish the bag (``metadata.yaml``) and write ``record_stats.json``."""

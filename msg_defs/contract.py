@@ -59,21 +59,31 @@ class Topics:
 TOPICS = Topics()
 
 SENSOR_QOS_DEPTH = 10
-"""History depth of the per-tick streams (state, command, diagnostics)."""
+"""History depth of the per-tick streams (state, command, diagnostics) as subscribed."""
+STREAM_PUBLISHER_DEPTH = 500
+"""History the sim's and the controller's per-tick publishers keep for their reliable subscribers:
+one that stalls for fewer ticks than this (a recorder descheduled on a loaded host) still gets
+every message. At depth 10 a recorder paused for 0.5 s lost 94 robot states on this 2-core host,
+and a CI run lost 70 in a row; the lockstep loop never has more than one state in flight."""
 LATCHED_QOS_DEPTH = 1
 """Depth of latched topics (plan, markers, height map): the last one is what counts."""
 
 
-def sensor_qos():
-    """QoS of the per-tick streams: reliable, volatile, keep-last."""
+def sensor_qos(depth: int = SENSOR_QOS_DEPTH):
+    """QoS of the per-tick streams: reliable, volatile, keep-last ``depth``."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=SENSOR_QOS_DEPTH,
+        depth=depth,
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
     )
+
+
+def stream_publisher_qos():
+    """QoS of a per-tick publisher: ``sensor_qos`` with ``STREAM_PUBLISHER_DEPTH`` of history."""
+    return sensor_qos(STREAM_PUBLISHER_DEPTH)
 
 
 def latched_qos():
@@ -88,11 +98,11 @@ def latched_qos():
     )
 
 
-def clock_qos():
-    """QoS of /clock as rclpy's time source expects it."""
+def clock_qos(depth: int = SENSOR_QOS_DEPTH):
+    """QoS of /clock as rclpy's time source expects it (the sim publishes it ``STREAM_PUBLISHER_DEPTH`` deep)."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(depth=SENSOR_QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
 TOPIC_TYPES: dict[str, str] = {

@@ -8,11 +8,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from ldog_tools.bag import BagError, BagReader
 from ldog_tools.processes import GRACE_SECONDS, MAX_DOMAIN_ID, VENV_BIN, NodeProcess, ros_env
 
 _domain_counter = itertools.count()
 LOG_TAIL_CHARS = 3000
-__all__ = ["GRACE_SECONDS", "VENV_BIN", "fresh_domain_id", "log_text", "ros_env", "start", "stop", "wait_for"]
+__all__ = ["GRACE_SECONDS", "VENV_BIN", "flushed", "flushed_count", "fresh_domain_id", "log_text", "ros_env", "start",
+           "stop", "wait_for"]
 
 
 def fresh_domain_id() -> int:
@@ -31,6 +33,24 @@ def stop(proc: NodeProcess) -> int:
 
 def log_text(proc: NodeProcess) -> str:
     return proc.log()
+
+
+def flushed(bag_file: Path, min_bytes: int = 0) -> BagReader | None:
+    """A reader of what a live recorder has flushed to ``bag_file`` (a growing file reads as a cut one);
+    None while the file is missing, smaller than ``min_bytes`` or not yet readable."""
+    if not bag_file.is_file() or bag_file.stat().st_size < min_bytes:
+        return None
+    try:
+        return BagReader(bag_file, require_metadata=False)
+    except BagError:
+        return None
+
+
+def flushed_count(bag_file: Path, topic: str, min_bytes: int = 0) -> int:
+    """Messages of ``topic`` a live recorder has flushed to ``bag_file`` (see ``flushed``)."""
+    reader = flushed(bag_file, min_bytes)
+    info = reader.topics.get(topic) if reader is not None else None
+    return 0 if info is None else info.count
 
 
 def wait_for(condition: Callable[[], bool], timeout: float, what: str, poll: Callable[[], None] | None = None,

@@ -68,25 +68,31 @@ STREAMS = {  # topic: (type, factory)
 
 
 @pytest.fixture
-def written(tmp_path: Path) -> tuple[Path, dict[str, list[tuple[int, object]]]]:
-    """A closed bag: three streams (one message out of time order) and one latched plan."""
-    sent: dict[str, list[tuple[int, object]]] = {t: [] for t in STREAMS}
+def written(tmp_path: Path) -> tuple[Path, dict[str, list[tuple[int, object, bytes]]]]:
+    """A closed bag: three streams (one message out of time order) and one latched plan.
+
+    ``sent`` keeps each message with the very bytes written: rclpy leaves CDR padding bytes
+    uninitialised, so serialising the same message again may give different bytes.
+    """
+    sent: dict[str, list[tuple[int, object, bytes]]] = {t: [] for t in STREAMS}
     sent[TOPICS.plan] = []
     with BagWriter(tmp_path / "bag") as writer:
         writer.add_topic(TOPICS.plan, "ldog_msgs/WalkPlan", [latched_qos()])
         for topic, (type_name, _) in STREAMS.items():
             writer.add_topic(topic, type_name, [sensor_qos()])
         plan = _plan()
-        writer.write(TOPICS.plan, serialize_message(plan), T0 + STEP_NS // 2)
-        sent[TOPICS.plan].append((T0 + STEP_NS // 2, plan))
+        data = serialize_message(plan)
+        writer.write(TOPICS.plan, data, T0 + STEP_NS // 2)
+        sent[TOPICS.plan].append((T0 + STEP_NS // 2, plan, data))
         for i in range(N_STREAM):
             for k, (topic, (_, factory)) in enumerate(STREAMS.items()):
                 t = T0 + i * STEP_NS + k * 1000
                 if topic == "/chatter" and i == 1:
                     t = T0 - STEP_NS  # out of order: must come first when read back
                 msg = factory(i)
-                writer.write(topic, serialize_message(msg), t)
-                sent[topic].append((t, msg))
+                data = serialize_message(msg)
+                writer.write(topic, data, t)
+                sent[topic].append((t, msg, data))
     return tmp_path / "bag", sent
 
 
@@ -147,7 +153,7 @@ def test_independent_reader_decodes_every_message(written) -> None:
     assert all(c.metadata["topic_type_hash"].startswith("RIHS01_") for c in summary.channels.values())
     assert {t: len(v) for t, v in got.items()} == {t: len(v) for t, v in sent.items()}
     for topic, items in sent.items():
-        for (t_sent, msg), (t_got, decoded) in zip(sorted(items, key=lambda x: x[0]), got[topic], strict=True):
+        for (t_sent, msg, _), (t_got, decoded) in zip(sorted(items, key=lambda x: x[0]), got[topic], strict=True):
             assert t_got == t_sent
             if topic == TOPICS.robot_state:
                 assert (decoded.tick, list(decoded.q), decoded.imu_linear_acceleration[2]) == \
@@ -168,7 +174,7 @@ def test_metadata_yaml_agrees_with_the_file(written) -> None:
     assert list(info) == ["version", "storage_identifier", "duration", "starting_time", "message_count",
                           "topics_with_message_count", "compression_format", "compression_mode",
                           "relative_file_paths", "files", "custom_data", "ros_distro"]
-    times = [t for items in sent.values() for t, _ in items]
+    times = [t for items in sent.values() for t, _, _ in items]
     total = sum(len(v) for v in sent.values())
     assert info["version"] == 9 and info["storage_identifier"] == "mcap" and info["ros_distro"] == "jazzy"
     assert info["compression_format"] == "" and info["compression_mode"] == "" and info["custom_data"] is None
@@ -202,22 +208,23 @@ def test_bag_reader_reads_dir_and_bare_file_in_time_order(written) -> None:
         messages = list(reader.messages())
         assert [m.log_time_ns for m in messages] == sorted(m.log_time_ns for m in messages)
         first = messages[0]
-        assert (first.topic, first.data) == ("/chatter", serialize_message(sent["/chatter"][1][1]))
+        assert (first.topic, first.data) == ("/chatter", sent["/chatter"][1][2])
     tuples = list(bag.iter_messages(path, topics=[TOPICS.plan]))
-    assert tuples == [(TOPICS.plan, "ldog_msgs/msg/WalkPlan", serialize_message(sent[TOPICS.plan][0][1]),
-                       sent[TOPICS.plan][0][0])]
+    plan_time, _, plan_data = sent[TOPICS.plan][0]
+    assert tuples == [(TOPICS.plan, "ldog_msgs/msg/WalkPlan", plan_data, plan_time)]
 
 
-def _write_flushed(directory: Path, batches: int, per_batch: int) -> tuple[BagWriter, int]:
+def _write_flushed(directory: Path, batches: int, per_batch: int) -> tuple[BagWriter, list[bytes]]:
+    """A live writer after ``batches`` flushes, and the bytes flushed (see ``written`` on padding)."""
     writer = BagWriter(directory, flush_period_s=3600.0)
     writer.add_topic("/chatter", "std_msgs/msg/String", [sensor_qos()])
-    n = 0
+    flushed: list[bytes] = []
     for _ in range(batches):
         for _ in range(per_batch):
-            writer.write("/chatter", serialize_message(_string(n)), T0 + n * STEP_NS)
-            n += 1
+            flushed.append(serialize_message(_string(len(flushed))))
+            writer.write("/chatter", flushed[-1], T0 + (len(flushed) - 1) * STEP_NS)
         writer.flush()
-    return writer, n
+    return writer, flushed
 
 
 def test_killed_writer_leaves_a_readable_prefix(tmp_path: Path) -> None:
@@ -229,14 +236,15 @@ def test_killed_writer_leaves_a_readable_prefix(tmp_path: Path) -> None:
         BagReader(tmp_path / "live")
     reader = BagReader(snapshot)
     assert reader.truncated and reader.warnings
-    assert reader.topics["/chatter"].count == flushed
-    assert [m.data for m in reader.messages()] == [serialize_message(_string(i)) for i in range(flushed)]
+    assert reader.topics["/chatter"].count == len(flushed)
+    assert [m.data for m in reader.messages()] == flushed
     writer.close()
-    assert BagReader(tmp_path / "live").topics["/chatter"].count == flushed + 1
+    assert BagReader(tmp_path / "live").topics["/chatter"].count == len(flushed) + 1
 
 
 def test_cut_file_reads_complete_chunks_and_says_truncated(tmp_path: Path) -> None:
-    writer, n = _write_flushed(tmp_path / "b", batches=4, per_batch=5)
+    writer, flushed = _write_flushed(tmp_path / "b", batches=4, per_batch=5)
+    n = len(flushed)
     writer.close()
     data = writer.path.read_bytes()
     with open(writer.path, "rb") as f:

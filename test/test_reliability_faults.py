@@ -23,7 +23,7 @@ from ldog_msgs.msg import ControllerDiagnostics, RobotState, SimStatus
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-from ldog_tools.bag import BagError, BagReader, message_class
+from ldog_tools.bag import BagReader, message_class
 from ldog_tools.fault_relay import controller_remaps
 from ldog_tools.fault_report import record_row
 from ldog_tools.fault_safety import SafeStopParams, ramp_weight
@@ -109,14 +109,15 @@ def _next_event(probe: LoopProbe) -> str:
 
 def _recording(out: Path) -> bool:
     """True once the recorder has flushed robot states to its bag (it is matched and writing them)."""
-    bag = out / f"{out.name}_0.mcap"
-    if not bag.is_file() or bag.stat().st_size < RECORDING_BYTES:
-        return False
-    try:
-        info = BagReader(bag).topics.get(contract.TOPICS.robot_state)  # a growing file reads as a cut one
-    except BagError:
-        return False
-    return info is not None and info.count > 0
+    return ros_util.flushed_count(out / f"{out.name}_0.mcap", contract.TOPICS.robot_state, RECORDING_BYTES) > 0
+
+
+def _recorded_no_state(out: Path) -> bool:
+    """True once the recorder has flushed a ControllerDiagnostics saying ``no_state``."""
+    reader = ros_util.flushed(out / f"{out.name}_0.mcap")
+    return reader is not None and any(
+        deserialize_message(m.data, ControllerDiagnostics).safety_state == "no_state"
+        for m in reader.messages([contract.TOPICS.controller_diagnostics]))
 
 
 def _tau(state: RobotState) -> np.ndarray:
@@ -127,8 +128,8 @@ def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: 
                      ) -> tuple[float, float, int]:
     """The safe stop, tick by tick, against the formula (the torque of tick k is in state k+1).
 
-    A probe on a loaded machine may miss a state (the sim's reliable keep-last history is only
-    contract.SENSOR_QOS_DEPTH deep): ticks whose state k or k+1 did not arrive are not checked,
+    A probe on a loaded machine may miss a state (its subscription's reliable keep-last history is
+    only contract.SENSOR_QOS_DEPTH deep): ticks whose state k or k+1 did not arrive are not checked,
     but at least MIN_CHECKED_SHARE of them must be. Returns (largest per-tick change, largest
     |tau| after the ramp, ticks checked).
     """
@@ -144,11 +145,14 @@ def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: 
                           params.safe_torque_limit)
         applied = _tau(states[k + 1])
         np.testing.assert_allclose(applied, w * held + (1 - w) * damping, atol=1e-12, err_msg=f"tick {k}")
-        dv = np.abs(np.array(states[k + 1].v[6:]) - np.array(states[k].v[6:])).max()
+        # tau(k+1) damps v(k) and tau(k) damped v(k-1): the damping part changes by kd |v(k) - v(k-1)| at most
+        dv = (np.abs(np.array(states[k].v[6:]) - np.array(states[k - 1].v[6:])).max() if k - 1 in states
+              else np.inf if k > since else 0.0)  # at k = since both torques are the held command
         bound = CONTROL_PERIOD / params.safe_ramp_time * (np.abs(held).max() + params.safe_torque_limit) \
             + params.safe_damping_kd * dv + 1e-12
         step = np.abs(applied - _tau(states[k])).max()
-        assert step <= bound, (k, step, bound)
+        assert step <= bound, dict(tick=k, since=since, w=w, step=step, bound=bound, dv=dv, held=held.tolist(),
+                                   tau_k=_tau(states[k]).tolist(), tau_k1=applied.tolist())
         worst_step = max(worst_step, step)
         if elapsed > params.safe_ramp_time:
             worst_after_ramp = max(worst_after_ramp, np.abs(applied).max())
@@ -279,6 +283,9 @@ def test_sim_sigkill_puts_the_controller_in_its_safe_state_and_the_bag_closes(tm
         tau = np.array(safe.tau_total)
         assert np.all(np.isfinite(tau)) and np.abs(tau).max() <= EFFORT_LIMIT
         assert ctrl.poll() is None  # still alive, waiting for a sim
+        # the recorder gets the no_state diagnostics after the probe did: stop it once it has flushed one
+        ros_util.wait_for(lambda: _recorded_no_state(out), STARTUP_TIMEOUT, "no_state in the bag",
+                          poll=probe.spin, procs=(ctrl, rec))
         rec.send_signal(signal.SIGINT)
         assert rec.wait(timeout=30) == 0
     finally:
