@@ -28,6 +28,12 @@ ldog_experiment:
     noise_foot_force: 0.05        # N
     noise_mocap_position: 0.0     # m; 0.0002 (white, per tick) made HG-PD fall on flat ground
                                   # after 2.7 s instead of 12.6 s (README "Experiments"), so it is off
+  sim:
+    # Further config/sim.yaml keys for every trial's simulator (validated there); `--sim-param
+    # KEY=VALUE` adds to them. A trial sets course, seed, obstacle, start pose, friction and
+    # noise itself. Default: none, the ideal joints of config/sim.yaml (joint_damping 0); e.g.
+    # joint_damping: 0.02 models geared motors' damping (README "Experiments").
+    params: {}
   table1:
     heights_cm: [1, 2, 3, 4, 5, 6, 7]
     trials: 3

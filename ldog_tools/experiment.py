@@ -13,6 +13,7 @@ import os
 import shutil
 import statistics
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from ldog_control.control_law import VARIANT_NAMES
@@ -21,6 +22,7 @@ from ldog_tools.experiment_config import ExperimentConfig, check_controllers, ch
 from ldog_tools.experiment_runner import RunSummary, Shard, load_results, run_trials
 from ldog_tools.experiment_trials import EXPERIMENTS, RUNNERS, TRIALS_DIR, Trial, check_runner
 from msg_defs.errors import ConfigError, LdogError
+from msg_defs.params import parse_key_values
 
 DEFAULT_OUT = Path("runs") / "experiments"
 EXIT_TRIAL_ERROR = 1
@@ -185,6 +187,8 @@ def parser() -> argparse.ArgumentParser:
         s.add_argument("--shard", help="K/N: run every N-th trial from the K-th (K from 0), for job arrays")
         s.add_argument("--no-bags", action="store_true", help="do not keep each trial's arrays (bags/*.npz)")
         s.add_argument("--quick", action="store_true", help="the small preset (table1: 3 controllers x 3 heights)")
+        s.add_argument("--sim-param", action="append", default=[], metavar="KEY=VALUE",
+                       help="a further config/sim.yaml key for every trial, e.g. joint_damping=0.02 (repeatable)")
         s.add_argument("--runner", default="inprocess", choices=RUNNERS,
                        help="inprocess (no ROS, fastest), composed (ROS nodes in one process) or processes "
                             "(each node its own process, own ROS_DOMAIN_ID); the ROS runners record MCAP bags")
@@ -204,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         cfg = ExperimentConfig.load(args.config)
+        if getattr(args, "sim_param", None):
+            cfg = replace(cfg, sim=cfg.sim.with_params(parse_key_values(args.sim_param, "--sim-param")))
         if args.cmd == "merge":
             return cmd_merge(args)
         if args.cmd == "tracking":

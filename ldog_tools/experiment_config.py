@@ -95,6 +95,48 @@ class Variation:
             check_range(f"variation.{f.name}", getattr(self, f.name), 0.0, MAX_JITTER if "jitter" in f.name else 1.0)
 
 
+TRIAL_OWNED_SIM_PARAMS = frozenset({
+    "course", "seed", "mode", "gui", "duration", "obstacle_height", "obstacle_x", "obstacle_y", "start_x", "start_y",
+    "foot_friction", "noise_joint_angle", "noise_joint_velocity", "noise_foot_force", "noise_mocap_position"})
+"""Simulator parameters a trial sets itself (course, seed, obstacle, start pose, variation)."""
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Further ``config/sim.yaml`` keys for every trial's simulator, e.g. ``{"joint_damping": 0.02}``."""
+
+    params: dict[str, Any]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, dict):
+            raise ConfigError(f"sim.params must be a mapping of config/sim.yaml keys, not {self.params!r}")
+        allowed = ", ".join(sorted(set(_sim_fields()) - TRIAL_OWNED_SIM_PARAMS))
+        unknown = sorted(set(self.params) - set(_sim_fields()))
+        if unknown:
+            raise ConfigError(f"unknown simulator parameters {unknown} (sim.params, --sim-param); valid: {allowed}")
+        owned = sorted(TRIAL_OWNED_SIM_PARAMS & set(self.params))
+        if owned:
+            raise ConfigError(f"simulator parameters {owned} are set by each trial itself (sim.params, "
+                              f"--sim-param may set: {allowed})")
+        self.overrides()  # names a bad type or value
+
+    def overrides(self) -> dict[str, Any]:
+        """``params`` as SimConfig holds them (validated: types, ranges; 1 read as 1.0)."""
+        from ldog_sim.sim_config import DEFAULTS, SimConfig
+
+        built = SimConfig.from_params({**{f: getattr(DEFAULTS, f) for f in _sim_fields()}, **self.params})
+        return {k: getattr(built, k) for k in self.params}
+
+    def with_params(self, more: dict[str, Any]) -> SimSettings:
+        return SimSettings({**self.params, **more})
+
+
+def _sim_fields() -> tuple[str, ...]:
+    from ldog_sim.sim_config import SimConfig
+
+    return tuple(f.name for f in fields(SimConfig))
+
+
 @dataclass(frozen=True)
 class Table1Settings:
     heights_cm: tuple[float, ...]
@@ -189,6 +231,7 @@ class TrackingSettings:
 class ExperimentConfig:
     trial: TrialGeometry
     variation: Variation
+    sim: SimSettings
     table1: Table1Settings
     quick: QuickSettings
     terrains: TerrainSettings

@@ -104,7 +104,8 @@ def trial_spec(trial: Trial, cfg: ExperimentConfig) -> dict:
     rng = np.random.default_rng([VARIATION_STREAM, trial.seed])
     jitter = {k: float(rng.uniform(-1.0, 1.0) * getattr(var, f"{k}_jitter"))
               for k in ("obstacle_x", "obstacle_y", "start_x", "start_y", "friction")}
-    sim = replace(SIM_DEFAULTS, course=trial.course, seed=trial.seed,
+    sim = replace(SIM_DEFAULTS, **cfg.sim.overrides())
+    sim = replace(sim, course=trial.course, seed=trial.seed,
                   foot_friction=SIM_DEFAULTS.foot_friction + jitter["friction"],
                   noise_joint_angle=var.noise_joint_angle, noise_joint_velocity=var.noise_joint_velocity,
                   noise_foot_force=var.noise_foot_force, noise_mocap_position=var.noise_mocap_position,

@@ -12,11 +12,13 @@ import json
 import re
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from ldog_sim.sim_config import SimConfig
 from ldog_tools.experiment import main
 from ldog_tools.experiment_config import CM, ExperimentConfig
 from ldog_tools.experiment_tables import TABLE1_COLUMNS
@@ -200,6 +202,17 @@ def test_variation_is_paired_and_in_range(cfg):
     assert abs(gap - g.approach) <= v.obstacle_x_jitter + v.start_x_jitter + 1e-12
 
 
+def test_sim_params_reach_every_trial_and_only_what_they_name(cfg):
+    damped = replace(cfg, sim=cfg.sim.with_params({"joint_damping": 0.02, "latency_ticks": 1}))
+    for trial in (Trial("table1", "MG-PD", 1, height_cm=1.0), Trial("terrains", "HG-PD", 0, course="steps")):
+        plain, spec = trial_spec(trial, cfg), trial_spec(trial, damped)
+        assert plain["sim"]["joint_damping"] == 0.0 and spec["sim"]["joint_damping"] == 0.02
+        assert spec["sim"]["latency_ticks"] == 1
+        changed = {k for k in spec["sim"] if spec["sim"][k] != plain["sim"][k]}
+        assert changed == {"joint_damping", "latency_ticks"}  # the trial's own variation is untouched
+        assert SimConfig(**spec["sim"]).joint_damping == 0.02
+
+
 @pytest.mark.parametrize("error", [-0.3, 0.15, 0.3])
 def test_model_error_scales_mass_and_moves_com(robot, error):
     offset = np.array([0.01, -0.005, 0.0])
@@ -229,6 +242,10 @@ def test_model_error_refuses_bad_values(robot):
     (["table1", "--heights", "1,12"], "12"),
     (["table1", "--trials", "2", "--seeds", "0-3"], "not both"),
     (["push", "--jobs", "0"], "--jobs=0"),
+    (["table1", "--sim-param", "joint_damping=2"], "joint_damping=2.0 is out of range [0, 1]"),
+    (["table1", "--sim-param", "seed=3"], "['seed'] are set by each trial"),
+    (["table1", "--sim-param", "joint_dampin=0.1"], "unknown simulator parameters ['joint_dampin']"),
+    (["table1", "--sim-param", "joint_damping"], "key=value"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, needle, tmp_path, capsys):
     assert main([*argv, "--out", str(tmp_path)]) == 2
