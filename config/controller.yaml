@@ -18,8 +18,10 @@ ldog_controller:
     #   24/0.03: 21 mm;  16/0.04, 24/0.05, 40/0.05: unstable (falls / large errors).
     # kd is bounded by the sampled loop: kd < ~2 I/dt for the lightest link (the shank
     # about the knee, I ~ 5.7e-5 kg m^2; dt = 2 ms) gives kd < ~0.057, less with kp high.
-    # With these HG: MG-PD walks (16 mm), LG-PD falls, LG-ID / LG-F/ID walk (10 mm) with
-    # 93 % of the command feed-forward: the paper's findings (see README).
+    # With these HG, in that tuning walk: MG-PD walks (16 mm), LG-PD falls, LG-ID / LG-F/ID
+    # walk (10 mm) with 93 % of the command feed-forward. In Table I's trials (sensor noise,
+    # friction jitter, the planner's m_s 0.035) MG-PD falls with ideal joints and walks with
+    # joint damping 0.02, which in turn destabilises HG (README "Experiments").
     kp_hip_roll: 16.0
     kp_hip_pitch: 16.0
     kp_knee: 16.0
