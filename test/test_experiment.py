@@ -160,6 +160,27 @@ def test_findings_low_gain_id_passes_an_obstacle_that_high_gain_pd_fails(sweep):
     print(seen)
 
 
+JOINT_DAMPING = 0.02
+"""N m s/rad: the damped-joint sensitivity run of README "Experiments"."""
+
+
+def test_findings_mg_pd_walks_with_joint_damping_only(cfg, tmp_path):
+    """Paper Sec. V: with MG, PD alone still walks fairly well. Measured here (README
+    "Experiments", 3 seeds each): with ideal joints MG-PD falls on flat ground (its stance
+    bounces: foot forces up to 39-104 N on a 27 N robot); with 0.02 N m s/rad of joint damping
+    it reaches the goal. Seed 0 of both, through the sweep's own trial runner."""
+    from ldog_tools.experiment_trials import run_trial
+
+    trial = Trial("table1", "MG-PD", 0, height_cm=0.0)
+    damped = replace(cfg, sim=cfg.sim.with_params({"joint_damping": JOINT_DAMPING}))
+    ideal, damp = (run_trial(trial, c, tmp_path / name, bags=False) for c, name in ((cfg, "ideal"), (damped, "damped")))
+    seen = (f"MG-PD 0 cm: ideal joints {ideal['outcome']} after {ideal['numbers']['distance_m']:.3f} m; "
+            f"joint damping {JOINT_DAMPING}: {damp['outcome']} after {damp['numbers']['distance_m']:.3f} m")
+    assert ideal["outcome"] == "fell" and damp["outcome"] == "goal", seen
+    assert damp["spec"]["sim"]["joint_damping"] == JOINT_DAMPING and ideal["spec"]["sim"]["joint_damping"] == 0.0
+    print(seen)
+
+
 def test_tracking_from_bags(sweep, tmp_path, capsys):
     """Fig. 5 numbers from the bags: LG-F/ID's command is mostly feed-forward; PD has none."""
     out = sweep["out"]
