@@ -101,10 +101,31 @@ def _bag_messages(out: Path) -> dict[str, list]:
     return got
 
 
-def _next_event(probe: LoopProbe) -> str:
-    """The sim's ``command_timeouts`` count the coming kill will make (a stalled machine may have made some)."""
+def _next_event(probe: LoopProbe) -> int:
+    """The least ``command_timeouts`` count of the coming kill's safe stop (a stalled machine may have made some)."""
     probe.spin()
-    return str(int(probe.last("ldog_sim", "command_timeouts", "0")) + 1)
+    return int(probe.last("ldog_sim", "command_timeouts", "0")) + 1
+
+
+def _safe_stop_after(probe: LoopProbe, event: int, ticks: int, procs: tuple[ros_util.NodeProcess, ...]) -> int:
+    """Wait until the sim's latest safe stop (number ``event`` or later) has lasted ``ticks``; its first tick.
+
+    On a loaded machine a live controller can miss the timeout just before the kill: that safe
+    stop ends when its late command comes, and the kill's own is a later one. So the latest safe
+    stop counts, checked again after the wait.
+    """
+    def latest() -> int | None:
+        stops = [d for d in probe.diag["ldog_sim"] if d["safe_stop"] == "true" and int(d["command_timeouts"]) >= event]
+        return int(max(stops, key=lambda d: int(d["command_timeouts"]))["safe_since_tick"]) if stops else None
+
+    since = None
+    while since is None or latest() != since:
+        ros_util.wait_for(lambda: latest() is not None, STARTUP_TIMEOUT, "the sim to notice the lost controller",
+                          poll=probe.spin, procs=procs)
+        since = latest()
+        ros_util.wait_for(lambda s=since: probe.tick >= s + ticks, STARTUP_TIMEOUT,
+                          "the sim to keep stepping in its safe stop", poll=probe.spin, procs=procs)
+    return since
 
 
 def _recording(out: Path) -> bool:
@@ -183,12 +204,10 @@ def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_takes_o
         event = _next_event(probe)
         ctrl.kill()
         killed = time.monotonic()
-        ros_util.wait_for(lambda: probe.last("ldog_sim", "command_timeouts") == event, STARTUP_TIMEOUT,
+        ros_util.wait_for(lambda: int(probe.last("ldog_sim", "command_timeouts", "0")) >= event, STARTUP_TIMEOUT,
                           "the sim to notice the lost controller", poll=probe.spin, procs=(sim, rec))
         noticed = time.monotonic() - killed
-        since = int(next(d["safe_since_tick"] for d in probe.diag["ldog_sim"] if d["command_timeouts"] == event))
-        ros_util.wait_for(lambda: probe.tick >= since + SAFE_TICKS_SEEN, STARTUP_TIMEOUT,
-                          "the sim to keep stepping in its safe stop", poll=probe.spin, procs=(sim, rec))
+        since = _safe_stop_after(probe, event, SAFE_TICKS_SEEN, (sim, rec))
         ctrl2 = ros_util.start(["ldog_controller"], domain, tmp_path, "controller2")
         ros_util.wait_for(lambda: probe.last("ldog_sim", "safe_stop") == "false" and probe.ctrl_diag
                           and probe.ctrl_diag[-1].tick > since + SAFE_TICKS_SEEN, STARTUP_TIMEOUT,
@@ -245,11 +264,7 @@ def test_realtime_sim_also_stops_safely_when_its_controller_dies(tmp_path):
                           procs=(sim, ctrl))
         event = _next_event(probe)
         ctrl.kill()
-        ros_util.wait_for(lambda: probe.last("ldog_sim", "command_timeouts") == event, STARTUP_TIMEOUT,
-                          "the real-time sim to notice", poll=probe.spin, procs=(sim,))
-        since = int(next(d["safe_since_tick"] for d in probe.diag["ldog_sim"] if d["command_timeouts"] == event))
-        ros_util.wait_for(lambda: probe.tick > since + SAFE_TICKS_SEEN, STARTUP_TIMEOUT, "safe real-time ticks",
-                          poll=probe.spin, procs=(sim,))
+        since = _safe_stop_after(probe, event, SAFE_TICKS_SEEN + 1, (sim,))
     finally:
         probe.close()
         ctrl.stop()
