@@ -33,6 +33,8 @@ from msg_defs.runner import run_node
 
 NODE_NAME = "ldog_planner"
 MAX_START_DELAY = 60.0
+WAITING_LOG_PERIOD = 5.0
+"""Until the first plan, say this often (s) which inputs have not arrived."""
 
 
 class PlannerNode(Node):
@@ -60,6 +62,16 @@ class PlannerNode(Node):
         self.create_subscription(RobotState, t.robot_state, self._on_state, qos)
         self.create_subscription(PoseStamped, t.goal, self._on_goal, qos)
         self.create_service(Trigger, "~/replan", self._on_replan)
+        self._waiting_timer = self.create_timer(WAITING_LOG_PERIOD, self._log_waiting)
+        self.get_logger().info(f"waiting for {t.height_map} and {t.robot_state}")
+
+    def _log_waiting(self) -> None:
+        if self.plan is not None:
+            self._waiting_timer.cancel()
+            return
+        missing = [name for name, got in (("height map", self.height_map), ("robot state", self.state)) if got is None]
+        if missing:
+            self.get_logger().info(f"still no {' and no '.join(missing)}")
 
     @staticmethod
     def _load_map(path: Path) -> CoreHeightMap:

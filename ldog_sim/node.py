@@ -31,6 +31,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from ldog_msgs.msg import FootForces, HeightMap, RobotState, SimStatus, TorqueCommand
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -97,9 +98,13 @@ class SimNode(Node):
         self.pub_pose = self.create_publisher(PoseStamped, t.base_pose, out)
         self.pub_status = self.create_publisher(SimStatus, t.sim_status, out)
         self.pub_diag = self.create_publisher(DiagnosticArray, t.diagnostics, out)
-        self.pub_map = self.create_publisher(HeightMap, t.height_map, latched)
+        # latched, and published again whenever a subscriber joins: a restarted planner over UDP was seen to
+        # never receive the transient-local copy of this large message
+        self.pub_map = self.create_publisher(HeightMap, t.height_map, latched,
+                                             event_callbacks=PublisherEventCallbacks(matched=self._on_map_matched))
         self.create_subscription(TorqueCommand, t.torque_command, self._on_command, qos)
-        self.pub_map.publish(convert.height_map_msg(self.sim.perceived_height_map()))
+        self._map_msg = convert.height_map_msg(self.sim.perceived_height_map())
+        self.pub_map.publish(self._map_msg)
         self.state: SimState = self.sim.reset()
         self._published_at = time.monotonic()
         self._publish(self.state)
@@ -145,6 +150,10 @@ class SimNode(Node):
         self._tau = tau
         self._running = True
         self._advance()
+
+    def _on_map_matched(self, info) -> None:
+        if info.current_count_change > 0 and hasattr(self, "_map_msg"):
+            self.pub_map.publish(self._map_msg)
 
     def _republish_while_waiting(self) -> None:
         if not self._running and not self.done:
