@@ -100,10 +100,10 @@ class SimNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, t.diagnostics, out)
         # latched, and published again whenever a subscriber joins: a restarted planner over UDP was seen to
         # never receive the transient-local copy of this large message
+        self._map_msg = convert.height_map_msg(self.sim.perceived_height_map())
         self.pub_map = self.create_publisher(HeightMap, t.height_map, latched,
                                              event_callbacks=PublisherEventCallbacks(matched=self._on_map_matched))
         self.create_subscription(TorqueCommand, t.torque_command, self._on_command, qos)
-        self._map_msg = convert.height_map_msg(self.sim.perceived_height_map())
         self.pub_map.publish(self._map_msg)
         self.state: SimState = self.sim.reset()
         self._published_at = time.monotonic()
@@ -152,7 +152,7 @@ class SimNode(Node):
         self._advance()
 
     def _on_map_matched(self, info) -> None:
-        if info.current_count_change > 0 and hasattr(self, "_map_msg"):
+        if info.current_count_change > 0:
             self.pub_map.publish(self._map_msg)
 
     def _republish_while_waiting(self) -> None:

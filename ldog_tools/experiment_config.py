@@ -110,8 +110,9 @@ class SimSettings:
     def __post_init__(self) -> None:
         if not isinstance(self.params, dict):
             raise ConfigError(f"sim.params must be a mapping of config/sim.yaml keys, not {self.params!r}")
-        allowed = ", ".join(sorted(set(_sim_fields()) - TRIAL_OWNED_SIM_PARAMS))
-        unknown = sorted(set(self.params) - set(_sim_fields()))
+        known = set(_sim_fields())
+        allowed = ", ".join(sorted(known - TRIAL_OWNED_SIM_PARAMS))
+        unknown = sorted(set(self.params) - known)
         if unknown:
             raise ConfigError(f"unknown simulator parameters {unknown} (sim.params, --sim-param); valid: {allowed}")
         owned = sorted(TRIAL_OWNED_SIM_PARAMS & set(self.params))

@@ -18,8 +18,6 @@ from ldog_tools.fault_report import record_row
 
 pytestmark = [pytest.mark.ros, pytest.mark.reliability]
 TIMEOUT = 120.0
-SILENT_RESTART_TIMEOUT = 40.0
-"""A restarted planner that has not planned by then is restarted once more (normally it plans within seconds)."""
 GOAL_X = 0.6
 """A goal far enough that the walk is still going when the planner dies (m)."""
 WALKING_PLAN_TIME = 1.0
@@ -65,17 +63,10 @@ def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path, monk
 
         planner2 = _planner(domain, tmp_path, "planner2")
         try:
-            ros_util.wait_for(switched_plan, SILENT_RESTART_TIMEOUT, "the controller switching to the restarted "
-                              "planner's plan", poll=probe.spin, procs=(sim, ctrl, planner2))
-        except AssertionError:
-            # seen once in CI even over UDP: a restarted planner that never got its inputs (its log names them);
-            # restart it once more, as a user would, and say so
-            silent_log = ros_util.log_text(planner2)
-            planner2.stop()
-            print(f"restarted planner silent for {SILENT_RESTART_TIMEOUT:.0f} s, its log:\n{silent_log}")
-            planner2 = _planner(domain, tmp_path, "planner3")
-            ros_util.wait_for(switched_plan, TIMEOUT, "the controller switching to the second restarted planner's "
-                              "plan", poll=probe.spin, procs=(sim, ctrl, planner2))
+            ros_util.wait_for(switched_plan, TIMEOUT, "the controller switching to the restarted planner's plan",
+                              poll=probe.spin, procs=(sim, ctrl, planner2))
+        except AssertionError as exc:  # the planner logs which inputs it still lacks
+            raise AssertionError(f"{exc}; the restarted planner's log:\n{ros_util.log_text(planner2)}") from None
         switched = next(d for d in diag[n_before:] if d.plan_time < before_restart - HELD_PLAN_TIME)
         ros_util.wait_for(lambda: diag[-1].tick >= switched.tick + AFTER_REPLAN_TICKS, TIMEOUT,
                           "ticks of the new plan", poll=probe.spin, procs=(sim, ctrl, planner2))
