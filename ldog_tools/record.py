@@ -111,7 +111,11 @@ class RecordStats:
     written: Counter = field(default_factory=Counter)
     dropped: Counter = field(default_factory=Counter)
     lost: Counter = field(default_factory=Counter)
-    """Messages the middleware reports lost before they reached the recorder."""
+    """Messages of a stream topic the middleware reports lost before they reached the recorder."""
+    superseded: Counter = field(default_factory=Counter)
+    """Samples of a latched topic the middleware reports lost: a newer sample replaced each in the
+    publisher's keep-last history before it arrived, so the topic's latest value is still recorded
+    (e.g. the sim's height map, published again whenever a subscriber joins)."""
     started: float = field(default_factory=time.monotonic)
     stopped: float | None = None
 
@@ -124,17 +128,26 @@ class RecordStats:
         return {
             "received": sum(self.received.values()), "written": total_written,
             "dropped": sum(self.dropped.values()), "lost": sum(self.lost.values()),
+            "superseded": sum(self.superseded.values()),
             "duration_s": round(self.duration_s, 3),
             "rate_msgs_per_s": round(total_written / self.duration_s, 1) if self.duration_s > 0 else 0.0,
             "topics": {t: {"received": self.received[t], "written": self.written[t],
-                           "dropped": self.dropped[t], "lost": self.lost[t]} for t in sorted(self.received)},
+                           "dropped": self.dropped[t], "lost": self.lost[t], "superseded": self.superseded[t]}
+                       for t in sorted(self.received)},
         }
 
     def line(self) -> str:
         d = self.as_dict()
         return (f"{NODE_NAME}: stats topics={len(d['topics'])} received={d['received']} written={d['written']} "
-                f"dropped={d['dropped']} lost={d['lost']} duration={d['duration_s']:.1f}s "
+                f"dropped={d['dropped']} lost={d['lost']} superseded={d['superseded']} duration={d['duration_s']:.1f}s "
                 f"rate={d['rate_msgs_per_s']} msg/s")
+
+
+def is_latched(offers: list[Any]) -> bool:
+    """True if every publisher offers transient-local durability: a latched, latest-value topic."""
+    from rclpy.qos import DurabilityPolicy
+
+    return bool(offers) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offers)
 
 
 def adapt_qos(offers: list[Any]) -> Any:
@@ -142,7 +155,7 @@ def adapt_qos(offers: list[Any]) -> Any:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     reliable = bool(offers) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
-    latched = bool(offers) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offers)
+    latched = is_latched(offers)
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_QOS_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
@@ -231,7 +244,8 @@ class Recorder:
             self.logger.error(f"{topic} not recorded: {exc}")
             self._skipped.add(topic)
             return False
-        events = SubscriptionEventCallbacks(message_lost=lambda status, t=topic: self._on_lost(t, status))
+        latched = is_latched(offers)
+        events = SubscriptionEventCallbacks(message_lost=lambda status, t=topic: self._on_lost(t, status, latched))
         self._subscriptions[topic] = self.node.create_subscription(
             msg_type, topic, self._make_callback(topic), adapt_qos(offers), raw=True, event_callbacks=events)
         self.stats.received[topic] += 0
@@ -278,7 +292,10 @@ class Recorder:
         except OSError as exc:
             self._fail(exc)
 
-    def _on_lost(self, topic: str, status: Any) -> None:
+    def _on_lost(self, topic: str, status: Any, latched: bool) -> None:
+        if latched:  # the newer sample that replaced it arrives (or has arrived): nothing to warn about
+            self.stats.superseded[topic] += int(status.total_count_change)
+            return
         self.stats.lost[topic] += int(status.total_count_change)
         self.logger.warning(f"the middleware lost {self.stats.lost[topic]} message(s) of {topic} so far: a "
                             "publisher's history overflowed while this recorder fell behind",

@@ -354,7 +354,8 @@ def summary_lines(result: WalkResult) -> list[str]:
         f"{result.final_position[2]:.3f}) m",
         f"control ticks/s    {result.ticks_per_second:.0f} (real-time factor {result.real_time_factor:.2f})",
         f"missed ticks       {result.missed_ticks}; rejected commands {result.rejected_commands}",
-        f"messages recorded  {rs.get('written', 'n/a')}; dropped {rs.get('dropped', 'n/a')}",
+        f"messages recorded  {rs.get('written', 'n/a')}; dropped {rs.get('dropped', 'n/a')}; "
+        f"lost {rs.get('lost', 'n/a')}",
         f"mode               {'composed (one process)' if result.composed else 'separate processes'}, "
         f"ROS_DOMAIN_ID {result.domain_id}",
     ]

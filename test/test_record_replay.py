@@ -136,6 +136,63 @@ def test_record_every_message_then_sigint(tmp_path: Path) -> None:
     assert next(m for _, c, _, m in decoded if c.topic == TOPICS.plan).plan_id == 7
 
 
+LATCHED_BURST = 20
+"""Copies of a large latched message published back to back, as the sim re-sends its height map."""
+LATCHED_CELLS = 250_000
+"""Heights per map (1 MB): large enough that a copy is still on its way when the next replaces it."""
+LATCHED_PUBLISHER = r"""
+import sys, time
+import rclpy
+from rclpy.context import Context
+from ldog_msgs.msg import HeightMap
+from msg_defs.contract import TOPICS, latched_qos
+
+burst, cells = int(sys.argv[1]), int(sys.argv[2])
+ctx = Context()
+rclpy.init(context=ctx)
+node = rclpy.create_node("ldog_test_latched_publisher", context=ctx)
+pub = node.create_publisher(HeightMap, TOPICS.height_map, latched_qos())
+deadline = time.monotonic() + 30.0
+while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+    time.sleep(0.01)
+heights = [0.0] * cells
+for i in range(burst):
+    msg = HeightMap(nx=cells, ny=1, resolution=0.01, heights=heights)
+    msg.header.frame_id = f"copy{i}"
+    pub.publish(msg)
+pub.wait_for_all_acked()
+print("DONE", flush=True)
+node.destroy_node()
+rclpy.try_shutdown(context=ctx)
+"""
+
+
+def test_superseded_latched_samples_are_not_lost(tmp_path: Path) -> None:
+    """A latched topic republished faster than it is delivered: the copies the middleware drops are
+    counted as superseded, none as lost, and the bag holds the latest one."""
+    domain = ros_util.fresh_domain_id()
+    out = tmp_path / "bag"
+    recorder = _start_recorder(out, domain, tmp_path)
+    publisher = ros_util.start([sys.executable, "-c", LATCHED_PUBLISHER, str(LATCHED_BURST), str(LATCHED_CELLS)],
+                               domain, tmp_path, "latched")
+    try:
+        ros_util.wait_for(lambda: "DONE" in ros_util.log_text(publisher), START_TIMEOUT_S, "publisher done",
+                          procs=(recorder,))
+    finally:
+        code = ros_util.stop(recorder)
+        ros_util.stop(publisher)
+    assert code == 0, ros_util.log_text(recorder)
+    stats = json.loads((out / "record_stats.json").read_text())["topics"][TOPICS.height_map]
+    print(f"latched burst of {LATCHED_BURST}: {stats}")
+    assert stats["lost"] == 0 and stats["dropped"] == 0, stats
+    # the middleware does not report every replaced copy (0-2 of 20 went unreported in 8 runs here)
+    assert 1 <= stats["received"] and stats["received"] + stats["superseded"] <= LATCHED_BURST, stats
+    maps = [deserialize_message(m.data, message_class(m.type)) for m in BagReader(out).messages()
+            if m.topic == TOPICS.height_map]
+    assert len(maps) == stats["received"]
+    assert maps[-1].header.frame_id == f"copy{LATCHED_BURST - 1}"
+
+
 def test_sigkill_leaves_bag_readable_up_to_last_flush(tmp_path: Path) -> None:
     n = 1000  # 5 s at RATE_HZ; the recorder is killed in the middle
     kill_after = 300
