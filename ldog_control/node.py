@@ -53,6 +53,7 @@ class ControllerNode(Node):
         self.sway_period = check_range("sway_period", node_values["sway_period"], 0.0, 60.0, low_open=True)
         self.core = WholeBodyController(load_robot(), self.config, self.sway_amplitude, self.sway_period)
         self.plan_id = 0
+        self._plan_msg: WalkPlanMsg | None = None
         self.bad_states = 0
         self.missed_states = 0
         """Ticks skipped between consecutive received states (lost or reordered messages)."""
@@ -78,13 +79,16 @@ class ControllerNode(Node):
                                f"{'a plan and ' if self.wait_for_plan else ''}robot states")
 
     def _on_plan(self, msg: WalkPlanMsg) -> None:
+        if msg == self._plan_msg:  # the planner sends its plan again to every new subscriber
+            self.get_logger().info(f"plan {msg.plan_id} again: the one running, kept as it is")
+            return
         try:
             plan, start = plan_from_msg(msg)
         except MessageError as exc:
             self.get_logger().error(f"refused plan: {exc}; keeping the previous one")
             return
         self.core.set_plan(plan, start)
-        self.plan_id = msg.plan_id
+        self.plan_id, self._plan_msg = msg.plan_id, msg
         self.get_logger().info(f"plan {msg.plan_id}: {len(plan.steps)} steps, starts at t={start:.3f}")
 
     def _set_safety(self, state: str, reason: str) -> None:

@@ -3,7 +3,8 @@
 Inputs: the latched ``/ldog/height_map`` (or ``map_file``), the first RobotState (start
 footholds by forward kinematics), the goal (parameters ``goal_x``/``goal_y`` or a
 ``geometry_msgs/PoseStamped`` on ``/ldog/goal``). Output: the WalkPlan and its markers,
-both latched (transient-local), so a late controller or recorder still gets them.
+both latched (transient-local, and sent again to each new subscriber: ``msg_defs.latched``), so a
+late controller or recorder still gets them.
 Replans on a new goal or on the ``~/replan`` service (std_srvs/Trigger), starting from
 the feet where they are then. A plan's time 0 is ``start_delay`` after its start state.
 """
@@ -28,6 +29,7 @@ from ldog_planner.plan_msg import plan_to_msg
 from msg_defs import contract, convert
 from msg_defs.errors import ConfigError, MessageError, PlanningError, check_choice, check_range
 from msg_defs.height_map import HeightMap as CoreHeightMap
+from msg_defs.latched import LatchedPublisher
 from msg_defs.node_params import declare_from_config
 from msg_defs.runner import run_node
 
@@ -56,8 +58,8 @@ class PlannerNode(Node):
         self.plan_id = 0
         self.done = False
         t, qos, latched = contract.TOPICS, contract.sensor_qos(), contract.latched_qos()
-        self.pub_plan = self.create_publisher(WalkPlanMsg, t.plan, latched)
-        self.pub_markers = self.create_publisher(MarkerArray, t.plan_markers, latched)
+        self.pub_plan = LatchedPublisher(self, WalkPlanMsg, t.plan)  # sent again to each new subscriber
+        self.pub_markers = LatchedPublisher(self, MarkerArray, t.plan_markers)
         self.create_subscription(HeightMap, t.height_map, self._on_map, latched)
         self.create_subscription(RobotState, t.robot_state, self._on_state, qos)
         self.create_subscription(PoseStamped, t.goal, self._on_goal, qos)

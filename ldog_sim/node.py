@@ -2,7 +2,8 @@
 
 Publishes per tick: ``/clock``, RobotState (first, it is what the controller waits
 for), JointState, FootForces, Imu, PoseStamped (motion capture), SimStatus; the
-perceived height map once (latched). Subscribes to TorqueCommand.
+perceived height map once (latched, and again to each new subscriber: ``msg_defs.latched``).
+Subscribes to TorqueCommand.
 
 Modes: **lockstep** publishes the state of tick k and steps when the command answering
 tick k arrives. **realtime** steps on a wall-clock timer with the latest command. A
@@ -31,7 +32,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from ldog_msgs.msg import FootForces, HeightMap, RobotState, SimStatus, TorqueCommand
-from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -42,6 +42,7 @@ from ldog_tools import fault_safety
 from ldog_tools.fault_safety import SafeStopParams
 from msg_defs import contract, convert
 from msg_defs.errors import MessageError
+from msg_defs.latched import LatchedPublisher
 from msg_defs.node_params import declare_from_config
 from msg_defs.runner import log_final, run_node
 
@@ -88,7 +89,7 @@ class SimNode(Node):
         self._running = not self.config.wait_for_controller
         self._tau = np.zeros(contract.NUM_JOINTS)
         self._fresh_command = False
-        qos, latched, out = contract.sensor_qos(), contract.latched_qos(), contract.stream_publisher_qos()
+        qos, out = contract.sensor_qos(), contract.stream_publisher_qos()
         t = contract.TOPICS
         self.pub_state = self.create_publisher(RobotState, t.robot_state, out)
         self.pub_clock = self.create_publisher(Clock, t.clock, contract.clock_qos(contract.STREAM_PUBLISHER_DEPTH))
@@ -98,13 +99,9 @@ class SimNode(Node):
         self.pub_pose = self.create_publisher(PoseStamped, t.base_pose, out)
         self.pub_status = self.create_publisher(SimStatus, t.sim_status, out)
         self.pub_diag = self.create_publisher(DiagnosticArray, t.diagnostics, out)
-        # latched, and published again whenever a subscriber joins: a restarted planner over UDP was seen to
-        # never receive the transient-local copy of this large message
-        self._map_msg = convert.height_map_msg(self.sim.perceived_height_map())
-        self.pub_map = self.create_publisher(HeightMap, t.height_map, latched,
-                                             event_callbacks=PublisherEventCallbacks(matched=self._on_map_matched))
+        self.pub_map = LatchedPublisher(self, HeightMap, t.height_map)  # sent again to each new subscriber
         self.create_subscription(TorqueCommand, t.torque_command, self._on_command, qos)
-        self.pub_map.publish(self._map_msg)
+        self.pub_map.publish(convert.height_map_msg(self.sim.perceived_height_map()))
         self.state: SimState = self.sim.reset()
         self._published_at = time.monotonic()
         self._publish(self.state)
@@ -150,10 +147,6 @@ class SimNode(Node):
         self._tau = tau
         self._running = True
         self._advance()
-
-    def _on_map_matched(self, info) -> None:
-        if info.current_count_change > 0:
-            self.pub_map.publish(self._map_msg)
 
     def _republish_while_waiting(self) -> None:
         if not self._running and not self.done:

@@ -62,6 +62,42 @@ def test_plan_is_latched_and_replanned_on_a_new_goal(tmp_path):
             ros_util.stop(p)
 
 
+def test_plan_is_sent_again_to_each_new_subscriber_and_the_controller_keeps_it(tmp_path):
+    """A subscriber joining makes the planner send its plan again (``msg_defs.latched``): a listener
+    that already had it gets an equal copy, and the controller keeps the plan it runs."""
+    domain = ros_util.fresh_domain_id()
+    sim = ros_util.start(["ldog_sim"], domain, tmp_path, "sim")
+    planner = ros_util.start(["ldog_planner", "--ros-args", "-p", "goal_x:=0.6"], domain, tmp_path, "planner")
+    ctrl = ros_util.start(["ldog_controller"], domain, tmp_path, "controller")
+    procs = (sim, planner, ctrl)
+    first = second = None
+    try:
+        ros_util.wait_for(lambda: "plan 1:" in ros_util.log_text(ctrl), TIMEOUT, "the controller's plan",
+                          procs=procs)
+        first = LateListener(domain)
+        ros_util.wait_for(lambda: first.plans, TIMEOUT, "the latched plan", poll=first.spin, procs=procs)
+        had = len(first.plans)
+        second = LateListener(domain)
+
+        def both_have_it() -> bool:
+            first.spin()
+            second.spin()
+            return len(first.plans) > had and bool(second.plans)
+
+        ros_util.wait_for(both_have_it, TIMEOUT, "the plan sent again when a subscriber joined", procs=procs)
+        assert all(p == first.plans[0] for p in (*first.plans, *second.plans))
+        ros_util.wait_for(lambda: "plan 1 again" in ros_util.log_text(ctrl), TIMEOUT,
+                          "the controller to see the copy", procs=procs)
+    finally:
+        for listener in (first, second):
+            if listener is not None:
+                listener.close()
+        for p in procs:
+            ros_util.stop(p)
+    log = ros_util.log_text(ctrl)
+    assert log.count("plan 1:") == 1, log  # taken once, every copy after it kept as it is
+
+
 @pytest.mark.parametrize("course", ["flat", "steps"])
 def test_plan_message_round_trip_is_exact(course):
     """Every sample of the plan rebuilt from the wire equals the original (splines travel as coefficients)."""
