@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import collections
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pybullet as pb
@@ -59,6 +59,9 @@ class SimState:
     truth_q: np.ndarray
     truth_v: np.ndarray
     fallen: bool
+    obstacle_contacts: tuple[tuple[str, float], ...] = ()
+    """Ground truth for analysis, no sensor: (robot link, z of the obstacle's surface normal there) for
+    every contact with an unperceived obstacle in the tick's last physics step (1: its top face)."""
 
 
 class LittleDogSim:
@@ -105,6 +108,7 @@ class LittleDogSim:
             self.terrain_bodies.append(self._add_primitive(prim, TERRAIN_COLOR))
         for box in self.course.obstacle_boxes:
             self.obstacle_bodies.append(self._add_primitive(box, OBSTACLE_COLOR))
+        self._obstacle_ids = frozenset(self.obstacle_bodies)
         for body in self.terrain_bodies + self.obstacle_bodies:
             self._pb(pb.changeDynamics, body, -1, lateralFriction=c.foot_friction, restitution=0.0)
         self._load_robot()
@@ -147,10 +151,12 @@ class LittleDogSim:
         path = c.urdf or str(urdf_path())
         self.body = self._pb(pb.loadURDF, path, basePosition=[0, 0, 1], flags=pb.URDF_USE_INERTIA_FROM_FILE)
         by_name = {}
+        self._link_names = {-1: self._pb(pb.getBodyInfo, self.body)[0].decode()}
         for j in range(self._pb(pb.getNumJoints, self.body)):
             info = self._pb(pb.getJointInfo, self.body, j)
             by_name[info[1].decode()] = j
             by_name[info[12].decode()] = j  # child link name -> link index
+            self._link_names[j] = info[12].decode()
         self.joint_ids = [by_name[n] for n in contract.JOINT_NAMES]
         self.foot_links = [by_name[f] for f in contract.FOOT_FRAMES]
         self._foot_index = {link: i for i, link in enumerate(self.foot_links)}
@@ -231,16 +237,20 @@ class LittleDogSim:
         self._tau = np.array(torques)
         client, body = self.client, self.body
         forces = [[0.0, 0.0, 0.0] for _ in self.foot_links]
+        touching: list[tuple[str, float]] = []
         for _ in range(self.config.substeps):
             pb.setJointMotorControlArray(body, self.joint_ids, pb.TORQUE_CONTROL, forces=torques,
                                          physicsClientId=client)
             pb.stepSimulation(physicsClientId=client)
-            self._add_foot_forces(forces)
+            touching.clear()
+            self._add_foot_forces(forces, touching)
         n = self.config.substeps
         forces = [[f / n for f in foot] for foot in forces]
         v_before = self._last_v_W
         self._tick += 1
         state = self._measure(forces, v_before)
+        if touching:
+            state = replace(state, obstacle_contacts=tuple(touching))
         self._history.append(state)
         return self._history[0]
 
@@ -249,10 +259,13 @@ class LittleDogSim:
         pos = self._pb(pb.getBasePositionAndOrientation, self.body)[0]
         self._pb(pb.applyExternalForce, self.body, -1, list(map(float, force_W)), list(pos), pb.WORLD_FRAME)
 
-    def _add_foot_forces(self, sums: list[list[float]]) -> None:
-        """Add this physics step's force of the ground (and obstacles) on each foot (W) to ``sums``."""
+    def _add_foot_forces(self, sums: list[list[float]], touching: list[tuple[str, float]]) -> None:
+        """Add this physics step's force of the ground (and obstacles) on each foot (W) to ``sums``;
+        append (link, normal z) of each contact with an obstacle to ``touching``."""
         # One query for the whole robot (not one per foot), summed in plain floats.
         for cp in pb.getContactPoints(bodyA=self.body, physicsClientId=self.client):
+            if cp[2] in self._obstacle_ids:
+                touching.append((self._link_names[cp[3]], cp[7][2]))
             i = self._foot_index.get(cp[3])
             if i is None:
                 continue  # a shank or the trunk touching something: not a foot sensor

@@ -23,6 +23,7 @@ from ldog_planner.plan import PlannerParams, WalkPlan, make_plan
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
 from ldog_tools.metrics import feedforward_share, kinematics, plan_tracking_numbers
+from ldog_tools.obstacle_contacts import obstacle_numbers
 from msg_defs import contract
 from msg_defs.resources import node_parameters
 
@@ -50,6 +51,8 @@ class WalkRecord:
     q_d: np.ndarray
     error: str = ""
     numbers: dict = field(default_factory=dict)
+    obstacle_contacts: list = field(default_factory=list)
+    """(t, ((link, normal z), ...)) of each tick the robot touched an unperceived obstacle (ground truth)."""
 
 
 def default_planner_params() -> PlannerParams:
@@ -113,6 +116,7 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
         ctrl.set_plan(plan, s.t + delay)
         limit = time_limit if time_limit is not None else plan_time_limit(plan, delay)
         rows = []
+        contacts = []
         outcome = "time_limit"
         while s.t < limit:
             out = ctrl.step(s.t, s.q, s.v, s.foot_forces)
@@ -124,6 +128,8 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
                 for _ in range(sim_config.substeps):
                     sim.apply_push(push[1])
             s = sim.step(out.tau)
+            if s.obstacle_contacts:
+                contacts.append((s.t, s.obstacle_contacts))
             if s.fallen:
                 outcome = "fell"
                 break
@@ -131,7 +137,7 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
                 outcome = "goal"
                 break
         cols = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0,))] * 8
-        rec = WalkRecord(outcome, plan, delay, *cols)
+        rec = WalkRecord(outcome, plan, delay, *cols, obstacle_contacts=contacts)
         rec.numbers = walk_numbers(rec, robot)
         return rec
     finally:
@@ -147,4 +153,5 @@ def walk_numbers(rec: WalkRecord, robot: RobotModel) -> dict:
     feet, com = kinematics(robot, rec.q)
     out.update(plan_tracking_numbers(rec.plan, rec.t - rec.plan_start, feet, com))
     out["feedforward_share"] = feedforward_share(rec.tau_ff, rec.tau - rec.tau_ff)
+    out.update(obstacle_numbers(rec.obstacle_contacts, rec.plan, rec.plan_start, rec.outcome, out["sim_time_s"]))
     return out

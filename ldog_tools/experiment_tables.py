@@ -12,6 +12,7 @@ import csv
 import functools
 import json
 import math
+from collections import Counter
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -23,8 +24,11 @@ from ldog_planner.node_keys import default_start_delay
 TABLE1_COLUMNS = ("controller", "height_cm", "trials", "passes", "foothold_error_mm_mean", "foothold_error_mm_max")
 TRIAL_COLUMNS = ("id", "experiment", "controller", "course", "height_cm", "model_error", "com_offset_x",
                  "push_impulse", "seed", "outcome", "passed", "distance_m", "sim_time_s", "speed_mm_s",
-                 "foothold_error_mm_mean", "foothold_error_mm_max", "feedforward_share", "ticks", "wall_s")
+                 "foothold_error_mm_mean", "foothold_error_mm_max", "feedforward_share", "obstacle_first_contact",
+                 "obstacle_first_contact_s", "fall_after_contact_s", "failure_mode", "ticks", "wall_s")
 MM_PER_M = 1000.0
+UNKNOWN_FAILURE_MODE = "unknown (no contact record)"
+"""A fall whose trial has no obstacle-contact record (the ROS runners' bags do not carry it)."""
 PASS_CMAP = "RdYlGn"
 
 
@@ -51,7 +55,8 @@ def trial_row(result: dict) -> dict:
     row = {"id": result["id"], **t, "outcome": result["outcome"], "passed": result["passed"], "speed_mm_s": speed,
            "ticks": result["ticks"], "wall_s": result["wall_s"]}
     row.update({k: n.get(k) for k in ("distance_m", "sim_time_s", "foothold_error_mm_mean", "foothold_error_mm_max",
-                                       "feedforward_share")})
+                                       "feedforward_share", "obstacle_first_contact", "obstacle_first_contact_s",
+                                       "fall_after_contact_s", "failure_mode")})
     return {k: row.get(k) for k in TRIAL_COLUMNS}
 
 
@@ -127,9 +132,33 @@ def table1(rows: list[dict], out: Path) -> list[dict]:
         "Mean distance walked (m) before the goal, a fall or the time limit (numbers where the paper has P/F)",
         "obstacle", heights, cols, lambda h, c: _fmt((cell.get((h, c)) or {}).get("distance_m_mean"), 3),
         lambda h: f"{h:g} cm")
+    md += "\n" + failure_modes_md(rows, cols)
     (out / "table1.md").write_text(md)
     _heat_map(out / "table1.png", heights, cols, cell)
     return records
+
+
+def _failure_mode(row: dict) -> str:
+    return row["failure_mode"] or UNKNOWN_FAILURE_MODE
+
+
+def failure_modes_md(rows: list[dict], cols: list[str]) -> str:
+    """Falls with an obstacle, per controller, by where the robot first touched it (``obstacle_contacts``)."""
+    falls = [r for r in rows if r["height_cm"] and r["outcome"] == "fell"]
+    counts = Counter((_failure_mode(r), r["controller"]) for r in falls)
+    totals = Counter(_failure_mode(r) for r in falls)
+    if not falls:
+        return ""
+
+    def median_fall(c: str) -> str:
+        after = [r["fall_after_contact_s"] for r in falls
+                 if r["controller"] == c and r["fall_after_contact_s"] is not None]
+        return _fmt(float(np.median(after)), 2) if after else "–"
+
+    return markdown_grid("Falls over an obstacle by the robot's first contact with it (link, face, that leg's "
+                         "planned phase)", "first contact", [m for m, _ in totals.most_common()], cols,
+                         lambda m, c: str(counts[(m, c)] or ""),
+                         footer=(("median s from it to the fall", median_fall),))
 
 
 def _heat_map(path: Path, heights: list[float], cols: list[str], cell: dict) -> None:

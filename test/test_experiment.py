@@ -94,7 +94,8 @@ def test_table1_files(sweep, cfg):
         trial = by_cell[(rec["controller"], rec["height_cm"])]
         assert rec["trials"] == 1 and rec["passes"] == int(trial["outcome"] == "goal")
         assert rec["foothold_error_mm_mean"] == pytest.approx(trial["numbers"]["foothold_error_mm_mean"])
-    table_i, distances = (out / "table1.md").read_text().split("\n\n**")  # Table I, then distance walked
+    # Table I, then distance walked, then the falls by first contact with the obstacle
+    table_i, distances, failures = (out / "table1.md").read_text().split("\n\n**")
     md = table_i.splitlines()
     header = next(line for line in md if line.startswith("| obstacle"))
     assert [c.strip() for c in header.strip("|").split("|")][1:] == [c for c in q.controllers]  # paper's order
@@ -107,6 +108,11 @@ def test_table1_files(sweep, cfg):
     d = _cell(sweep, "LG-PD", float(q.heights_cm[0]))["numbers"]["distance_m"]
     assert cells[1 + q.controllers.index("LG-PD")] == f"{d:.3f}"
     assert (out / "table1.png").read_bytes()[:4] == PNG_MAGIC
+    falls = [r for r in sweep["results"] if r["spec"]["trial"]["height_cm"] and r["outcome"] == "fell"]
+    assert falls and all(r["numbers"]["failure_mode"] for r in falls)
+    counted = sum(int(c) for line in failures.splitlines()[4:] if not line.startswith("| median")
+                  for c in line.strip("|").split("|")[1:] if c.strip())
+    assert counted == len(falls), failures
 
 
 def _cell(sweep, controller: str, height: float) -> dict:

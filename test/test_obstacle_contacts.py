@@ -1,0 +1,78 @@
+"""Obstacle contacts of a Table I trial (``ldog_tools.obstacle_contacts``) against geometry.
+
+The simulator reports which robot link touched an unperceived obstacle and the obstacle's
+surface normal there; the foot sphere's centre, from pinocchio's kinematics of the true
+state, must then lie one foot radius from the box, on the face the normal names.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ldog_control.robot_model import foot_positions, load_robot
+from ldog_sim.physics import LittleDogSim
+from ldog_sim.sim_config import SimConfig
+from ldog_tools.batch import run_walk
+from ldog_tools.experiment_config import ExperimentConfig
+from ldog_tools.experiment_trials import Trial, trial_spec
+from ldog_tools.obstacle_contacts import NO_CONTACT, face_of, link_part, obstacle_numbers
+from msg_defs import contract
+
+PENETRATION_TOLERANCE = 0.0005
+"""m: PyBullet's contacts allow a little overlap (and report from its collision margin)."""
+TIME_LIMIT = 3.2
+"""s of sim time: past the left front foot's swing over the obstacle in these trials."""
+
+
+def _trial(controller: str, height_cm: float):
+    spec = trial_spec(Trial("table1", controller, 0, height_cm=height_cm), ExperimentConfig.load())
+    sim_config = SimConfig(**spec["sim"])
+    return sim_config, run_walk(sim_config, controller, goal=tuple(spec["goal"]), time_limit=TIME_LIMIT)
+
+
+def _distance_to_box(p: np.ndarray, box) -> float:
+    lo = np.array([box.x - box.sx / 2, box.y - box.sy / 2, box.bottom])
+    hi = np.array([box.x + box.sx / 2, box.y + box.sy / 2, box.top])
+    return float(np.linalg.norm(p - np.clip(p, lo, hi)))
+
+
+@pytest.mark.parametrize("height_cm", [1.0, 4.0])
+def test_first_obstacle_contact_is_where_the_geometry_puts_the_foot(height_cm):
+    sim_config, rec = _trial("LG-F/ID", height_cm)
+    assert rec.obstacle_contacts, "the left feet's swing path crosses the obstacle"
+    with LittleDogSim(sim_config) as sim:
+        (box,) = sim.course.obstacle_boxes
+    robot = load_robot()
+    t, touching = rec.obstacle_contacts[0]
+    i = int(np.flatnonzero(np.isclose(rec.t, t))[0])  # the state of that tick (rows hold the truth)
+    feet = foot_positions(robot, robot.data(), rec.q[i])
+    for link, normal_z in touching:
+        leg, part = link_part(link)
+        assert part == "foot" and leg in ("lf", "lh"), touching  # the obstacle is under the left feet
+        p = feet[contract.LEGS.index(leg)]
+        gap = _distance_to_box(p, box) - robot.foot_radius
+        assert abs(gap) < PENETRATION_TOLERANCE, (link, p, gap)
+        face = face_of(normal_z)
+        below_top = p[2] < box.top - robot.foot_radius / 2
+        assert (face == "side") == below_top or face == "edge", (face, p, box)
+    print(f"{height_cm} cm: first contact {rec.numbers['obstacle_first_contact']} at {t:.3f} s")
+    if height_cm == 1.0:
+        assert rec.numbers["obstacle_first_contact"] == "lf foot on its top in swing"
+
+
+def test_no_obstacle_no_contacts_and_a_fall_is_classified():
+    _, rec = _trial("LG-F/ID", 0.0)
+    assert rec.obstacle_contacts == [] and rec.numbers["obstacle_contact_ticks"] == 0
+    assert rec.numbers["failure_mode"] is None  # walking on
+    fell = obstacle_numbers([], rec.plan, rec.plan_start, "fell", 2.0)
+    assert fell["failure_mode"] == NO_CONTACT and fell["fall_after_contact_s"] is None
+    touched = obstacle_numbers([(1.5, (("lf_lower_leg", 0.0),))], rec.plan, rec.plan_start, "fell", 2.0)
+    assert touched["failure_mode"].startswith("shank on its side in ")
+    assert touched["fall_after_contact_s"] == pytest.approx(0.5)
+
+
+def test_link_parts_and_faces():
+    assert link_part("lf_lower_leg") == ("lf", "shank") and link_part("rh_foot") == ("rh", "foot")
+    assert link_part("body") == ("", "trunk") and link_part("xx_foot") == ("", "trunk")
+    assert [face_of(z) for z in (1.0, 0.99, 0.5, 0.01, -0.02)] == ["top", "top", "edge", "side", "side"]
