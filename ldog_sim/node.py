@@ -1,7 +1,8 @@
 """``ldog_sim``: the simulator as a ROS 2 node (thin: converts, calls the core, publishes).
 
 Publishes per tick: ``/clock``, RobotState (first, it is what the controller waits
-for), JointState, FootForces, Imu, PoseStamped (motion capture), SimStatus; the
+for), JointState, FootForces, Imu, PoseStamped (motion capture), SimStatus, and on ticks
+the robot touches an unperceived obstacle ObstacleContacts (ground truth, for analysis); the
 perceived height map once (latched, and again to each new subscriber: ``msg_defs.latched``).
 Subscribes to TorqueCommand.
 
@@ -31,7 +32,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
-from ldog_msgs.msg import FootForces, HeightMap, RobotState, SimStatus, TorqueCommand
+from ldog_msgs.msg import FootForces, HeightMap, ObstacleContacts, RobotState, SimStatus, TorqueCommand
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -98,6 +99,7 @@ class SimNode(Node):
         self.pub_imu = self.create_publisher(Imu, t.imu, out)
         self.pub_pose = self.create_publisher(PoseStamped, t.base_pose, out)
         self.pub_status = self.create_publisher(SimStatus, t.sim_status, out)
+        self.pub_contacts = self.create_publisher(ObstacleContacts, t.obstacle_contacts, out)
         self.pub_diag = self.create_publisher(DiagnosticArray, t.diagnostics, out)
         self.pub_map = LatchedPublisher(self, HeightMap, t.height_map)  # sent again to each new subscriber
         self.create_subscription(TorqueCommand, t.torque_command, self._on_command, qos)
@@ -266,6 +268,11 @@ class SimNode(Node):
         status.last_rejection, status.fallen = self.last_rejection, s.fallen
         status.base_pose_truth = convert.pose(s.truth_q[:3], s.truth_q[3:7])
         self.pub_status.publish(status)
+        if s.obstacle_contacts:
+            contacts = ObstacleContacts(tick=s.tick, links=[link for link, _ in s.obstacle_contacts],
+                                        normal_z=[float(z) for _, z in s.obstacle_contacts])
+            contacts.header.stamp = stamp
+            self.pub_contacts.publish(contacts)
 
     def _publish_diagnostics(self) -> None:
         arr = DiagnosticArray()

@@ -153,5 +153,6 @@ def walk_numbers(rec: WalkRecord, robot: RobotModel) -> dict:
     feet, com = kinematics(robot, rec.q)
     out.update(plan_tracking_numbers(rec.plan, rec.t - rec.plan_start, feet, com))
     out["feedforward_share"] = feedforward_share(rec.tau_ff, rec.tau - rec.tau_ff)
-    out.update(obstacle_numbers(rec.obstacle_contacts, rec.plan, rec.plan_start, rec.outcome, out["sim_time_s"]))
+    out.update(obstacle_numbers(rec.obstacle_contacts, rec.plan, rec.plan_start, rec.outcome == "fell",
+                                out["sim_time_s"]))
     return out

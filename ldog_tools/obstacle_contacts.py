@@ -3,7 +3,7 @@ face, in which phase of that leg, and how long after that the robot fell (number
 paper reports only pass/fail, to explain the failures).
 
 Input: the simulator's ground-truth contacts with obstacles (``SimState.obstacle_contacts``,
-per tick: (robot link, z of the obstacle's surface normal)) and the plan, whose
+or ``/ldog/obstacle_contacts`` in a bag; per tick: (robot link, z of the obstacle's surface normal)) and the plan, whose
 ``stance_at`` gives each leg's planned phase. No ROS, no PyBullet.
 """
 
@@ -71,14 +71,14 @@ def first_contact(contacts: list[tuple[float, tuple[tuple[str, float], ...]]], p
     return FirstContact(float(t), leg, part, face, phase)
 
 
-def obstacle_numbers(contacts: list, plan, plan_start: float, outcome: str, t_end: float) -> dict:
+def obstacle_numbers(contacts: list, plan, plan_start: float, fell: bool, t_end: float) -> dict:
     """The trial's obstacle figures (JSON-able): first contact, ticks in contact, the failure mode of a fall."""
     first = first_contact(contacts, plan, plan_start)
     out: dict = {"obstacle_contact_ticks": len(contacts),
                  "obstacle_first_contact": None if first is None else f"{first.leg or TRUNK} {first.label}",
                  "obstacle_first_contact_s": None if first is None else first.t,
                  "fall_after_contact_s": None, "failure_mode": None}
-    if outcome == "fell":
+    if fell:
         out["failure_mode"] = NO_CONTACT if first is None else first.label
         if first is not None:
             out["fall_after_contact_s"] = float(t_end - first.t)

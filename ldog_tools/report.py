@@ -45,6 +45,9 @@ class RunData:
     diag: dict[str, np.ndarray] = field(default_factory=dict)
     plan: object | None = None
     plan_start: float = 0.0
+    obstacle_contacts: list | None = None
+    """(sim time, ((link, normal z), ...)) of each tick the robot touched an unperceived obstacle;
+    None if the bag has no obstacle-contacts topic (recorded before it existed, or not recorded)."""
     counts: dict[str, int] = field(default_factory=dict)
     truncated: bool = False
     warnings: list[str] = field(default_factory=list)
@@ -62,8 +65,9 @@ def load_run(bag: Path) -> RunData:
     classes = {t: message_class(types[t]) for t in types}
     state_rows, truth_rows, diag_rows = [], [], {}
     fallen, missed, rejected, plan, plan_start = False, 0, 0, None, 0.0
+    contacts: dict[float, tuple] = {}  # by sim time
     wanted = [contract.TOPICS.robot_state, contract.TOPICS.sim_status, contract.TOPICS.controller_diagnostics,
-              contract.TOPICS.plan]
+              contract.TOPICS.obstacle_contacts, contract.TOPICS.plan]
     for m in reader.messages([t for t in wanted if t in types]):
         msg = deserialize_message(m.data, classes[m.topic])
         if m.topic == contract.TOPICS.robot_state:
@@ -75,6 +79,8 @@ def load_run(bag: Path) -> RunData:
             truth_rows.append((convert.seconds(msg.header.stamp), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)))
             fallen |= msg.fallen
             missed, rejected = msg.missed_commands, msg.rejected_commands
+        elif m.topic == contract.TOPICS.obstacle_contacts:
+            contacts[convert.seconds(msg.header.stamp)] = tuple(zip(msg.links, msg.normal_z, strict=True))
         elif m.topic == contract.TOPICS.controller_diagnostics:
             if len(msg.tau_feedforward) != len(contract.JOINT_NAMES):
                 continue  # a safety-state tick (damping only): no terms to plot
@@ -102,7 +108,9 @@ def load_run(bag: Path) -> RunData:
         truth_pos=np.array([r[1] for r in truth_rows]).reshape(-1, 3),
         truth_quat=np.array([r[2] for r in truth_rows]).reshape(-1, 4),
         truth_t=np.array([r[0] for r in truth_rows]), fallen=fallen, missed=missed, rejected=rejected,
-        diag=diag, plan=plan, plan_start=plan_start, counts={k: v.count for k, v in reader.topics.items()},
+        diag=diag, plan=plan, plan_start=plan_start,
+        obstacle_contacts=sorted(contacts.items()) if contract.TOPICS.obstacle_contacts in types else None,
+        counts={k: v.count for k, v in reader.topics.items()},
         truncated=reader.truncated, warnings=list(reader.warnings))
 
 
@@ -125,6 +133,7 @@ def _rpy(quat: np.ndarray) -> np.ndarray:
 def compute_numbers(run: RunData) -> dict:
     from ldog_control.robot_model import load_robot
     from ldog_tools.metrics import feedforward_share, kinematics, plan_tracking_numbers
+    from ldog_tools.obstacle_contacts import obstacle_numbers
 
     robot = load_robot()
     feet, com = kinematics(robot, run.q)
@@ -136,6 +145,8 @@ def compute_numbers(run: RunData) -> dict:
     }
     if run.plan is not None:
         out.update(plan_tracking_numbers(run.plan, run.t - run.plan_start, feet, com))
+    if len(run.t) and run.obstacle_contacts is not None:
+        out.update(obstacle_numbers(run.obstacle_contacts, run.plan, run.plan_start, run.fallen, float(run.t[-1])))
     if "tau_feedforward" in run.diag:
         d = run.diag
         out["feedforward_share"] = feedforward_share(d["tau_feedforward"],

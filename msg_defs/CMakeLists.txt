@@ -30,6 +30,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WalkPlan.msg"
   "msg/ControllerDiagnostics.msg"
   "msg/SimStatus.msg"
+  "msg/ObstacleContacts.msg"
   "msg/HeightMap.msg"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs
 )

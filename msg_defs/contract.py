@@ -47,6 +47,7 @@ class Topics:
     base_pose: str = "/ldog/base_pose"
     robot_state: str = "/ldog/robot_state"
     sim_status: str = "/ldog/sim_status"
+    obstacle_contacts: str = "/ldog/obstacle_contacts"
     torque_command: str = "/ldog/torque_command"
     controller_diagnostics: str = "/ldog/controller_diagnostics"
     plan: str = "/ldog/plan"
@@ -113,6 +114,7 @@ TOPIC_TYPES: dict[str, str] = {
     TOPICS.base_pose: "geometry_msgs/msg/PoseStamped",
     TOPICS.robot_state: "ldog_msgs/msg/RobotState",
     TOPICS.sim_status: "ldog_msgs/msg/SimStatus",
+    TOPICS.obstacle_contacts: "ldog_msgs/msg/ObstacleContacts",
     TOPICS.torque_command: "ldog_msgs/msg/TorqueCommand",
     TOPICS.controller_diagnostics: "ldog_msgs/msg/ControllerDiagnostics",
     TOPICS.plan: "ldog_msgs/msg/WalkPlan",

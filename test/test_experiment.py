@@ -290,13 +290,14 @@ def test_config_refuses_unknown_keys(tmp_path, cfg):
 
 
 def test_ros_runners_agree_and_record_a_bag(tmp_path, cfg):
-    """One short trial (LG-PD falls within seconds) as separate node processes and composed:
-    the same lockstep messages, so the same numbers from their MCAP bags; in-process (no ROS)
-    runs the same cores and falls too."""
+    """One short trial (LG-PD falls within seconds, after its left front foot touched the 1 cm box)
+    as separate node processes and composed: the same lockstep messages, so the same numbers from
+    their MCAP bags (the obstacle contacts from SimStatus); in-process (no ROS) runs the same cores
+    and falls too, after the same first contact."""
     results = {}
     for runner in ("processes", "composed", "inprocess"):
         out = tmp_path / runner
-        _run("table1", "--controllers", "LG-PD", "--heights", "0", "--trials", "1", "--jobs", "1",
+        _run("table1", "--controllers", "LG-PD", "--heights", "1", "--trials", "1", "--jobs", "1",
              "--runner", runner, "--out", str(out))
         (result_file,) = (out / "trials").glob("*.json")
         results[runner] = json.loads(result_file.read_text())
@@ -310,6 +311,11 @@ def test_ros_runners_agree_and_record_a_bag(tmp_path, cfg):
     # timing, so the numbers over the whole bag agree only to the motion of those ticks
     assert sep["numbers"]["distance_m"] == pytest.approx(com["numbers"]["distance_m"], abs=AFTER_FALL_TOLERANCE)
     assert sep["numbers"]["sim_time_s"] == pytest.approx(com["numbers"]["sim_time_s"], abs=AFTER_FALL_TIME)
+    first = {r: results[r]["numbers"]["obstacle_first_contact"] for r in results}
+    assert first["processes"] is not None and len(set(first.values())) == 1, first
+    assert sep["numbers"]["obstacle_first_contact_s"] == com["numbers"]["obstacle_first_contact_s"]
+    modes = {r["numbers"]["failure_mode"] for r in (sep, com, results["inprocess"])}
+    assert modes == {first["processes"].split(" ", 1)[1]}, modes  # "lf foot on ..." -> "foot on ..."
     bag = tmp_path / "processes" / sep["bag"]
     assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.mcap"))
 

@@ -40,6 +40,10 @@ WARMUP_TICKS = 250
 SAFE_TICKS_SEEN = 150
 """Ticks of safe stop watched before the controller is restarted."""
 RESUMED_TICKS = 250
+RESUME_STALL_MISSES = 2
+"""Missed commands allowed over RESUMED_TICKS after a restarted controller took over: a host stall of the
+new process longer than COMMAND_TIMEOUT costs one safe tick (a seventh-session clean-clone run, with a build
+running beside it, saw 1); a lockstep loop that did not resume would miss every one of RESUMED_TICKS."""
 STAND_DRIFT = 0.01
 """A restarted controller holds the posture it finds within this body height (m) over RESUMED_TICKS. Under the
 sim's damping-only safe stop LittleDog sits down: body 0.159 -> 0.048 m in ~0.45 s, joints up to 5 rad/s
@@ -216,7 +220,8 @@ def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_takes_o
         missed_at_resume = probe.status.missed_commands
         ros_util.wait_for(lambda: probe.tick >= resumed + RESUMED_TICKS, STARTUP_TIMEOUT, "ticks after the restart",
                           poll=probe.spin, procs=(sim, ctrl2, rec))
-        assert probe.status.missed_commands == missed_at_resume, "lockstep did not resume cleanly"
+        missed_after = probe.status.missed_commands - missed_at_resume
+        assert missed_after <= RESUME_STALL_MISSES, f"lockstep did not resume cleanly: {missed_after} missed"
         assert rec.stop() == 0
     finally:
         probe.close()
