@@ -66,6 +66,7 @@ def load_run(bag: Path) -> RunData:
     state_rows, truth_rows, diag_rows = [], [], {}
     fallen, missed, rejected, plan, plan_start = False, 0, 0, None, 0.0
     contacts: dict[float, tuple] = {}  # by sim time
+    skipped: list[str] = []
     wanted = [contract.TOPICS.robot_state, contract.TOPICS.sim_status, contract.TOPICS.controller_diagnostics,
               contract.TOPICS.obstacle_contacts, contract.TOPICS.plan]
     for m in reader.messages([t for t in wanted if t in types]):
@@ -80,6 +81,10 @@ def load_run(bag: Path) -> RunData:
             fallen |= msg.fallen
             missed, rejected = msg.missed_commands, msg.rejected_commands
         elif m.topic == contract.TOPICS.obstacle_contacts:
+            if len(msg.links) != len(msg.normal_z):
+                skipped.append(f"{m.topic} at tick {msg.tick}: {len(msg.links)} links but "
+                               f"{len(msg.normal_z)} normals; message skipped")
+                continue
             contacts[convert.seconds(msg.header.stamp)] = tuple(zip(msg.links, msg.normal_z, strict=True))
         elif m.topic == contract.TOPICS.controller_diagnostics:
             if len(msg.tau_feedforward) != len(contract.JOINT_NAMES):
@@ -111,7 +116,7 @@ def load_run(bag: Path) -> RunData:
         diag=diag, plan=plan, plan_start=plan_start,
         obstacle_contacts=sorted(contacts.items()) if contract.TOPICS.obstacle_contacts in types else None,
         counts={k: v.count for k, v in reader.topics.items()},
-        truncated=reader.truncated, warnings=list(reader.warnings))
+        truncated=reader.truncated, warnings=[*reader.warnings, *skipped])
 
 
 @dataclass

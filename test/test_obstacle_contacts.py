@@ -76,3 +76,38 @@ def test_link_parts_and_faces():
     assert link_part("lf_lower_leg") == ("lf", "shank") and link_part("rh_foot") == ("rh", "foot")
     assert link_part("body") == ("", "trunk") and link_part("xx_foot") == ("", "trunk")
     assert [face_of(z) for z in (1.0, 0.99, 0.5, 0.01, -0.02)] == ["top", "top", "edge", "side", "side"]
+
+
+def test_report_reads_contacts_from_a_bag_and_skips_a_malformed_one(tmp_path):
+    from ldog_msgs.msg import ObstacleContacts, RobotState
+    from rclpy.serialization import serialize_message
+
+    from ldog_tools.bag import BagWriter
+    from ldog_tools.report import load_run
+    from msg_defs.contract import TOPIC_TYPES, TOPICS, sensor_qos
+    from msg_defs.convert import stamp
+
+    t0 = 1_700_000_000_000_000_000
+
+    def write_states(writer: BagWriter, topics: tuple[str, ...]) -> None:
+        for topic in topics:
+            writer.add_topic(topic, TOPIC_TYPES[topic], [sensor_qos()])
+        for tick in range(3):
+            state = RobotState(tick=tick, q=[0.0] * contract.NQ, v=[0.0] * contract.NV, foot_forces=[0.0] * 12)
+            state.header.stamp = stamp(0.002 * tick)
+            writer.write(TOPICS.robot_state, serialize_message(state), t0 + tick)
+
+    with BagWriter(tmp_path / "old") as writer:  # a bag from before the topic existed
+        write_states(writer, (TOPICS.robot_state,))
+    assert load_run(tmp_path / "old").obstacle_contacts is None  # unknown, not "no contact"
+    with BagWriter(tmp_path / "bag") as writer:
+        write_states(writer, (TOPICS.robot_state, TOPICS.obstacle_contacts))
+        good = ObstacleContacts(tick=1, links=["lf_foot"], normal_z=[1.0])
+        good.header.stamp = stamp(0.002)
+        bad = ObstacleContacts(tick=2, links=["lf_foot", "lf_lower_leg"], normal_z=[0.0])
+        bad.header.stamp = stamp(0.004)
+        for i, msg in enumerate((good, bad)):
+            writer.write(TOPICS.obstacle_contacts, serialize_message(msg), t0 + 10 + i)
+    run = load_run(tmp_path / "bag")
+    assert run.obstacle_contacts == [(pytest.approx(0.002), (("lf_foot", 1.0),))]
+    assert any("2 links but 1 normals" in w for w in run.warnings), run.warnings
