@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import collections
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
@@ -248,9 +248,7 @@ class LittleDogSim:
         forces = [[f / n for f in foot] for foot in forces]
         v_before = self._last_v_W
         self._tick += 1
-        state = self._measure(forces, v_before)
-        if touching:
-            state = replace(state, obstacle_contacts=tuple(touching))
+        state = self._measure(forces, v_before, tuple(touching))
         self._history.append(state)
         return self._history[0]
 
@@ -278,8 +276,10 @@ class LittleDogSim:
             for a in range(3):
                 acc[a] += fn * n[a] - f1 * d1[a] - f2 * d2[a]
 
-    def _measure(self, forces: list[list[float]], v_before_W: np.ndarray) -> SimState:
-        """The sensors' view of the state after a tick; ``v_before_W`` the body COM velocity a tick ago."""
+    def _measure(self, forces: list[list[float]], v_before_W: np.ndarray,
+                 obstacle_contacts: tuple[tuple[str, float], ...] = ()) -> SimState:
+        """The sensors' view of the state after a tick; ``v_before_W`` the body COM velocity a tick ago,
+        ``obstacle_contacts`` the ground truth passed through (``SimState.obstacle_contacts``)."""
         c = self.config
         q, v, R_WB, v_W_com = self._true_state()
         noise = self._noise()
@@ -306,7 +306,7 @@ class LittleDogSim:
             tick=self._tick, t=self._tick * c.control_period, q=qm, v=vm, tau_measured=self._tau.copy(),
             foot_forces=fm, contact=contact, imu_quat=quat.copy(), imu_gyro=gyro, imu_accel=accel,
             mocap_position=mocap, mocap_quat=quat.copy(), truth_q=q, truth_v=v,
-            fallen=self._fallen(q, float(R_WB[2, 2])),
+            fallen=self._fallen(q, float(R_WB[2, 2])), obstacle_contacts=obstacle_contacts,
         )
 
     def _noise(self) -> dict[str, np.ndarray]:

@@ -28,7 +28,7 @@ TRIAL_COLUMNS = ("id", "experiment", "controller", "course", "height_cm", "model
                  "obstacle_first_contact_s", "fall_after_contact_s", "failure_mode", "ticks", "wall_s")
 MM_PER_M = 1000.0
 UNKNOWN_FAILURE_MODE = "unknown (no contact record)"
-"""A fall whose trial has no obstacle-contact record (the ROS runners' bags do not carry it)."""
+"""A fall whose trial has no obstacle-contact record (a bag recorded without ``/ldog/obstacle_contacts``)."""
 PASS_CMAP = "RdYlGn"
 
 
@@ -54,10 +54,7 @@ def trial_row(result: dict) -> dict:
     speed = MM_PER_M * n.get("distance_m", 0.0) / walk_time if walk_time > 0 else None
     row = {"id": result["id"], **t, "outcome": result["outcome"], "passed": result["passed"], "speed_mm_s": speed,
            "ticks": result["ticks"], "wall_s": result["wall_s"]}
-    row.update({k: n.get(k) for k in ("distance_m", "sim_time_s", "foothold_error_mm_mean", "foothold_error_mm_max",
-                                       "feedforward_share", "obstacle_first_contact", "obstacle_first_contact_s",
-                                       "fall_after_contact_s", "failure_mode")})
-    return {k: row.get(k) for k in TRIAL_COLUMNS}
+    return {k: row[k] if k in row else n.get(k) for k in TRIAL_COLUMNS}  # the rest from the trial's numbers
 
 
 def aggregate(rows: list[dict], keys: tuple[str, ...]) -> list[dict]:
@@ -145,10 +142,10 @@ def _failure_mode(row: dict) -> str:
 def failure_modes_md(rows: list[dict], cols: list[str]) -> str:
     """Falls with an obstacle, per controller, by where the robot first touched it (``obstacle_contacts``)."""
     falls = [r for r in rows if r["height_cm"] and r["outcome"] == "fell"]
-    counts = Counter((_failure_mode(r), r["controller"]) for r in falls)
-    totals = Counter(_failure_mode(r) for r in falls)
     if not falls:
         return ""
+    counts = Counter((_failure_mode(r), r["controller"]) for r in falls)
+    totals = Counter(_failure_mode(r) for r in falls)
 
     def median_fall(c: str) -> str:
         after = [r["fall_after_contact_s"] for r in falls
