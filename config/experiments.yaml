@@ -38,6 +38,11 @@ ldog_experiment:
     heights_cm: [1, 2, 3, 4, 5, 6, 7]
     trials: 3
     first_seed: 0
+    # Swing clearance of the Table I walks (planner `clearance`, foot bottom above the perceived,
+    # flat ground): the swing passes over the tallest box, so the foot comes down on the
+    # unperceived box (the paper's test: an unexpected foothold height) instead of striking its
+    # side. With config/planner.yaml's 0.025 every swing hits the side from 3 cm (README "Experiments").
+    swing_clearance: 0.06     # m
   quick:
     # `--quick` (tests, CI): 3 controllers x 3 heights x 1 trial; 0 cm (no obstacle) is the
     # reference walk: LG-F/ID reaches the goal there, LG-PD cannot take a step

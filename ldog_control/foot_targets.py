@@ -21,6 +21,16 @@ keep that consistent with a robot whose feet do not land exactly on the plan:
   made HG-PD fall on flat ground in 3/3 trials: its feet still slide when they touch down.)
   A stance foot that is not loaded yet (a late touch-down) aims at its planned foothold:
   it must be driven down to the ground, not held where it hangs.
+- **Early touch-down** [choice]: a swing foot that is loaded from below (vertical force above
+  ``ANCHOR_MIN_FORCE`` and larger than the horizontal) while its planned path goes down has
+  landed on something the map does not show. Its target stops descending there (height
+  held, no vertical velocity or acceleration) and the stance that follows keeps that height.
+  (Without it, LG-F/ID on a 2 cm box: the swing target went on 2 cm into the box for the
+  last 40 ms of the swing, the leg pushed the body up and rolled it 2.7°, and at the planned
+  touch-down the target jumped back up to the touch-down height; the foot sprang 2.8 cm off
+  the box and slid off its edge.) A foot pressed against a box's side (mostly horizontal
+  force) or hit while not descending follows its plan as before; ``early_touchdown=False``
+  restores the old behaviour.
 - **Lift-off blending**: a swing starts where the foot really is. The offset between the
   actual lift-off point and the planned one fades out over the swing with a quintic
   (zero velocity and acceleration at both ends), so the foot still touches down on the
@@ -47,6 +57,11 @@ SPEED_WINDOW_TICKS = 10
 0.2 mm per tick (motion capture) then reads as at most ~1.4 cm/s instead of 14 cm/s."""
 
 
+def _supports(f: list[float]) -> bool:
+    """A foot force that carries the foot from below: loaded, and more vertical than horizontal."""
+    return f[2] > ANCHOR_MIN_FORCE and f[2] * f[2] >= f[0] * f[0] + f[1] * f[1]
+
+
 def quintic_fade(s: float, duration: float) -> tuple[float, float, float]:
     """w(s) = 1 - (10 s^3 - 15 s^4 + 6 s^5) for s in [0, 1], and dw/dt, d2w/dt2 for s = t / duration."""
     if s >= 1.0:
@@ -65,7 +80,8 @@ class FootTargets:
     cost would be most of the time.
     """
 
-    def __init__(self, num_feet: int) -> None:
+    def __init__(self, num_feet: int, early_touchdown: bool = True) -> None:
+        self.early_touchdown = early_touchdown
         self.anchors = [[0.0, 0.0, 0.0] for _ in range(num_feet)]
         self.anchored = [False] * num_feet
         self._was_stance = [True] * num_feet
@@ -92,10 +108,10 @@ class FootTargets:
                 start = self.anchors[i] if self.anchored[i] else feet[i]
                 self._swing_offset[i] = [start[j] - feet[i][j] for j in range(3)]
                 self._swing_window[i] = swing_window(i, t)
-            self._was_stance[i] = on
-            if not on:
                 self.anchored[i] = False  # a swing ends the foot's anchor
                 self._touch_z[i] = None
+            self._was_stance[i] = on
+            if not on:
                 t0, t1 = self._swing_window[i]
                 w, dw, ddw = quintic_fade((t - t0) / (t1 - t0), t1 - t0)
                 if w:
@@ -106,6 +122,14 @@ class FootTargets:
                         feet[i][j] += w * off[j]
                         v_feet[i, j] += dw * off[j]
                         a_feet[i, j] += ddw * off[j]
+                if self.early_touchdown:
+                    if self._touch_z[i] is None and target.v_W_feet[i, 2] < 0.0 and _supports(f):
+                        self._touch_z[i] = p[2]  # an early touch-down on its way down
+                    if self._touch_z[i] is not None and feet[i][2] < self._touch_z[i]:
+                        if v_feet is None:
+                            v_feet, a_feet = target.v_W_feet.copy(), target.a_W_feet.copy()
+                        feet[i][2] = self._touch_z[i]  # stop the descent where the foot is standing
+                        v_feet[i, 2] = a_feet[i, 2] = 0.0
                 continue
             if math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) > ANCHOR_MIN_FORCE:  # loaded
                 if self._touch_z[i] is None:

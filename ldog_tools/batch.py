@@ -56,7 +56,13 @@ class WalkRecord:
 
 
 def default_planner_params() -> PlannerParams:
-    return PlannerParams.from_params(planner_section(node_parameters("planner", "ldog_planner")))
+    return planner_params_with({})
+
+
+def planner_params_with(overrides: dict) -> PlannerParams:
+    """config/planner.yaml's planner parameters with ``overrides`` (its keys) replaced; ConfigError
+    names an unknown key or a bad value."""
+    return PlannerParams.from_params(planner_section(node_parameters("planner", "ldog_planner")) | overrides)
 
 
 def default_controller_params() -> dict:

@@ -179,6 +179,8 @@ def parser() -> argparse.ArgumentParser:
         s = sub.add_parser(cmd, help=f"run the {cmd} experiment")
         if cmd == "table1":
             s.add_argument("--heights", help="unperceived obstacle heights in cm, e.g. 1,2,3 (default 1..7)")
+            s.add_argument("--swing-clearance", type=float, metavar="M",
+                           help="swing clearance of the walks, m (default: experiments.yaml table1.swing_clearance)")
         s.add_argument("--controllers", help="all, or a comma-separated list such as HG-PD,LG-F/ID")
         s.add_argument("--trials", type=int, help="trials (seeds 0..N-1) per cell")
         s.add_argument("--seeds", help="explicit seeds instead of --trials: 0,1,2 or 0-9")
@@ -210,6 +212,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = ExperimentConfig.load(args.config)
         if getattr(args, "sim_param", None):
             cfg = replace(cfg, sim=cfg.sim.with_params(parse_key_values(args.sim_param, "--sim-param")))
+        if getattr(args, "swing_clearance", None) is not None:
+            cfg = replace(cfg, table1=replace(cfg.table1, swing_clearance=args.swing_clearance))
         if args.cmd == "merge":
             return cmd_merge(args)
         if args.cmd == "tracking":

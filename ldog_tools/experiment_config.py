@@ -21,6 +21,8 @@ MAX_HEIGHT_CM = 10.0
 """The simulator accepts unperceived obstacles up to 0.10 m (ldog_sim.sim_config.RANGES)."""
 MAX_TRIALS = 1000
 MAX_JITTER = 0.1
+MAX_SWING_CLEARANCE = 0.2
+"""m, ldog_planner.swing.SwingParams' range for ``clearance``."""
 CM = 0.01
 
 
@@ -143,11 +145,17 @@ class Table1Settings:
     heights_cm: tuple[float, ...]
     trials: int
     first_seed: int
+    swing_clearance: float
 
     def __post_init__(self) -> None:
         check_heights("table1.heights_cm", self.heights_cm)
         check_count("table1.trials", self.trials)
         check_count("table1.first_seed", self.first_seed, 0, 2**31 - 1 - MAX_TRIALS)
+        check_range("table1.swing_clearance", self.swing_clearance, 0.0, MAX_SWING_CLEARANCE)
+
+    def planner_overrides(self) -> dict:
+        """The planner parameters (config/planner.yaml keys) a Table I trial sets."""
+        return {"clearance": float(self.swing_clearance)}
 
 
 @dataclass(frozen=True)

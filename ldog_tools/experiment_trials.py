@@ -125,7 +125,9 @@ def trial_spec(trial: Trial, cfg: ExperimentConfig) -> dict:
         if trial.push_impulse > 0:
             push = [p.time, (PUSH_AXIS * trial.push_impulse / p.duration).tolist(), p.duration]
         time_limit = p.time + p.survive
-    return {"trial": asdict(trial), "sim": asdict(sim), "goal": goal, "time_limit": time_limit, "push": push,
+    planner = cfg.table1.planner_overrides() if trial.experiment == "table1" else {}
+    return {"trial": asdict(trial), "sim": asdict(sim), "planner": planner, "goal": goal, "time_limit": time_limit,
+            "push": push,
             "model_error": {"scale_error": trial.model_error, "com_offset_B": [trial.com_offset_x, 0.0, 0.0]}}
 
 
@@ -183,7 +185,7 @@ def run_trial_ros(trial: Trial, cfg: ExperimentConfig, out: Path, composed: bool
     """Run one trial through ``ldog_walk`` (ROS nodes, recorded to MCAP); its numbers come from the bag."""
     from ldog_planner.node_keys import default_start_delay
     from ldog_sim.physics import LittleDogSim
-    from ldog_tools.batch import initial_plan, plan_time_limit
+    from ldog_tools.batch import initial_plan, plan_time_limit, planner_params_with
     from ldog_tools.report import compute_numbers, load_run
     from ldog_tools.walk import BAG_DIR, OPTION_OWNED_SIM_PARAMS, WalkOptions, walk
 
@@ -194,7 +196,8 @@ def run_trial_ros(trial: Trial, cfg: ExperimentConfig, out: Path, composed: bool
         robot = load_robot()
         probe = LittleDogSim(sim, robot)
         try:
-            plan = initial_plan(probe, probe.reset().q, tuple(spec["goal"]), robot)
+            plan = initial_plan(probe, probe.reset().q, tuple(spec["goal"]), robot,
+                                planner_params_with(spec["planner"]))
         finally:
             probe.close()
         time_limit = plan_time_limit(plan, default_start_delay())
@@ -208,7 +211,8 @@ def run_trial_ros(trial: Trial, cfg: ExperimentConfig, out: Path, composed: bool
     opts = WalkOptions(course=sim.course, goal_x=spec["goal"][0], goal_y=spec["goal"][1],
                        controller=trial.controller, obstacle_height=sim.obstacle_height,
                        obstacle_x=sim.obstacle_x, obstacle_y=sim.obstacle_y, seed=sim.seed, composed=composed,
-                       out=run_dir, duration=float(time_limit), report=False, sim_overrides=overrides)
+                       out=run_dir, duration=float(time_limit), report=False, sim_overrides=overrides,
+                       planner_overrides=spec["planner"])
     t0 = time.perf_counter()
     res = walk(opts)
     wall = time.perf_counter() - t0
@@ -223,7 +227,7 @@ def run_trial_ros(trial: Trial, cfg: ExperimentConfig, out: Path, composed: bool
 
 def run_trial(trial: Trial, cfg: ExperimentConfig, out: Path, bags: bool, runner: str = "inprocess") -> dict:
     """Run one trial, write its bag and result file; the result."""
-    from ldog_tools.batch import run_walk
+    from ldog_tools.batch import planner_params_with, run_walk
 
     if check_runner(runner, trial.experiment) != "inprocess":
         return run_trial_ros(trial, cfg, out, composed=runner == "composed")
@@ -236,6 +240,7 @@ def run_trial(trial: Trial, cfg: ExperimentConfig, out: Path, bags: bool, runner
     t0 = time.perf_counter()
     rec = run_walk(SimConfig(**spec["sim"]), trial.controller, goal=tuple(spec["goal"]),
                    time_limit=spec["time_limit"], controller_robot=controller_robot,
+                   planner_params=planner_params_with(spec["planner"]),
                    push=None if push is None else (push[0], np.asarray(push[1]), push[2]))
     wall = time.perf_counter() - t0
     bag = ""

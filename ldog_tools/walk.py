@@ -58,6 +58,8 @@ class WalkOptions:
     report: bool = True
     sim_overrides: dict = field(default_factory=dict)
     """Further ``ldog_sim`` parameters (config/sim.yaml keys), e.g. {"joint_damping": 0.02}."""
+    planner_overrides: dict = field(default_factory=dict)
+    """Planner parameters (config/planner.yaml keys of PlannerParams), e.g. {"clearance": 0.08}."""
 
     def __post_init__(self) -> None:
         from ldog_control.control_law import VARIANT_NAMES
@@ -79,6 +81,13 @@ class WalkOptions:
         from ldog_sim.sim_config import SimConfig
 
         SimConfig.from_params(self.sim_params())  # names the bad key or value (type, range)
+        if self.planner_overrides:  # the same for the planner's
+            from ldog_planner.node_keys import planner_section
+            from ldog_planner.plan import PlannerParams
+            from msg_defs.resources import node_parameters
+
+            PlannerParams.from_params(planner_section(node_parameters("planner", "ldog_planner"))
+                                      | self.planner_overrides)
 
     @property
     def goal(self) -> tuple[float, float]:
@@ -99,7 +108,7 @@ class WalkOptions:
 
     def planner_params(self) -> dict:
         gx, gy = self.goal
-        return {"goal_x": float(gx), "goal_y": float(gy)}
+        return {"goal_x": float(gx), "goal_y": float(gy)} | dict(self.planner_overrides)
 
     def controller_params(self) -> dict:
         return {"variant": self.controller, "wait_for_plan": True}

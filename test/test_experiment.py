@@ -155,11 +155,12 @@ def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
 
 def test_findings_low_gain_id_passes_an_obstacle_that_high_gain_pd_fails(sweep):
     """Paper Sec. V (Table I): lower gains tolerate higher unperceived obstacles, LG-F/ID most.
-    Measured here (README "Experiments", 3 seeds): at 1 cm LG-F/ID passes 3/3, HG-PD 0/3, while
-    both reach the goal without the obstacle; from 2 cm on both fail."""
-    hg_pd, lg_fid = (_cell(sweep, c, 1.0) for c in ("HG-PD", "LG-F/ID"))
+    Measured here (README "Experiments", 3 seeds, the Table I swing over the box): HG-PD passes
+    0-2 cm 2/3 and 3 cm 0/3, LG-F/ID 0-4 cm 3/3. Seed 0 (the --quick sweep): both reach the
+    goal without the obstacle, and at 3 cm LG-F/ID reaches it while HG-PD falls."""
+    hg_pd, lg_fid = (_cell(sweep, c, 3.0) for c in ("HG-PD", "LG-F/ID"))
     flat = [_cell(sweep, c, 0.0)["outcome"] for c in ("HG-PD", "LG-F/ID")]
-    seen = (f"1 cm: HG-PD {hg_pd['outcome']} after {hg_pd['numbers']['distance_m']:.3f} m, LG-F/ID "
+    seen = (f"3 cm: HG-PD {hg_pd['outcome']} after {hg_pd['numbers']['distance_m']:.3f} m, LG-F/ID "
             f"{lg_fid['outcome']} after {lg_fid['numbers']['distance_m']:.3f} m; 0 cm: {flat}")
     assert flat == ["goal", "goal"], seen
     assert lg_fid["outcome"] == "goal" and hg_pd["outcome"] == "fell", seen
@@ -174,10 +175,14 @@ def test_findings_mg_pd_walks_with_joint_damping_only(cfg, tmp_path):
     """Paper Sec. V: with MG, PD alone still walks fairly well. Measured here (README
     "Experiments", 3 seeds each): with ideal joints MG-PD falls on flat ground (its stance
     bounces: foot forces up to 39-104 N on a 27 N robot); with 0.02 N m s/rad of joint damping
-    it reaches the goal. Seed 0 of both, through the sweep's own trial runner."""
+    it reaches the goal. Seed 0 of both, through the sweep's own trial runner, with the
+    planner's own swing clearance (as the README's damped table): with Table I's higher swing
+    the damped MG-PD falls too (0.13 m)."""
+    from ldog_tools.batch import default_planner_params
     from ldog_tools.experiment_trials import run_trial
 
     trial = Trial("table1", "MG-PD", 0, height_cm=0.0)
+    cfg = replace(cfg, table1=replace(cfg.table1, swing_clearance=default_planner_params().swing.clearance))
     damped = replace(cfg, sim=cfg.sim.with_params({"joint_damping": JOINT_DAMPING}))
     ideal, damp = (run_trial(trial, c, tmp_path / name, bags=False) for c, name in ((cfg, "ideal"), (damped, "damped")))
     seen = (f"MG-PD 0 cm: ideal joints {ideal['outcome']} after {ideal['numbers']['distance_m']:.3f} m; "
@@ -238,6 +243,29 @@ def test_sim_params_reach_every_trial_and_only_what_they_name(cfg):
         changed = {k for k in spec["sim"] if spec["sim"][k] != plain["sim"][k]}
         assert changed == {"joint_damping", "latency_ticks"}  # the trial's own variation is untouched
         assert SimConfig(**spec["sim"]).joint_damping == 0.02
+
+
+def test_table1_swing_clearance_reaches_both_runners_and_only_table1(cfg):
+    """Table I walks swing over the box (table1.swing_clearance); other experiments keep the
+    planner's default. The in-process runner and the ROS planner node get the same value."""
+    from ldog_tools.batch import default_planner_params, planner_params_with
+    from ldog_tools.walk import WalkOptions
+
+    clearance = cfg.table1.swing_clearance
+    assert clearance != default_planner_params().swing.clearance  # else this test proves nothing
+    spec = trial_spec(Trial("table1", "LG-F/ID", 0, height_cm=3.0), cfg)
+    assert spec["planner"] == {"clearance": clearance}
+    assert planner_params_with(spec["planner"]).swing.clearance == clearance
+    assert trial_spec(Trial("terrains", "LG-F/ID", 0, course="steps"), cfg)["planner"] == {}
+    assert trial_spec(Trial("mismatch", "LG-ID", 0, height_cm=0.0), cfg)["planner"] == {}
+    opts = WalkOptions(planner_overrides=spec["planner"], report=False)
+    assert opts.planner_params()["clearance"] == clearance
+    other = replace(cfg, table1=replace(cfg.table1, swing_clearance=0.03))
+    assert trial_spec(Trial("table1", "LG-F/ID", 0, height_cm=3.0), other)["planner"] == {"clearance": 0.03}
+    with pytest.raises(ConfigError, match="swing_clearance"):
+        replace(cfg.table1, swing_clearance=0.5)
+    with pytest.raises(ConfigError, match="clearence"):
+        WalkOptions(planner_overrides={"clearence": 0.05}, report=False)
 
 
 @pytest.mark.parametrize("error", [-0.3, 0.15, 0.3])

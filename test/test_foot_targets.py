@@ -129,3 +129,56 @@ def test_a_foot_landing_high_keeps_its_touch_down_height_even_while_moving():
     for k in range(5, 5 + 12):  # comes to rest: anchored where it stands
         out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), sliding, _forces(), k * DT, None)
     np.testing.assert_allclose(out.p_W_feet[3], sliding[3])
+
+
+def _descending_swing(t: float, z: float, vz: float = -0.3) -> TaskTarget:
+    """lf in the lowering part of its swing: planned at height ``z``, sinking at ``vz``."""
+    feet, v, a = PLANNED.copy(), np.zeros((4, 3)), np.zeros((4, 3))
+    feet[0, 2], v[0, 2], a[0, 2] = z, vz, 2.0
+    return _target(t, [0, 1, 1, 1], feet, v, a)
+
+
+def _swing_until_contact(ft: FootTargets, contact_force, vz: float = -0.3):
+    """Lower lf onto something 2 cm above its planned foothold; the target two ticks after contact."""
+    window = lambda i, t: (0.0, 10.0)  # noqa: E731  (no lift-off offset to blend)
+    ft.adapt(_target(-DT, [1, 1, 1, 1]), PLANNED, _forces(), -DT, window)
+    box_top = PLANNED[0, 2] + 0.02
+    feet = PLANNED.copy()
+    feet[0, 2] = box_top
+    forces = _forces((False, True, True, True))
+    forces[0] = contact_force
+    out = None
+    for k in range(3):
+        out = ft.adapt(_descending_swing(k * DT, box_top - 0.004 * k, vz), feet, forces, k * DT, window)
+    return out, box_top
+
+
+def test_an_early_touch_down_stops_the_swing_where_the_foot_stands():
+    """A swing foot loaded from below on its way down (an unperceived box) is held at that
+    height, with no vertical velocity or acceleration left, instead of being driven 2 cm
+    into the box; and its stance keeps that height."""
+    ft = FootTargets(4)
+    out, box_top = _swing_until_contact(ft, [0.5, 0.0, LOADED])
+    assert out.p_W_feet[0, 2] == pytest.approx(box_top)
+    assert out.v_W_feet[0, 2] == 0.0 and out.a_W_feet[0, 2] == 0.0
+    np.testing.assert_allclose(out.p_W_feet[0, :2], PLANNED[0, :2])
+    feet = PLANNED.copy()
+    feet[0, 2] = box_top
+    moving = feet + np.array([0.01, 0.0, 0.0])  # still moving: only the height is kept
+    stance = ft.adapt(_target(3 * DT, [1, 1, 1, 1]), moving, _forces(), 3 * DT, None)
+    assert stance.p_W_feet[0, 2] == pytest.approx(box_top)
+
+
+@pytest.mark.parametrize("force, vz", [([2.0 * LOADED, 0.0, LOADED], -0.3),  # against a side: horizontal
+                                       ([0.0, 0.0, LOADED], 0.0),  # at the apex, not on its way down
+                                       ([0.0, 0.0, 0.5 * ANCHOR_MIN_FORCE], -0.3)])  # a touch, not a load
+def test_a_swing_foot_follows_the_plan_unless_it_stands_on_something(force, vz):
+    ft = FootTargets(4)
+    out, box_top = _swing_until_contact(ft, force, vz)
+    assert out.p_W_feet[0, 2] == pytest.approx(box_top - 0.008)
+    assert out.v_W_feet[0, 2] == vz
+
+
+def test_early_touch_down_can_be_switched_off():
+    out, box_top = _swing_until_contact(FootTargets(4, early_touchdown=False), [0.0, 0.0, LOADED])
+    assert out.p_W_feet[0, 2] == pytest.approx(box_top - 0.008)
