@@ -8,6 +8,15 @@ def planner_section(params: dict) -> dict:
     return {k: v for k, v in params.items() if k not in NODE_KEYS}
 
 
+def planner_params_with(overrides: dict):
+    """config/planner.yaml's PlannerParams with ``overrides`` (its keys) replaced; ConfigError names
+    an unknown key or a bad value. Imports the planner only when called."""
+    from ldog_planner.plan import PlannerParams
+    from msg_defs.resources import node_parameters
+
+    return PlannerParams.from_params(planner_section(node_parameters("planner", "ldog_planner")) | overrides)
+
+
 def default_start_delay() -> float:
     """The ``ldog_planner`` node's ``start_delay`` from config/planner.yaml: plan time 0 is this
     long (s of sim time) after the start state."""

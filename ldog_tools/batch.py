@@ -18,7 +18,7 @@ from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
 from ldog_control.node_keys import controller_section
 from ldog_control.robot_model import RobotModel, foot_positions, load_robot
-from ldog_planner.node_keys import default_start_delay, planner_section
+from ldog_planner.node_keys import default_start_delay, planner_params_with
 from ldog_planner.plan import PlannerParams, WalkPlan, make_plan
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
@@ -57,12 +57,6 @@ class WalkRecord:
 
 def default_planner_params() -> PlannerParams:
     return planner_params_with({})
-
-
-def planner_params_with(overrides: dict) -> PlannerParams:
-    """config/planner.yaml's planner parameters with ``overrides`` (its keys) replaced; ConfigError
-    names an unknown key or a bad value."""
-    return PlannerParams.from_params(planner_section(node_parameters("planner", "ldog_planner")) | overrides)
 
 
 def default_controller_params() -> dict:

@@ -82,12 +82,9 @@ class WalkOptions:
 
         SimConfig.from_params(self.sim_params())  # names the bad key or value (type, range)
         if self.planner_overrides:  # the same for the planner's
-            from ldog_planner.node_keys import planner_section
-            from ldog_planner.plan import PlannerParams
-            from msg_defs.resources import node_parameters
+            from ldog_planner.node_keys import planner_params_with
 
-            PlannerParams.from_params(planner_section(node_parameters("planner", "ldog_planner"))
-                                      | self.planner_overrides)
+            planner_params_with(self.planner_overrides)
 
     @property
     def goal(self) -> tuple[float, float]:
