@@ -64,6 +64,7 @@ class PlannerNode(Node):
         self.create_subscription(RobotState, t.robot_state, self._on_state, qos)
         self.create_subscription(PoseStamped, t.goal, self._on_goal, qos)
         self.create_service(Trigger, "~/replan", self._on_replan)
+        self._map_request = self.create_client(Trigger, contract.HEIGHT_MAP_REQUEST_SERVICE)
         self._waiting_timer = self.create_timer(WAITING_LOG_PERIOD, self._log_waiting)
         self.get_logger().info(f"waiting for {t.height_map} and {t.robot_state}")
 
@@ -74,6 +75,9 @@ class PlannerNode(Node):
         missing = [name for name, got in (("height map", self.height_map), ("robot state", self.state)) if got is None]
         if missing:
             self.get_logger().info(f"still no {' and no '.join(missing)}")
+        if self.height_map is None and self._map_request.service_is_ready():
+            self.get_logger().info(f"asked for the height map again ({contract.HEIGHT_MAP_REQUEST_SERVICE})")
+            self._map_request.call_async(Trigger.Request())
 
     @staticmethod
     def _load_map(path: Path) -> CoreHeightMap:

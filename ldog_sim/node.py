@@ -36,6 +36,7 @@ from ldog_msgs.msg import FootForces, HeightMap, ObstacleContacts, RobotState, S
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import Trigger
 
 from ldog_sim.physics import LittleDogSim, SimState
 from ldog_sim.sim_config import RANGES, SimConfig
@@ -104,6 +105,7 @@ class SimNode(Node):
         self.pub_map = LatchedPublisher(self, HeightMap, t.height_map)  # sent again to each new subscriber
         self.create_subscription(TorqueCommand, t.torque_command, self._on_command, qos)
         self.pub_map.publish(convert.height_map_msg(self.sim.perceived_height_map()))
+        self.create_service(Trigger, contract.HEIGHT_MAP_REQUEST_SERVICE, self._on_map_request)
         self.state: SimState = self.sim.reset()
         self._published_at = time.monotonic()
         self._publish(self.state)
@@ -118,6 +120,12 @@ class SimNode(Node):
         self.get_logger().info(
             f"course={self.config.course} mode={self.config.mode} seed={self.config.seed} "
             f"control_period={self.config.control_period} obstacle_height={self.config.obstacle_height}")
+
+    def _on_map_request(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.pub_map.republish()
+        self.get_logger().info("height map sent again on request")
+        response.success, response.message = True, "height map sent again"
+        return response
 
     # -- commands ------------------------------------------------------------------------
     def _on_command(self, msg: TorqueCommand) -> None:

@@ -29,6 +29,11 @@ class LatchedPublisher:
         self._last = msg
         self.publisher.publish(msg)
 
-    def _on_matched(self, info: Any) -> None:
-        if info.current_count_change > 0 and self._last is not None:
+    def republish(self) -> None:
+        """Send the last message again (nothing if none was published yet)."""
+        if self._last is not None:
             self.publisher.publish(self._last)
+
+    def _on_matched(self, info: Any) -> None:
+        if info.current_count_change > 0:
+            self.republish()

@@ -6,11 +6,14 @@ import numpy as np
 import pytest
 import ros_util
 from geometry_msgs.msg import PoseStamped
-from ldog_msgs.msg import WalkPlan
+from ldog_msgs.msg import HeightMap, WalkPlan
+from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from ldog_planner.node import WAITING_LOG_PERIOD
 from ldog_planner.plan_msg import plan_from_msg
-from msg_defs import contract
+from msg_defs import contract, convert
+from msg_defs.height_map import HeightMap as CoreHeightMap
 
 pytestmark = pytest.mark.ros
 TIMEOUT = 60.0
@@ -115,3 +118,60 @@ def test_plan_message_round_trip_is_exact(course):
         for name in ("p_W_body", "v_W_body", "a_W_body", "quat_WB", "omega_W", "alpha_W", "p_W_feet",
                      "v_W_feet", "a_W_feet", "stance"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"{name} at t={t}")
+
+
+class MapServer(ros_util.GraphProbe):
+    """Stands in for the sim's map service: publishes a flat map only when asked for it."""
+
+    def __init__(self, domain_id: int) -> None:
+        super().__init__(domain_id, "map_server")
+        self.requests = 0
+        self.pub = self.publisher(HeightMap, contract.TOPICS.height_map, contract.latched_qos())
+        self.node.create_service(Trigger, contract.HEIGHT_MAP_REQUEST_SERVICE, self._on_request)
+
+    def _on_request(self, _request, response):
+        self.requests += 1
+        self.pub.publish(convert.height_map_msg(CoreHeightMap(-0.5, -0.5, 0.05, np.zeros((41, 21)))))
+        response.success = True
+        return response
+
+
+def test_a_planner_without_a_height_map_asks_for_it_and_gets_it(tmp_path):
+    domain = ros_util.fresh_domain_id()
+    server = MapServer(domain)
+    planner = ros_util.start(["ldog_planner"], domain, tmp_path, "planner")
+    try:
+        ros_util.wait_for(lambda: server.requests >= 1, TIMEOUT, "the planner's request for the map",
+                          poll=server.spin, procs=(planner,))
+        # got it: from the next waiting period on it lacks only the robot state and asks no more
+        ros_util.wait_for(lambda: ros_util.log_text(planner).rstrip().endswith("still no robot state"),
+                          TIMEOUT + 2 * WAITING_LOG_PERIOD, "the planner holding the map", poll=server.spin,
+                          procs=(planner,))
+    finally:
+        server.close()
+        ros_util.stop(planner)
+    # each request is logged before it is sent; one may still be on its way when the server stops
+    assert ros_util.log_text(planner).count("asked for the height map again") >= server.requests >= 1
+
+
+def test_the_sim_sends_its_height_map_again_on_request(tmp_path):
+    domain = ros_util.fresh_domain_id()
+    probe = ros_util.GraphProbe(domain, "map_listener")
+    maps: list[HeightMap] = []
+    probe.subscribe(HeightMap, contract.TOPICS.height_map, contract.latched_qos(), maps.append)
+    client = probe.node.create_client(Trigger, contract.HEIGHT_MAP_REQUEST_SERVICE)
+    sim = ros_util.start(["ldog_sim"], domain, tmp_path, "sim")
+    try:
+        ros_util.wait_for(lambda: maps and client.service_is_ready(), TIMEOUT, "the latched map and the service",
+                          poll=probe.spin, procs=(sim,))
+        had = len(maps)
+        future = client.call_async(Trigger.Request())
+        ros_util.wait_for(lambda: future.done() and len(maps) > had, TIMEOUT, "the map sent again",
+                          poll=probe.spin, procs=(sim,))
+    finally:
+        probe.close()
+        ros_util.stop(sim)
+    assert future.result().success
+    again, first = maps[-1], maps[0]
+    assert (again.nx, again.ny) == (first.nx, first.ny) and np.array_equal(again.heights, first.heights)
+    assert "height map sent again on request" in ros_util.log_text(sim)

@@ -149,6 +149,26 @@ def _tau(state: RobotState) -> np.ndarray:
     return np.array(state.tau_measured)
 
 
+def _held_command(states: dict[int, RobotState], since: int, params: SafeStopParams) -> np.ndarray:
+    """The command the sim holds when it stops safely at tick ``since``.
+
+    It is the torque in states ``since`` and ``since + 1`` (w = 1 at the first safe tick). If the probe
+    missed both, it is solved from the first later tick k whose states k and k + 1 arrived, by inverting
+    tau(k + 1) = w held + (1 - w) damping (w > 0 within the ramp); that tick then checks nothing, the
+    others are checked against it.
+    """
+    for k in (since, since + 1):
+        if k in states:
+            return _tau(states[k])
+    for k in range(since + 1, since + int(params.safe_ramp_time / CONTROL_PERIOD)):
+        if k in states and k + 1 in states:
+            w = ramp_weight((k - since) * CONTROL_PERIOD, params.safe_ramp_time)
+            damping = np.clip(-params.safe_damping_kd * np.array(states[k].v[6:]), -params.safe_torque_limit,
+                              params.safe_torque_limit)
+            return (_tau(states[k + 1]) - (1 - w) * damping) / w
+    raise AssertionError(f"no state of the safe ramp from tick {since} arrived at the probe")
+
+
 def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: SafeStopParams
                      ) -> tuple[float, float, int]:
     """The safe stop, tick by tick, against the formula (the torque of tick k is in state k+1).
@@ -158,7 +178,7 @@ def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: 
     but at least MIN_CHECKED_SHARE of them must be. Returns (largest per-tick change, largest
     |tau| after the ramp, ticks checked).
     """
-    held = _tau(states[since] if since in states else states[since + 1])  # equal: w = 1 at the first safe tick
+    held = _held_command(states, since, params)
     worst_step, worst_after_ramp, checked = 0.0, 0.0, 0
     for k in range(since, since + n):
         if k not in states or k + 1 not in states:
