@@ -4,6 +4,10 @@ ldog_controller:
   ros__parameters:
     # --- the ldog_controller node itself (ldog_control/node.py; not ControllerConfig) ---
     wait_for_plan: false    # true: answer no state before a plan arrives (ldog_walk sets it)
+    # Answer no state before the command and diagnostics publishers each have this many matched
+    # subscriptions (ldog_walk: 2 while recording, so the bag has the first command); once met it
+    # is not checked again. 0 = do not wait.
+    wait_for_subscribers: 0
     sway_amplitude: 0.0     # without a plan: sideways body sway amplitude (m), 0 = hold still
     sway_period: 2.0        # ... and its period (s)
     # --- ControllerConfig ---
@@ -50,3 +54,6 @@ ldog_controller:
     # the least horizontal foot forces, so raised or inclined feet do not slip; README
     # "Method notes").
     force_distribution: min_tangential
+    # Seconds over which a new plan's body heading is entered from the yaw the robot stands
+    # in (quintic, ldog_control/heading_blend.py); 0 = the plan's heading at once.
+    heading_blend_time: 0.5

@@ -21,6 +21,8 @@ ldog_experiment:
     obstacle_y_jitter: 0.01   # m
     start_x_jitter: 0.01      # m
     start_y_jitter: 0.01      # m
+    start_yaw_jitter: 0.05    # rad (2.9 deg), body heading at the start; the controller enters the
+                              # plan's heading from it (controller.yaml heading_blend_time)
     friction_jitter: 0.1      # foot friction coefficient, around config/sim.yaml's 0.8
     # Sensor noise (standard deviations), seeded by the simulator with the trial seed:
     noise_joint_angle: 0.0005     # rad (a 12-bit encoder step is ~0.0015)

@@ -10,6 +10,7 @@ ldog_sim:
     urdf: ""                  # empty: the package's urdf/littledog.urdf
     start_x: 0.0
     start_y: 0.0
+    start_yaw: 0.0            # rad, body heading at the start (about world z)
     obstacle_height: 0.0      # m; 0 = no unperceived obstacle (paper: 0.01 ... 0.07)
     obstacle_x: 0.45
     obstacle_y: 0.06

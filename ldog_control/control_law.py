@@ -64,6 +64,9 @@ DEFAULT_EFFORT_LIMIT_SCALE = 1.0
 DEFAULT_DAMPING_KD = 0.05
 DEFAULT_STATE_TIMEOUT = 0.05
 DEFAULT_TILT_LIMIT = 0.8
+DEFAULT_HEADING_BLEND_TIME = 0.5
+"""s: a plan's heading is entered from the measured yaw over this time (``heading_blend``)."""
+MAX_HEADING_BLEND_TIME = 10.0
 DEFAULT_ID_METHOD = "qr"
 DEFAULT_FORCE_DISTRIBUTION = "min_tangential"
 """[choice] not eq. (4)'s min-torque split: the same motion with the least tangential foot forces (inverse_dynamics)."""
@@ -146,7 +149,9 @@ class ControllerConfig:
     without a fresh state before the safety state; ``tilt_limit``: body tilt (rad) beyond
     which the controller goes to the safety state; ``id_method``: ``qr`` (eqs. 3-4-7 as
     written) or ``kkt`` (the same numbers by one LU, see ``inverse_dynamics``);
-    ``force_distribution``: ``min_torque`` (eq. 4) or ``min_tangential`` (see ``inverse_dynamics``).
+    ``force_distribution``: ``min_torque`` (eq. 4) or ``min_tangential`` (see ``inverse_dynamics``);
+    ``heading_blend_time``: s over which a new plan's heading is entered from the measured yaw
+    (0 = at once; see ``heading_blend``).
     """
 
     variant: Variant = field(default_factory=lambda: Variant.parse(DEFAULT_VARIANT))
@@ -159,6 +164,7 @@ class ControllerConfig:
     tilt_limit: float = DEFAULT_TILT_LIMIT
     id_method: str = DEFAULT_ID_METHOD
     force_distribution: str = DEFAULT_FORCE_DISTRIBUTION
+    heading_blend_time: float = DEFAULT_HEADING_BLEND_TIME
 
     def __post_init__(self) -> None:
         check_choice("id_method", self.id_method, ID_METHODS)
@@ -179,6 +185,8 @@ class ControllerConfig:
         object.__setattr__(self, "damping_kd", check_range("damping_kd", self.damping_kd, 0.0))
         object.__setattr__(self, "state_timeout", check_range("state_timeout", self.state_timeout, 0.0,
                                                               low_open=True))
+        object.__setattr__(self, "heading_blend_time", check_range("heading_blend_time", self.heading_blend_time,
+                                                                   0.0, MAX_HEADING_BLEND_TIME))
         object.__setattr__(self, "tilt_limit", check_range("tilt_limit", self.tilt_limit, 0.0, MAX_TILT,
                                                            low_open=True))
 
@@ -188,7 +196,7 @@ class ControllerConfig:
         joints = contract.JOINTS_PER_LEG
         return ("variant", *(PARAM_KP_PREFIX + j for j in joints), *(PARAM_KD_PREFIX + j for j in joints),
                 "kf", "effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit", "id_method",
-                "force_distribution")
+                "force_distribution", "heading_blend_time")
 
     @staticmethod
     def from_params(params: dict) -> ControllerConfig:
@@ -211,7 +219,7 @@ class ControllerConfig:
         kd = tuple(params.get(PARAM_KD_PREFIX + j, d) for j, d in zip(joints, defaults.kd_hg, strict=True))
         scalars = {name: params.get(name, getattr(defaults, name))
                    for name in ("kf", "effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit",
-                                "id_method", "force_distribution")}
+                                "id_method", "force_distribution", "heading_blend_time")}
         return ControllerConfig(variant=Variant.parse(variant), kp_hg=kp, kd_hg=kd, **scalars)
 
     @property

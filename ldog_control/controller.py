@@ -20,6 +20,7 @@ from ldog_control.control_law import CommandTerms, ControlLaw, ControllerConfig,
 from ldog_control.desired_state import whole_body_desired
 from ldog_control.fastmath import rotation_rows, tilt_angle, unit_quaternion
 from ldog_control.foot_targets import FootTargets
+from ldog_control.heading_blend import HeadingBlend, yaw_of, yaw_quaternion
 from ldog_control.robot_model import RobotModel, foot_positions
 from ldog_control.task_space import TaskTarget
 from msg_defs.errors import LdogError
@@ -75,12 +76,14 @@ class WholeBodyController:
         """Last tick's desired joints: warm start of the IK (1-2 Newton steps instead of ~5)."""
         self._last_desired: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.feet = FootTargets(len(robot.foot_frames))
+        self.heading = HeadingBlend(config.heading_blend_time)
         self._bad_targets = 0
         self.bad_target_ticks = 0
         """Ticks on which the target could not be tracked and the last posture was held."""
 
     def set_plan(self, plan, plan_start: float) -> None:
         self.plan, self.plan_start = plan, plan_start
+        self.heading.reset()
 
     def set_safety(self, state: str, reason: str) -> None:
         self.safety_state, self.safety_reason = state, reason
@@ -90,9 +93,10 @@ class WholeBodyController:
 
     def target(self, t: float, q: np.ndarray) -> TaskTarget:
         if self.plan is not None:
-            return self.plan.sample(t - self.plan_start)
-        if self.hold is None:
-            self.hold = TaskTarget.standing(q[:3], foot_positions(self.robot, self.data, q), t)
+            return self.heading.apply(self.plan.sample(t - self.plan_start), t, q[3:7])
+        if self.hold is None:  # stand as found: position and yaw, body level
+            self.hold = TaskTarget.standing(q[:3], foot_positions(self.robot, self.data, q), t,
+                                            yaw_quaternion(yaw_of(q[3:7])))
         return sway_target(self.hold, t - self.hold.t, self.sway_amplitude, self.sway_period)
 
     def swing_window(self, i: int, t: float) -> tuple[float, float]:

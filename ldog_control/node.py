@@ -40,6 +40,7 @@ SAFETY_CHECK_PERIOD = 0.05
 LOG_THROTTLE = 1.0
 MAX_SWAY_AMPLITUDE = 0.05
 DIAGNOSTICS_PERIOD = 1.0
+MAX_WAIT_FOR_SUBSCRIBERS = 16
 
 
 class ControllerNode(Node):
@@ -49,6 +50,8 @@ class ControllerNode(Node):
         node_values = {k: values.pop(k) for k in NODE_KEYS}
         self.config = ControllerConfig.from_params(values)
         self.wait_for_plan = bool(node_values["wait_for_plan"])
+        self.wait_for_subscribers = int(check_range("wait_for_subscribers", node_values["wait_for_subscribers"], 0,
+                                                    MAX_WAIT_FOR_SUBSCRIBERS))
         self.sway_amplitude = check_range("sway_amplitude", node_values["sway_amplitude"], 0.0, MAX_SWAY_AMPLITUDE)
         self.sway_period = check_range("sway_period", node_values["sway_period"], 0.0, 60.0, low_open=True)
         self.core = WholeBodyController(load_robot(), self.config, self.sway_amplitude, self.sway_period)
@@ -130,6 +133,13 @@ class ControllerNode(Node):
             return
         if self.wait_for_plan and self.core.plan is None:
             return
+        if self.wait_for_subscribers:
+            matched = (self.pub_cmd.get_subscription_count(), self.pub_diag.get_subscription_count())
+            if min(matched) < self.wait_for_subscribers:
+                self.get_logger().info(f"waiting for {self.wait_for_subscribers} subscribers of the commands and "
+                                       f"diagnostics (matched {matched})", throttle_duration_sec=LOG_THROTTLE)
+                return
+            self.wait_for_subscribers = 0  # met: a subscriber that leaves later must not stop the loop
         if self._last_tick is not None and s.tick < self._last_tick and self.safety_state != "no_state":
             self.old_states += 1
             return  # a late state, older than one already answered (a restarted sim comes after no_state)

@@ -1,6 +1,6 @@
 """Keys of config/controller.yaml that belong to the ``ldog_controller`` node, not to ControllerConfig."""
 
-NODE_KEYS: tuple[str, ...] = ("wait_for_plan", "sway_amplitude", "sway_period")
+NODE_KEYS: tuple[str, ...] = ("wait_for_plan", "wait_for_subscribers", "sway_amplitude", "sway_period")
 
 
 def controller_section(params: dict) -> dict:

@@ -75,9 +75,11 @@ class TaskTarget:
         return obj
 
     @staticmethod
-    def standing(p_W_body: np.ndarray, p_W_feet: np.ndarray, t: float = 0.0) -> TaskTarget:
-        """A still body over four planted feet."""
+    def standing(p_W_body: np.ndarray, p_W_feet: np.ndarray, t: float = 0.0,
+                 quat_WB: np.ndarray | None = None) -> TaskTarget:
+        """A still body over four planted feet (level, facing +x unless ``quat_WB``)."""
         zero3 = np.zeros(3)
         zero43 = np.zeros((4, 3))
-        return TaskTarget(t, p_W_body, zero3, zero3, np.array([0.0, 0.0, 0.0, 1.0]), zero3, zero3,
+        quat = np.array([0.0, 0.0, 0.0, 1.0]) if quat_WB is None else quat_WB
+        return TaskTarget(t, p_W_body, zero3, zero3, quat, zero3, zero3,
                           p_W_feet, zero43, zero43, np.ones(4, dtype=bool))

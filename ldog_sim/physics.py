@@ -206,6 +206,8 @@ class LittleDogSim:
         q[0] = self.config.start_x if x is None else x
         q[1] = self.config.start_y if y is None else y
         q[2] = 0.0
+        half_yaw = 0.5 * self.config.start_yaw
+        q[3:7] = (0.0, 0.0, math.sin(half_yaw), math.cos(half_yaw))  # (x, y, z, w) about world z
         data = self.robot.data()
         pin.framesForwardKinematics(self.robot.model, data, q)
         lift = max(float(self.course.height(*data.oMf[f].translation[:2])) - (data.oMf[f].translation[2]

@@ -22,6 +22,7 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "obstacle_y": (-10.0, 10.0, False),
     "start_x": (-10.0, 10.0, False),
     "start_y": (-10.0, 10.0, False),
+    "start_yaw": (-math.pi, math.pi, False),
     "foot_friction": (0.0, 5.0, False),
     "joint_damping": (0.0, 1.0, False),
     "joint_friction": (0.0, 1.0, False),
@@ -46,7 +47,8 @@ INTEGER_FIELDS = ("seed", "latency_ticks")
 class SimConfig:
     """Everything that defines a simulation run; with ``seed`` it is reproducible.
 
-    Periods in seconds; noise values are standard deviations (rad, rad/s, N, m, rad);
+    Periods in seconds, ``start_yaw`` in rad (about world z); noise values are standard
+    deviations (rad, rad/s, N, m, rad);
     ``latency_ticks`` delays every sensor reading by that many control ticks.
     An ``obstacle_height`` of 0 means no unperceived obstacle; a ``duration`` of 0 runs
     until stopped; ``wait_for_controller`` holds tick 0 until the first command arrives.
@@ -61,6 +63,7 @@ class SimConfig:
     urdf: str = ""
     start_x: float = 0.0
     start_y: float = 0.0
+    start_yaw: float = 0.0
     obstacle_height: float = 0.0
     obstacle_x: float = 0.45
     obstacle_y: float = 0.06

@@ -86,6 +86,7 @@ class Variation:
     obstacle_y_jitter: float
     start_x_jitter: float
     start_y_jitter: float
+    start_yaw_jitter: float
     friction_jitter: float
     noise_joint_angle: float
     noise_joint_velocity: float
@@ -99,7 +100,8 @@ class Variation:
 
 TRIAL_OWNED_SIM_PARAMS = frozenset({
     "course", "seed", "mode", "gui", "duration", "obstacle_height", "obstacle_x", "obstacle_y", "start_x", "start_y",
-    "foot_friction", "noise_joint_angle", "noise_joint_velocity", "noise_foot_force", "noise_mocap_position"})
+    "start_yaw", "foot_friction", "noise_joint_angle", "noise_joint_velocity", "noise_foot_force",
+    "noise_mocap_position"})
 """Simulator parameters a trial sets itself (course, seed, obstacle, start pose, variation)."""
 
 

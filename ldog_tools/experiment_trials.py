@@ -104,12 +104,14 @@ def trial_spec(trial: Trial, cfg: ExperimentConfig) -> dict:
     rng = np.random.default_rng([VARIATION_STREAM, trial.seed])
     jitter = {k: float(rng.uniform(-1.0, 1.0) * getattr(var, f"{k}_jitter"))
               for k in ("obstacle_x", "obstacle_y", "start_x", "start_y", "friction")}
+    jitter["start_yaw"] = float(rng.uniform(-1.0, 1.0) * var.start_yaw_jitter)  # drawn after the others:
+    # the same seed keeps the draws it gave before start_yaw_jitter existed
     sim = replace(SIM_DEFAULTS, **cfg.sim.overrides())
     sim = replace(sim, course=trial.course, seed=trial.seed,
                   foot_friction=SIM_DEFAULTS.foot_friction + jitter["friction"],
                   noise_joint_angle=var.noise_joint_angle, noise_joint_velocity=var.noise_joint_velocity,
                   noise_foot_force=var.noise_foot_force, noise_mocap_position=var.noise_mocap_position,
-                  start_y=jitter["start_y"])
+                  start_y=jitter["start_y"], start_yaw=jitter["start_yaw"])
     goal, time_limit, push = None, None, None
     if trial.experiment in ("table1", "mismatch"):
         near_edge = geo.obstacle_x - float(load_yaml(config_path("courses"))["obstacle_footprint"]["sx"]) / 2

@@ -31,6 +31,9 @@ WALL_TIMEOUT_FACTOR = 20.0
 DEFAULT_TIME_LIMIT = 60.0
 POLL_TIMEOUT = 0.05
 BAG_DIR = "bag"
+SUBSCRIBERS_RECORDED = 2
+"""Matched subscriptions the controller waits for on its command and diagnostics publishers."""
+SUBSCRIBERS_UNRECORDED = 1
 SIM_DURATION_MARGIN = 1.0
 """The sim runs this much longer (s) than the walk's limit, so the monitor, not a stopped sim, ends it."""
 OPTION_OWNED_SIM_PARAMS = frozenset({"course", "seed", "mode", "gui", "obstacle_height", "obstacle_x",
@@ -108,7 +111,9 @@ class WalkOptions:
         return {"goal_x": float(gx), "goal_y": float(gy)} | dict(self.planner_overrides)
 
     def controller_params(self) -> dict:
-        return {"variant": self.controller, "wait_for_plan": True}
+        # the sim and the recorder take the commands, the monitor and the recorder the diagnostics
+        return {"variant": self.controller, "wait_for_plan": True,
+                "wait_for_subscribers": SUBSCRIBERS_RECORDED if self.record else SUBSCRIBERS_UNRECORDED}
 
 
 @dataclass

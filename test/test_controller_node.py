@@ -89,3 +89,40 @@ def test_lg_fid_follows_a_body_sway_and_lg_pd_does_worse(tmp_path):
     parts = (np.array(d.tau_feedforward) + np.array(d.tau_feedback_p) + np.array(d.tau_feedback_d)
              + np.array(d.tau_force))
     np.testing.assert_allclose(np.clip(parts, -3.0, 3.0), d.tau_total, atol=1e-9)
+
+
+def test_controller_waits_for_its_subscribers_and_then_answers_the_held_tick(tmp_path):
+    """``wait_for_subscribers:=2``: with only the sim on the commands, no answer (the lockstep sim
+    holds tick 0); once a listener takes commands and diagnostics, the loop starts at tick 0."""
+    from ldog_msgs.msg import TorqueCommand
+
+    domain = ros_util.fresh_domain_id()
+    rec = Recorder(domain)  # diagnostics: 1 subscriber
+    sim = ros_util.start(["ldog_sim"], domain, tmp_path, "sim_wait")
+    ctrl = ros_util.start(["ldog_controller", "--ros-args", "-p", "wait_for_subscribers:=3"], domain, tmp_path,
+                          "ctrl_wait")
+    listener = None
+    try:
+        ros_util.wait_for(lambda: "waiting for 3 subscribers" in ros_util.log_text(ctrl), TIMEOUT,
+                          "the controller waiting for subscribers", poll=rec.spin, procs=(sim, ctrl))
+        assert not rec.diag and max(rec.truth, default=0) == 0  # nothing answered, tick 0 held
+        listener = ros_util.GraphProbe(domain, "late_listener")
+        commands: list[TorqueCommand] = []
+        for _ in range(2):  # commands: sim + 2; diagnostics: observer + 2
+            listener.subscribe(TorqueCommand, contract.TOPICS.torque_command, contract.sensor_qos(), commands.append)
+            listener.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, contract.sensor_qos(),
+                               lambda _m: None)
+
+        def spin_both() -> None:
+            rec.spin()
+            listener.spin()
+
+        ros_util.wait_for(lambda: max(rec.truth, default=0) > 100, TIMEOUT, "the loop running", poll=spin_both,
+                          procs=(sim, ctrl))
+    finally:
+        ros_util.stop(ctrl)
+        ros_util.stop(sim)
+        rec.close()
+        if listener is not None:
+            listener.close()
+    assert min(c.tick for c in commands) == 0 and rec.diag[0].tick == 0

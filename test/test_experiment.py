@@ -155,15 +155,22 @@ def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
 
 def test_findings_low_gain_id_passes_an_obstacle_that_high_gain_pd_fails(sweep):
     """Paper Sec. V (Table I): lower gains tolerate higher unperceived obstacles, LG-F/ID most.
-    Measured here (README "Experiments", 3 seeds, the Table I swing over the box): HG-PD passes
-    0-2 cm 2/3 and 3 cm 0/3, LG-F/ID 0-4 cm 3/3. Seed 0 (the --quick sweep): both reach the
-    goal without the obstacle, and at 3 cm LG-F/ID reaches it while HG-PD falls."""
-    hg_pd, lg_fid = (_cell(sweep, c, 3.0) for c in ("HG-PD", "LG-F/ID"))
-    flat = [_cell(sweep, c, 0.0)["outcome"] for c in ("HG-PD", "LG-F/ID")]
-    seen = (f"3 cm: HG-PD {hg_pd['outcome']} after {hg_pd['numbers']['distance_m']:.3f} m, LG-F/ID "
-            f"{lg_fid['outcome']} after {lg_fid['numbers']['distance_m']:.3f} m; 0 cm: {flat}")
-    assert flat == ["goal", "goal"], seen
-    assert lg_fid["outcome"] == "goal" and hg_pd["outcome"] == "fell", seen
+    Measured here (README "Experiments", 3 seeds, the Table I swing over the box). HG-PD on flat
+    ground falls in some seeds (7/8 without the start yaw, 5/8 with it, ninth session), so one
+    seed cannot say "HG-PD walks flat ground"; what it can say: at 3 cm LG-F/ID reaches the goal,
+    and HG-PD falls after it touched the box and sooner than it does (or reaches the goal) without
+    it. Seed 0 (the --quick sweep): HG-PD falls 5.0 s after touching the 3 cm box, at 0.002 m, and
+    walks 0.31 m (14.1 s) on flat ground."""
+    hg = {h: _cell(sweep, "HG-PD", h) for h in (0.0, 3.0)}
+    lg_fid = {h: _cell(sweep, "LG-F/ID", h) for h in (0.0, 3.0)}
+    seen = (f"3 cm: HG-PD {hg[3.0]['outcome']} after {hg[3.0]['numbers']['distance_m']:.3f} m / "
+            f"{hg[3.0]['numbers']['sim_time_s']:.2f} s, {hg[3.0]['numbers']['fall_after_contact_s']} s after "
+            f"touching the box, LG-F/ID {lg_fid[3.0]['outcome']}; 0 cm: HG-PD {hg[0.0]['outcome']} after "
+            f"{hg[0.0]['numbers']['distance_m']:.3f} m / {hg[0.0]['numbers']['sim_time_s']:.2f} s, "
+            f"LG-F/ID {lg_fid[0.0]['outcome']}")
+    assert lg_fid[0.0]["outcome"] == "goal" and lg_fid[3.0]["outcome"] == "goal", seen
+    assert hg[3.0]["outcome"] == "fell" and hg[3.0]["numbers"]["fall_after_contact_s"] is not None, seen
+    assert hg[3.0]["numbers"]["sim_time_s"] < hg[0.0]["numbers"]["sim_time_s"], seen
     print(seen)
 
 
@@ -226,6 +233,7 @@ def test_variation_is_paired_and_in_range(cfg):
         assert abs(s["sim"]["obstacle_x"] - g.obstacle_x) <= v.obstacle_x_jitter
         assert abs(s["sim"]["obstacle_y"] - g.obstacle_y) <= v.obstacle_y_jitter
         assert s["sim"]["obstacle_height"] == pytest.approx(2.0 * CM)
+        assert 0.0 < abs(s["sim"]["start_yaw"]) <= v.start_yaw_jitter
         assert s["goal"][0] == pytest.approx(g.obstacle_x + g.body_length + g.goal_margin)
     # the front feet start `approach` (within the jitters) before the obstacle's near edge
     from ldog_tools.experiment_trials import front_foot_offset

@@ -95,3 +95,31 @@ def test_latency_delays_readings_by_whole_ticks():
 def test_bad_parameters_name_the_value(params, match):
     with pytest.raises(ConfigError, match=match):
         SimConfig.from_params(params)
+
+
+def test_start_yaw_turns_the_standing_robot_about_world_z():
+    import pinocchio as pin
+
+    yaw = 0.6
+    with LittleDogSim(SimConfig(start_x=0.1, start_y=-0.05)) as straight, \
+            LittleDogSim(SimConfig(start_x=0.1, start_y=-0.05, start_yaw=yaw)) as turned:
+        q0, q1 = straight.reset().truth_q, turned.reset().truth_q
+        robot = turned.robot
+        R = pin.Quaternion(q1[6], *q1[3:6]).toRotationMatrix()
+        np.testing.assert_allclose(R, pin.rpy.rpyToMatrix(0.0, 0.0, yaw), atol=1e-9)
+        np.testing.assert_allclose(q1[:3], q0[:3], atol=1e-9)
+        np.testing.assert_allclose(q1[7:], q0[7:], atol=1e-9)
+        feet = []
+        for q in (q0, q1):
+            data = robot.data()
+            pin.framesForwardKinematics(robot.model, data, q)
+            feet.append(np.array([data.oMf[f].translation for f in robot.foot_frames]))
+        # the yawed stance is the straight one turned about the vertical through the body origin
+        c, s = np.cos(yaw), np.sin(yaw)
+        rel = feet[0] - q0[:3]
+        np.testing.assert_allclose(feet[1] - q1[:3], rel @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]),
+                                   atol=1e-9)
+        states = _hold(turned, 1.0)
+    assert not any(st.fallen for st in states)
+    q = states[-1].truth_q
+    assert pin.rpy.matrixToRpy(pin.Quaternion(q[6], *q[3:6]).toRotationMatrix())[2] == pytest.approx(yaw, abs=0.02)

@@ -65,6 +65,7 @@ def test_bag_decodes_with_independent_readers_and_matches_metadata(separate):
     mcap_files = sorted(bag.glob("*.mcap"))
     assert len(mcap_files) == 1
     counts: dict[str, int] = {}
+    ticks: dict[str, list[int]] = {contract.TOPICS.torque_command: [], contract.TOPICS.controller_diagnostics: []}
     with open(mcap_files[0], "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         assert reader.get_header().profile == "ros2"
@@ -72,6 +73,8 @@ def test_bag_decodes_with_independent_readers_and_matches_metadata(separate):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == contract.TOPICS.robot_state:
                 assert len(decoded.q) == contract.NQ
+            if channel.topic in ticks:
+                ticks[channel.topic].append(decoded.tick)
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["storage_identifier"] == "mcap"
     assert meta["message_count"] == sum(counts.values())
@@ -80,9 +83,14 @@ def test_bag_decodes_with_independent_readers_and_matches_metadata(separate):
     for topic in (contract.TOPICS.robot_state, contract.TOPICS.torque_command, contract.TOPICS.clock,
                   contract.TOPICS.plan, contract.TOPICS.controller_diagnostics, contract.TOPICS.sim_status):
         assert counts.get(topic, 0) > 0, topic
+    # the controller answers no state before the recorder has matched its publishers (ldog_walk's
+    # wait_for_subscribers): the bag has the first command, of the tick the sim held (a CI run
+    # whose recorder matched late had started at tick 321)
+    commands, diags = ticks[contract.TOPICS.torque_command], ticks[contract.TOPICS.controller_diagnostics]
+    assert commands[0] == diags[0] == 0, (commands[:3], diags[:3])
     # one diagnostics message per command; the controller is stopped first, and its SIGINT may
     # fall between the command and the diagnostics of its very last tick
-    surplus = counts[contract.TOPICS.torque_command] - counts[contract.TOPICS.controller_diagnostics]
+    surplus = len(commands) - len(diags)
     assert 0 <= surplus <= SHUTDOWN_CUT_TICKS
 
 
