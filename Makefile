@@ -43,7 +43,7 @@ demo: setup
 	  --duration $(DEMO_TIME) --out runs/$$(date +%Y%m%d-%H%M%S)
 
 test: setup
-	$(PY) -m pytest -q -m "not soak" test
+	$(PY) -m pytest -q --durations=25 -m "not soak" test
 
 test-fast: setup
 	$(PY) -m pytest -q -m "not slow" test
