@@ -27,6 +27,8 @@ START_Y = 0.0
 LG_FID_RMS_LIMIT = 0.008
 """LG-F/ID must follow the 2 cm sway within 8 mm RMS (measured in-process: 4.0 mm)."""
 PD_WORSE_FACTOR = 2.0
+LISTENER_DEPTH = 5000
+"""Keep-last depth of the late listener's subscriptions: more ticks than run before it spins."""
 """LG-PD's RMS error must be at least this many times LG-F/ID's."""
 
 
@@ -95,6 +97,7 @@ def test_controller_waits_for_its_subscribers_and_then_answers_the_held_tick(tmp
     """``wait_for_subscribers:=2``: with only the sim on the commands, no answer (the lockstep sim
     holds tick 0); once a listener takes commands and diagnostics, the loop starts at tick 0."""
     from ldog_msgs.msg import TorqueCommand
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     domain = ros_util.fresh_domain_id()
     rec = Recorder(domain)  # diagnostics: 1 subscriber
@@ -108,10 +111,13 @@ def test_controller_waits_for_its_subscribers_and_then_answers_the_held_tick(tmp
         assert not rec.diag and max(rec.truth, default=0) == 0  # nothing answered, tick 0 held
         listener = ros_util.GraphProbe(domain, "late_listener")
         commands: list[TorqueCommand] = []
+        diags: list[ControllerDiagnostics] = []
+        # a history deep enough for every tick until the test has spun (the contract's depth of 10
+        # overflowed in a clean-clone run: the first command seen was tick 26)
+        deep = QoSProfile(depth=LISTENER_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         for _ in range(2):  # commands: sim + 2; diagnostics: observer + 2
-            listener.subscribe(TorqueCommand, contract.TOPICS.torque_command, contract.sensor_qos(), commands.append)
-            listener.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, contract.sensor_qos(),
-                               lambda _m: None)
+            listener.subscribe(TorqueCommand, contract.TOPICS.torque_command, deep, commands.append)
+            listener.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, deep, diags.append)
 
         def spin_both() -> None:
             rec.spin()
@@ -125,4 +131,4 @@ def test_controller_waits_for_its_subscribers_and_then_answers_the_held_tick(tmp
         rec.close()
         if listener is not None:
             listener.close()
-    assert min(c.tick for c in commands) == 0 and rec.diag[0].tick == 0
+    assert min(c.tick for c in commands) == 0 and min(d.tick for d in diags) == 0
