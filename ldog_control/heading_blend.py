@@ -68,7 +68,7 @@ def turned(target: TaskTarget, delta: float, d_delta: float, dd_delta: float) ->
 
 
 class HeadingBlend:
-    """δ(t) for one plan: started by ``start`` on the plan's first target, applied by ``apply``."""
+    """δ(t) for one plan: ``reset`` when a plan is taken; the first ``apply`` after it measures δ₀."""
 
     def __init__(self, blend_time: float) -> None:
         self.blend_time = blend_time

@@ -20,6 +20,7 @@ import numpy as np
 import pybullet as pb
 
 from ldog_control.fastmath import tilt_angle
+from ldog_control.heading_blend import yaw_quaternion
 from ldog_control.robot_model import RobotModel, load_robot
 from ldog_sim.conversions import BulletBaseState, bullet_to_pin_with_rotation, pin_to_bullet
 from ldog_sim.sim_config import SimConfig
@@ -206,8 +207,7 @@ class LittleDogSim:
         q[0] = self.config.start_x if x is None else x
         q[1] = self.config.start_y if y is None else y
         q[2] = 0.0
-        half_yaw = 0.5 * self.config.start_yaw
-        q[3:7] = (0.0, 0.0, math.sin(half_yaw), math.cos(half_yaw))  # (x, y, z, w) about world z
+        q[3:7] = yaw_quaternion(self.config.start_yaw)
         data = self.robot.data()
         pin.framesForwardKinematics(self.robot.model, data, q)
         lift = max(float(self.course.height(*data.oMf[f].translation[:2])) - (data.oMf[f].translation[2]

@@ -94,8 +94,8 @@ def test_lg_fid_follows_a_body_sway_and_lg_pd_does_worse(tmp_path):
 
 
 def test_controller_waits_for_its_subscribers_and_then_answers_the_held_tick(tmp_path):
-    """``wait_for_subscribers:=2``: with only the sim on the commands, no answer (the lockstep sim
-    holds tick 0); once a listener takes commands and diagnostics, the loop starts at tick 0."""
+    """``wait_for_subscribers:=3``: with only the sim on the commands, no answer (the lockstep sim
+    holds tick 0); once a listener adds two subscriptions to each, the loop starts at tick 0."""
     from ldog_msgs.msg import TorqueCommand
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
