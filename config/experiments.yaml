@@ -13,6 +13,11 @@ ldog_experiment:
     approach: 0.06            # m, front foot centre to the obstacle's near edge at the start
     body_length: 0.30         # m, LittleDog is about 0.30 m long
     goal_margin: 0.02         # m
+    # The box enters the physics world when a robot link first comes within this distance of
+    # its footprint up to 10 cm (SimConfig obstacle_reveal_distance; Bullet processes contacts
+    # closer than 0.02 m): before that nothing depends on its height, so the heights of one
+    # controller and seed share that prefix, simulated once (README "Experiments").
+    obstacle_reveal_distance: 0.03  # m
     # time limit: the plan's end plus ldog_tools.batch.PLAN_END_MARGIN
   variation:
     # Per-trial variation, drawn from the trial's seed (the same seed gives the same draws

@@ -14,6 +14,8 @@ ldog_sim:
     obstacle_height: 0.0      # m; 0 = no unperceived obstacle (paper: 0.01 ... 0.07)
     obstacle_x: 0.45
     obstacle_y: 0.06
+    obstacle_reveal_distance: 0.0 # m; > 0: the obstacle enters the world when a robot link first comes this
+                              # close to its footprint up to 10 cm (SimConfig; 0 = there from the start)
     foot_friction: 0.8
     joint_damping: 0.0        # N m s / rad
     joint_friction: 0.0       # N m
@@ -27,6 +29,8 @@ ldog_sim:
     latency_ticks: 0          # sensor latency in control ticks
     fall_height: 0.06         # m, body this close to the terrain = fallen
     fall_tilt: 1.0            # rad, body tilt beyond this = fallen
+    fall_speed: 0.6           # m/s, body COM faster than this = fallen (thrown: a contact solver kick sent
+                              # one Table I robot 0.45 m in 0.5 s; walks to the goal stay below 0.3 m/s); 0 = off
     command_timeout: 1.0      # s (wall clock) without a command before the safe stop (below)
     map_resolution: 0.01      # m, perceived height map export
     duration: 0.0             # s of sim time, 0 = until stopped

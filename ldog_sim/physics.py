@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import collections
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pybullet as pb
@@ -26,6 +26,7 @@ from ldog_sim.conversions import BulletBaseState, bullet_to_pin_with_rotation, p
 from ldog_sim.sim_config import SimConfig
 from ldog_sim.terrain import Box, Course, Field, Log, load_course, obstacle
 from msg_defs import contract
+from msg_defs.errors import SimulationError
 from msg_defs.height_map import HeightMap
 from msg_defs.resources import urdf_path
 
@@ -107,12 +108,55 @@ class LittleDogSim:
                     self.course.floor, self.course.floor - 2 * FLOOR_HALF_THICKNESS)
         for prim in (floor, *self.course.primitives):
             self.terrain_bodies.append(self._add_primitive(prim, TERRAIN_COLOR))
-        for box in self.course.obstacle_boxes:
-            self.obstacle_bodies.append(self._add_primitive(box, OBSTACLE_COLOR))
-        self._obstacle_ids = frozenset(self.obstacle_bodies)
-        for body in self.terrain_bodies + self.obstacle_bodies:
-            self._pb(pb.changeDynamics, body, -1, lateralFriction=c.foot_friction, restitution=0.0)
+        for body in self.terrain_bodies:
+            self._set_surface(body)
+        self._obstacle_ids: frozenset[int] = frozenset()
+        self._fall_course = self.course
+        self._reveal_probes: list[tuple[int, list[float]]] = []
+        self.obstacle_revealed_tick: int | None = None
+        """The tick after which the obstacles entered the world (0: there from the start; None: not yet)."""
+        self.obstacle_reveal_pending = False
+        """The obstacles enter at the start of the next ``step`` (``set_obstacle_height`` may still change them)."""
+        if c.obstacle_reveal_distance > 0 and self.course.obstacles:
+            self._fall_course = self.course.with_obstacles(())
+            for vol in self.course.obstacle_reveal_volumes:
+                half = [vol.sx / 2, vol.sy / 2, (vol.top - vol.bottom) / 2]
+                shape = self._pb(pb.createCollisionShape, pb.GEOM_BOX, halfExtents=half)
+                self._reveal_probes.append((shape, [vol.x, vol.y, (vol.top + vol.bottom) / 2]))
+        else:
+            self._add_obstacles()
+            self.obstacle_revealed_tick = 0
         self._load_robot()
+
+    def _set_surface(self, body: int) -> None:
+        self._pb(pb.changeDynamics, body, -1, lateralFriction=self.config.foot_friction, restitution=0.0)
+
+    def _add_obstacles(self) -> None:
+        for box in self.course.obstacle_boxes:
+            body = self._add_primitive(box, OBSTACLE_COLOR)
+            self._set_surface(body)
+            self.obstacle_bodies.append(body)
+        self._obstacle_ids = frozenset(self.obstacle_bodies)
+        self._fall_course = self.course
+
+    def _reveal_due(self) -> bool:
+        """Whether a robot link is within ``obstacle_reveal_distance`` of an obstacle's reveal volume."""
+        d = self.config.obstacle_reveal_distance
+        return any(pb.getClosestPoints(bodyA=self.body, bodyB=-1, distance=d, collisionShapeB=shape,
+                                       collisionShapePositionB=pos, physicsClientId=self.client)
+                   for shape, pos in self._reveal_probes)
+
+    def set_obstacle_height(self, height: float) -> None:
+        """Give the not yet revealed obstacle another height (m; 0 = none): a run that shares this one's
+        prefix so far then goes on exactly as one configured with ``height`` from the start."""
+        if self.obstacle_revealed_tick is not None or not self._reveal_probes:
+            raise SimulationError("set_obstacle_height needs obstacle_reveal_distance > 0 and an obstacle that "
+                                  f"has not entered the world yet (revealed at tick {self.obstacle_revealed_tick})")
+        if height <= 0:
+            raise SimulationError(f"obstacle height={height!r}: a sharing run must keep its obstacle (> 0 m)")
+        self.config = replace(self.config, obstacle_height=float(height))
+        self.course = self.course.with_obstacles(
+            (obstacle(self.config.obstacle_x, self.config.obstacle_y, self.config.obstacle_height),))
 
     def _add_primitive(self, prim, color) -> int:
         if isinstance(prim, Box):
@@ -218,6 +262,12 @@ class LittleDogSim:
     def reset(self, q: np.ndarray | None = None) -> SimState:
         """Start a run: robot at ``q`` (default: nominal standing) at rest, tick 0."""
         q0 = self.standing_configuration() if q is None else np.asarray(q, dtype=float)
+        if self._reveal_probes:  # a revealing obstacle leaves the world again until the robot comes near
+            for body in self.obstacle_bodies:
+                self._pb(pb.removeBody, body)
+            self.obstacle_bodies, self._obstacle_ids = [], frozenset()
+            self._fall_course = self.course.with_obstacles(())
+            self.obstacle_revealed_tick, self.obstacle_reveal_pending = None, False
         self.set_state(q0, np.zeros(contract.NV))
         self._tick = 0
         self._tau = np.zeros(contract.NUM_JOINTS)
@@ -237,6 +287,10 @@ class LittleDogSim:
             raise ValueError(f"tau must be {contract.NUM_JOINTS} finite torques, got {tau!r}")
         torques = [min(max(t, -lim), lim) for t, lim in zip(values, self._effort_limits, strict=True)]
         self._tau = np.array(torques)
+        if self.obstacle_reveal_pending:
+            self._add_obstacles()
+            self.obstacle_reveal_pending = False
+            self.obstacle_revealed_tick = self._tick
         client, body = self.client, self.body
         forces = [[0.0, 0.0, 0.0] for _ in self.foot_links]
         touching: list[tuple[str, float]] = []
@@ -252,6 +306,8 @@ class LittleDogSim:
         self._tick += 1
         state = self._measure(forces, v_before, tuple(touching))
         self._history.append(state)
+        if self.obstacle_revealed_tick is None and self._reveal_due():
+            self.obstacle_reveal_pending = True
         return self._history[0]
 
     def apply_push(self, force_W: np.ndarray) -> None:
@@ -308,7 +364,7 @@ class LittleDogSim:
             tick=self._tick, t=self._tick * c.control_period, q=qm, v=vm, tau_measured=self._tau.copy(),
             foot_forces=fm, contact=contact, imu_quat=quat.copy(), imu_gyro=gyro, imu_accel=accel,
             mocap_position=mocap, mocap_quat=quat.copy(), truth_q=q, truth_v=v,
-            fallen=self._fallen(q, float(R_WB[2, 2])), obstacle_contacts=obstacle_contacts,
+            fallen=self._fallen(q, float(R_WB[2, 2]), v_W_com), obstacle_contacts=obstacle_contacts,
         )
 
     def _noise(self) -> dict[str, np.ndarray]:
@@ -322,10 +378,15 @@ class LittleDogSim:
         z = self._rng.standard_normal(self._noise_size)
         return {name: sigma * z[start:stop] for name, sigma, start, stop in self._noise_layout}
 
-    def _fallen(self, q: np.ndarray, cos_tilt: float) -> bool:
+    def _fallen(self, q: np.ndarray, cos_tilt: float, v_W_com: np.ndarray) -> bool:
+        """Body too low over the terrain, too tilted, or thrown (COM faster than ``fall_speed``)."""
+        c = self.config
         x, y, z = q[0:3].tolist()
-        clearance = z - self.course.height_at(x, y, perceived=False)
-        return clearance < self.config.fall_height or tilt_angle(cos_tilt) > self.config.fall_tilt
+        clearance = z - self._fall_course.height_at(x, y, perceived=False)
+        if clearance < c.fall_height or tilt_angle(cos_tilt) > c.fall_tilt:
+            return True
+        vx, vy, vz = v_W_com.tolist()
+        return c.fall_speed > 0.0 and vx * vx + vy * vy + vz * vz > c.fall_speed * c.fall_speed
 
     # -- exports -------------------------------------------------------------------------
     def perceived_height_map(self, resolution: float | None = None) -> HeightMap:

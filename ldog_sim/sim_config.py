@@ -20,6 +20,7 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "obstacle_height": (0.0, 0.10, False),
     "obstacle_x": (-10.0, 10.0, False),
     "obstacle_y": (-10.0, 10.0, False),
+    "obstacle_reveal_distance": (0.0, 1.0, False),
     "start_x": (-10.0, 10.0, False),
     "start_y": (-10.0, 10.0, False),
     "start_yaw": (-math.pi, math.pi, False),
@@ -36,6 +37,7 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "latency_ticks": (0, MAX_LATENCY_TICKS, False),
     "fall_height": (0.0, 1.0, False),
     "fall_tilt": (0.0, math.pi, True),
+    "fall_speed": (0.0, 100.0, False),
     "command_timeout": (0.0, 60.0, True),
     "map_resolution": (0.0, 0.2, True),
     "duration": (0.0, 1e6, False),
@@ -50,7 +52,14 @@ class SimConfig:
     Periods in seconds, ``start_yaw`` in rad (about world z); noise values are standard
     deviations (rad, rad/s, N, m, rad);
     ``latency_ticks`` delays every sensor reading by that many control ticks.
-    An ``obstacle_height`` of 0 means no unperceived obstacle; a ``duration`` of 0 runs
+    The robot has fallen when its body origin is less than ``fall_height`` (m) above the terrain,
+    tilts more than ``fall_tilt`` (rad), or its COM moves faster than ``fall_speed`` (m/s, 0 = no
+    such check): thrown by the contact solver, not walking. An ``obstacle_height`` of 0 means no
+    unperceived obstacle. With ``obstacle_reveal_distance`` > 0 (m)
+    the obstacle enters the physics world only when a robot link first comes that close to its
+    reveal volume (its footprint up to ``terrain.MAX_OBSTACLE_HEIGHT``, whatever its height): until
+    then nothing the sim computes depends on the height, so runs that differ only in it share that
+    prefix (``LittleDogSim.set_obstacle_height``). A ``duration`` of 0 runs
     until stopped; ``wait_for_controller`` holds tick 0 until the first command arrives.
     """
 
@@ -67,6 +76,7 @@ class SimConfig:
     obstacle_height: float = 0.0
     obstacle_x: float = 0.45
     obstacle_y: float = 0.06
+    obstacle_reveal_distance: float = 0.0
     foot_friction: float = 0.8
     joint_damping: float = 0.0
     joint_friction: float = 0.0
@@ -80,6 +90,7 @@ class SimConfig:
     latency_ticks: int = 0
     fall_height: float = 0.06
     fall_tilt: float = 1.0
+    fall_speed: float = 0.6
     command_timeout: float = 1.0
     map_resolution: float = 0.01
     duration: float = 0.0

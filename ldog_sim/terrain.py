@@ -141,6 +141,13 @@ class Course:
         return tuple(Box(ob.x, ob.y, ob.sx, ob.sy, float(self.height(ob.x, ob.y)) + ob.height, self.floor)
                      for ob in self.obstacles)
 
+    @cached_property
+    def obstacle_reveal_volumes(self) -> tuple[Box, ...]:
+        """Each obstacle's footprint from the floor up to ``MAX_OBSTACLE_HEIGHT`` above the terrain: a volume
+        that holds the obstacle whatever its height (``SimConfig.obstacle_reveal_distance``)."""
+        return tuple(Box(ob.x, ob.y, ob.sx, ob.sy, float(self.height(ob.x, ob.y)) + MAX_OBSTACLE_HEIGHT, self.floor)
+                     for ob in self.obstacles)
+
     def height_map(self, resolution: float = DEFAULT_MAP_RESOLUTION, perceived: bool = True) -> HeightMap:
         """The course sampled on a grid (the map handed to the planner when perceived)."""
         check_range("height map resolution", resolution, 0.0, 0.2, low_open=True)

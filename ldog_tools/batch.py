@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,6 +54,8 @@ class WalkRecord:
     numbers: dict = field(default_factory=dict)
     obstacle_contacts: list = field(default_factory=list)
     """(t, ((link, normal z), ...)) of each tick the robot touched an unperceived obstacle (ground truth)."""
+    obstacle_revealed_tick: int | None = None
+    """``LittleDogSim.obstacle_revealed_tick`` at the end of the walk."""
 
 
 def default_planner_params() -> PlannerParams:
@@ -94,10 +97,14 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
              controller_overrides: dict | None = None, planner_params: PlannerParams | None = None,
              time_limit: float | None = None, robot: RobotModel | None = None,
              controller_robot: RobotModel | None = None, start_delay: float | None = None,
-             push: tuple[float, np.ndarray, float] | None = None) -> WalkRecord:
+             push: tuple[float, np.ndarray, float] | None = None,
+             on_reveal: Callable[[LittleDogSim], None] | None = None) -> WalkRecord:
     """Walk ``sim_config``'s course with ``variant``; ``controller_robot`` may be a perturbed model.
 
     ``push`` = (time s, force N in W, duration s) applies an external force to the body.
+    ``on_reveal(sim)`` is called once, after the tick at which the sim's hidden obstacle is due to
+    enter the world and before it does (``SimConfig.obstacle_reveal_distance``): the walk so far
+    does not depend on the obstacle's height, which the call may still change (``shared_prefix``).
     """
     from ldog_sim.terrain import load_course
 
@@ -128,6 +135,9 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
                 for _ in range(sim_config.substeps):
                     sim.apply_push(push[1])
             s = sim.step(out.tau)
+            if on_reveal is not None and sim.obstacle_reveal_pending:
+                on_reveal(sim)
+                on_reveal = None
             if s.obstacle_contacts:
                 contacts.append((s.t, s.obstacle_contacts))
             if s.fallen:
@@ -137,7 +147,8 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
                 outcome = "goal"
                 break
         cols = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0,))] * 8
-        rec = WalkRecord(outcome, plan, delay, *cols, obstacle_contacts=contacts)
+        rec = WalkRecord(outcome, plan, delay, *cols, obstacle_contacts=contacts,
+                         obstacle_revealed_tick=sim.obstacle_revealed_tick)
         rec.numbers = walk_numbers(rec, robot)
         return rec
     finally:

@@ -67,11 +67,12 @@ class TrialGeometry:
     approach: float
     body_length: float
     goal_margin: float
+    obstacle_reveal_distance: float
 
     def __post_init__(self) -> None:
         for name in ("obstacle_x", "obstacle_y"):
             check_range(f"trial.{name}", getattr(self, name), -10.0, 10.0)
-        for name in ("approach", "body_length", "goal_margin"):
+        for name in ("approach", "body_length", "goal_margin", "obstacle_reveal_distance"):
             check_range(f"trial.{name}", getattr(self, name), 0.0, 1.0)
 
     @property
@@ -99,7 +100,8 @@ class Variation:
 
 
 TRIAL_OWNED_SIM_PARAMS = frozenset({
-    "course", "seed", "mode", "gui", "duration", "obstacle_height", "obstacle_x", "obstacle_y", "start_x", "start_y",
+    "course", "seed", "mode", "gui", "duration", "obstacle_height", "obstacle_x", "obstacle_y",
+    "obstacle_reveal_distance", "start_x", "start_y",
     "start_yaw", "foot_friction", "noise_joint_angle", "noise_joint_velocity", "noise_foot_force",
     "noise_mocap_position"})
 """Simulator parameters a trial sets itself (course, seed, obstacle, start pose, variation)."""

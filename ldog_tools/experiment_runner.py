@@ -5,6 +5,8 @@ others run in ``jobs`` worker processes (in this process when ``jobs`` is 1). Ea
 worker writes its own result file, so an interrupted sweep loses at most the trials in
 flight, and shards of one sweep can run on different machines (``--shard K/N``: every
 N-th trial from the K-th, K counted from 0 as in a SLURM array ``--array=0-(N-1)``).
+In-process trials that differ only in the obstacle's height run as one group, which walks
+their common approach once (``shared_prefix``); a group is one job of the pool.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from pathlib import Path
 from typing import TextIO
 
 from ldog_tools.experiment_config import ExperimentConfig
-from ldog_tools.experiment_trials import Trial, load_result, result_path, run_trial, trial_spec
+from ldog_tools.experiment_trials import Trial, load_result, result_path, trial_spec
+from ldog_tools.shared_prefix import run_trial_group, share_groups
 from msg_defs.errors import ConfigError
 
 SECONDS_PER_MINUTE = 60
@@ -114,21 +117,29 @@ def run_trials(trials: list[Trial], cfg: ExperimentConfig, out: Path, jobs: int 
             summary.computed += 1
         progress.update(result, trial)
 
-    if jobs <= 1 or len(pending) <= 1:
-        for trial in pending:
+    def finish_group(group: list[Trial], results: dict[str, dict | str]) -> None:
+        for trial in group:
+            got = results.get(trial.trial_id, "no result")
+            finish(trial, got if isinstance(got, dict) else None, "" if isinstance(got, dict) else got)
+
+    groups = share_groups(pending, cfg, runner)
+    if jobs <= 1 or len(groups) <= 1:
+        for group in groups:
             try:
-                finish(trial, run_trial(trial, cfg, out, bags, runner))
+                finish_group(group, run_trial_group(group, cfg, out, bags, runner))
             except Exception as exc:  # a broken trial must not stop the sweep; it is reported
-                finish(trial, None, f"{type(exc).__name__}: {exc}")
+                finish_group(group, {t.trial_id: f"{type(exc).__name__}: {exc}" for t in group})
     else:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(pending))) as pool:
-            futures = {pool.submit(run_trial, t, cfg, out, bags, runner): t for t in pending}
+        with ProcessPoolExecutor(max_workers=min(jobs, len(groups))) as pool:
+            futures = {pool.submit(run_trial_group, g, cfg, out, bags, runner): g for g in groups}
             remaining = set(futures)
             while remaining:
                 done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
                 for fut in done:
                     exc = fut.exception()
-                    finish(futures[fut], None if exc else fut.result(), f"{type(exc).__name__}: {exc}")
+                    group = futures[fut]
+                    finish_group(group, {t.trial_id: f"{type(exc).__name__}: {exc}" for t in group} if exc
+                                 else fut.result())
     progress.close()
     summary.results = [by_id[t.trial_id] for t in mine if t.trial_id in by_id]
     summary.wall_s = time.perf_counter() - t0

@@ -116,6 +116,7 @@ def trial_spec(trial: Trial, cfg: ExperimentConfig) -> dict:
     if trial.experiment in ("table1", "mismatch"):
         near_edge = geo.obstacle_x - float(load_yaml(config_path("courses"))["obstacle_footprint"]["sx"]) / 2
         sim = replace(sim, obstacle_height=trial.height_cm * CM, obstacle_x=geo.obstacle_x + jitter["obstacle_x"],
+                      obstacle_reveal_distance=geo.obstacle_reveal_distance,
                       obstacle_y=geo.obstacle_y + jitter["obstacle_y"],
                       start_x=near_edge - geo.approach - front_foot_offset() + jitter["start_x"])
         goal = [geo.goal_x, 0.0]
@@ -229,22 +230,32 @@ def run_trial_ros(trial: Trial, cfg: ExperimentConfig, out: Path, composed: bool
 
 def run_trial(trial: Trial, cfg: ExperimentConfig, out: Path, bags: bool, runner: str = "inprocess") -> dict:
     """Run one trial, write its bag and result file; the result."""
-    from ldog_tools.batch import planner_params_with, run_walk
-
     if check_runner(runner, trial.experiment) != "inprocess":
         return run_trial_ros(trial, cfg, out, composed=runner == "composed")
     spec = trial_spec(trial, cfg)
+    t0 = time.perf_counter()
+    rec = walk_inprocess(spec)
+    return write_inprocess_result(out, trial, spec, rec, time.perf_counter() - t0, bags)
+
+
+def walk_inprocess(spec: dict, on_reveal=None):
+    """``batch.run_walk`` as ``spec`` (a ``trial_spec``) says; ``on_reveal`` as there."""
+    from ldog_tools.batch import planner_params_with, run_walk
+
     me = spec["model_error"]
     controller_robot = None
     if me["scale_error"] or any(me["com_offset_B"]):
         controller_robot = perturbed_robot(load_robot(), me["scale_error"], me["com_offset_B"])
     push = spec["push"]
-    t0 = time.perf_counter()
-    rec = run_walk(SimConfig(**spec["sim"]), trial.controller, goal=tuple(spec["goal"]),
-                   time_limit=spec["time_limit"], controller_robot=controller_robot,
-                   planner_params=planner_params_with(spec["planner"]),
-                   push=None if push is None else (push[0], np.asarray(push[1]), push[2]))
-    wall = time.perf_counter() - t0
+    return run_walk(SimConfig(**spec["sim"]), spec["trial"]["controller"], goal=tuple(spec["goal"]),
+                    time_limit=spec["time_limit"], controller_robot=controller_robot,
+                    planner_params=planner_params_with(spec["planner"]),
+                    push=None if push is None else (push[0], np.asarray(push[1]), push[2]), on_reveal=on_reveal)
+
+
+def write_inprocess_result(out: Path, trial: Trial, spec: dict, rec, wall: float, bags: bool,
+                           extra: dict | None = None) -> dict:
+    """Write an in-process walk's bag (unless ``bags`` is off) and result file; the result."""
     bag = ""
     if bags and len(rec.t):
         bag_file = out / BAGS_DIR / f"{trial.trial_id}.npz"
@@ -257,5 +268,6 @@ def run_trial(trial: Trial, cfg: ExperimentConfig, out: Path, bags: bool, runner
         bag = str(bag_file.relative_to(out))
     result = {"id": trial.trial_id, "spec": spec, "outcome": rec.outcome, "passed": trial.passed(rec.outcome),
               "error": rec.error, "numbers": _finite(rec.numbers), "ticks": len(rec.t), "wall_s": wall, "bag": bag,
-              "code": code_version(), "runner": "inprocess"}
+              "code": code_version(), "runner": "inprocess", "obstacle_revealed_tick": rec.obstacle_revealed_tick,
+              **(extra or {})}
     return _write_result(out, trial, result)

@@ -19,6 +19,10 @@ class PlanningError(LdogError):
     """A walk plan cannot be made; the message says where and why."""
 
 
+class SimulationError(LdogError):
+    """The simulator was asked for something its state does not allow."""
+
+
 class MessageError(LdogError, ValueError):
     """A received message is malformed (NaN, wrong size, unknown names)."""
 

@@ -159,8 +159,8 @@ def test_findings_low_gain_id_passes_an_obstacle_that_high_gain_pd_fails(sweep):
     ground falls in some seeds (7/8 without the start yaw, 5/8 with it, ninth session), so one
     seed cannot say "HG-PD walks flat ground"; what it can say: at 3 cm LG-F/ID reaches the goal,
     and HG-PD falls after it touched the box and sooner than it does (or reaches the goal) without
-    it. Seed 0 (the --quick sweep): HG-PD falls 5.0 s after touching the 3 cm box, at 0.002 m, and
-    walks 0.31 m (14.1 s) on flat ground."""
+    it. Seed 0 (the --quick sweep, tenth session): HG-PD falls 5.1 s after touching the 3 cm box, at
+    -0.05 m (7.6 s), and walks 0.31 m (14.1 s) on flat ground."""
     hg = {h: _cell(sweep, "HG-PD", h) for h in (0.0, 3.0)}
     lg_fid = {h: _cell(sweep, "LG-F/ID", h) for h in (0.0, 3.0)}
     seen = (f"3 cm: HG-PD {hg[3.0]['outcome']} after {hg[3.0]['numbers']['distance_m']:.3f} m / "

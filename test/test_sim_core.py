@@ -123,3 +123,21 @@ def test_start_yaw_turns_the_standing_robot_about_world_z():
     assert not any(st.fallen for st in states)
     q = states[-1].truth_q
     assert pin.rpy.matrixToRpy(pin.Quaternion(q[6], *q[3:6]).toRotationMatrix())[2] == pytest.approx(yaw, abs=0.02)
+
+
+@pytest.mark.parametrize("speed, thrown", [(0.4, False), (0.9, True)])
+def test_a_thrown_robot_counts_as_fallen(speed, thrown):
+    """``fall_speed`` (0.6 m/s): a body sent flying level and high is fallen, a fast walk is not."""
+    with LittleDogSim(SimConfig(fall_speed=0.6)) as sim:
+        s = sim.reset()
+        v = np.zeros(18)
+        v[0] = speed  # base frame x = world x at yaw 0
+        sim.set_state(s.truth_q, v)
+        s = sim.step(np.zeros(12))
+        assert s.truth_q[2] > sim.config.fall_height + 0.05  # neither low ...
+        assert not s.fallen or thrown  # ... nor tilted: only the speed can make it fallen
+        assert s.fallen == thrown
+    with LittleDogSim(SimConfig(fall_speed=0.0)) as sim:  # 0: no speed check
+        s = sim.reset()
+        sim.set_state(s.truth_q, v)
+        assert not sim.step(np.zeros(12)).fallen
