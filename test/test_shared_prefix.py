@@ -17,7 +17,7 @@ import pytest
 
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.batch import run_walk
+from ldog_tools.batch import planner_params_with, run_walk
 from ldog_tools.experiment_config import ExperimentConfig
 from ldog_tools.experiment_trials import Trial, run_trial, trial_spec
 from ldog_tools.shared_prefix import group_key, run_trial_group, share_groups
@@ -35,8 +35,9 @@ def _spec(height_cm: float, controller: str = CONTROLLER, cfg: ExperimentConfig 
 
 
 def _walk(sim_config: SimConfig, spec: dict, on_reveal=None):
+    """The trial's walk (Table I's swing clearance) for ``TIME_LIMIT`` s."""
     return run_walk(sim_config, spec["trial"]["controller"], goal=tuple(spec["goal"]), time_limit=TIME_LIMIT,
-                    on_reveal=on_reveal)
+                    planner_params=planner_params_with(spec["planner"]), on_reveal=on_reveal)
 
 
 def test_a_revealed_box_is_met_as_one_that_was_there_from_the_start():
