@@ -238,7 +238,9 @@ def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_takes_o
                           "the restarted controller to take over", poll=probe.spin, procs=(sim, ctrl2, rec))
         resumed = probe.ctrl_diag[-1].tick
         missed_at_resume = probe.status.missed_commands
-        ros_util.wait_for(lambda: probe.tick >= resumed + RESUMED_TICKS, STARTUP_TIMEOUT, "ticks after the restart",
+        # the states themselves, not only the status: a SimStatus of a tick can arrive before its RobotState
+        ros_util.wait_for(lambda: max(probe.states, default=-1) >= resumed + RESUMED_TICKS, STARTUP_TIMEOUT,
+                          "ticks after the restart",
                           poll=probe.spin, procs=(sim, ctrl2, rec))
         missed_after = probe.status.missed_commands - missed_at_resume
         assert missed_after <= RESUME_STALL_MISSES, f"lockstep did not resume cleanly: {missed_after} missed"
