@@ -42,6 +42,19 @@ NOISE_CHANNELS: tuple[tuple[str, int], ...] = (
 """Sensor noise channels (SimConfig ``noise_<name>`` standard deviations) and their sizes, in draw order."""
 
 
+def _obstacles(config: SimConfig) -> tuple:
+    """The config's unperceived obstacle (none at height 0)."""
+    if config.obstacle_height <= 0:
+        return ()
+    return (obstacle(config.obstacle_x, config.obstacle_y, config.obstacle_height),)
+
+
+def _half_extents_and_centre(box: Box) -> tuple[list[float], list[float]]:
+    """A PyBullet box shape's half extents and its centre in W for ``box``."""
+    return ([box.sx / 2, box.sy / 2, (box.top - box.bottom) / 2],
+            [box.x, box.y, (box.top + box.bottom) / 2])
+
+
 @dataclass(frozen=True)
 class SimState:
     """What the robot's sensors report after a tick (``truth_*``: noise-free, no latency)."""
@@ -72,10 +85,7 @@ class LittleDogSim:
     def __init__(self, config: SimConfig | None = None, robot: RobotModel | None = None) -> None:
         self.config = config or SimConfig()
         self.robot = robot or load_robot(self.config.urdf or None)
-        obstacles = ()
-        if self.config.obstacle_height > 0:
-            obstacles = (obstacle(self.config.obstacle_x, self.config.obstacle_y, self.config.obstacle_height),)
-        self.course: Course = load_course(self.config.course, obstacles)
+        self.course: Course = load_course(self.config.course, _obstacles(self.config))
         self.client = pb.connect(pb.GUI if self.config.gui else pb.DIRECT)
         self._rng = np.random.default_rng(self.config.seed)
         self._build_world()
@@ -120,9 +130,9 @@ class LittleDogSim:
         if c.obstacle_reveal_distance > 0 and self.course.obstacles:
             self._fall_course = self.course.with_obstacles(())
             for vol in self.course.obstacle_reveal_volumes:
-                half = [vol.sx / 2, vol.sy / 2, (vol.top - vol.bottom) / 2]
+                half, centre = _half_extents_and_centre(vol)
                 shape = self._pb(pb.createCollisionShape, pb.GEOM_BOX, halfExtents=half)
-                self._reveal_probes.append((shape, [vol.x, vol.y, (vol.top + vol.bottom) / 2]))
+                self._reveal_probes.append((shape, centre))
         else:
             self._add_obstacles()
             self.obstacle_revealed_tick = 0
@@ -155,15 +165,13 @@ class LittleDogSim:
         if height <= 0:
             raise SimulationError(f"obstacle height={height!r}: a sharing run must keep its obstacle (> 0 m)")
         self.config = replace(self.config, obstacle_height=float(height))
-        self.course = self.course.with_obstacles(
-            (obstacle(self.config.obstacle_x, self.config.obstacle_y, self.config.obstacle_height),))
+        self.course = self.course.with_obstacles(_obstacles(self.config))
 
     def _add_primitive(self, prim, color) -> int:
         if isinstance(prim, Box):
-            half = [prim.sx / 2, prim.sy / 2, (prim.top - prim.bottom) / 2]
+            half, pos = _half_extents_and_centre(prim)
             col = self._pb(pb.createCollisionShape, pb.GEOM_BOX, halfExtents=half)
             vis = self._pb(pb.createVisualShape, pb.GEOM_BOX, halfExtents=half, rgbaColor=color)
-            pos = [prim.x, prim.y, (prim.top + prim.bottom) / 2]
             orn = [0, 0, 0, 1]
         elif isinstance(prim, Log):
             length = 2 * prim.y_half_span

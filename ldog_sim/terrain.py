@@ -138,15 +138,17 @@ class Course:
     @cached_property
     def obstacle_boxes(self) -> tuple[Box, ...]:
         """The unperceived obstacles as boxes standing on the perceived terrain (built once)."""
-        return tuple(Box(ob.x, ob.y, ob.sx, ob.sy, float(self.height(ob.x, ob.y)) + ob.height, self.floor)
-                     for ob in self.obstacles)
+        return tuple(self._standing_box(ob, ob.height) for ob in self.obstacles)
 
     @cached_property
     def obstacle_reveal_volumes(self) -> tuple[Box, ...]:
         """Each obstacle's footprint from the floor up to ``MAX_OBSTACLE_HEIGHT`` above the terrain: a volume
         that holds the obstacle whatever its height (``SimConfig.obstacle_reveal_distance``)."""
-        return tuple(Box(ob.x, ob.y, ob.sx, ob.sy, float(self.height(ob.x, ob.y)) + MAX_OBSTACLE_HEIGHT, self.floor)
-                     for ob in self.obstacles)
+        return tuple(self._standing_box(ob, MAX_OBSTACLE_HEIGHT) for ob in self.obstacles)
+
+    def _standing_box(self, ob: Obstacle, height: float) -> Box:
+        """``ob``'s footprint from the floor up to ``height`` above the perceived terrain at its centre."""
+        return Box(ob.x, ob.y, ob.sx, ob.sy, float(self.height(ob.x, ob.y)) + height, self.floor)
 
     def height_map(self, resolution: float = DEFAULT_MAP_RESOLUTION, perceived: bool = True) -> HeightMap:
         """The course sampled on a grid (the map handed to the planner when perceived)."""

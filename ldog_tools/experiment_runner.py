@@ -11,7 +11,6 @@ their common approach once (``shared_prefix``); a group is one job of the pool.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -20,7 +19,7 @@ from pathlib import Path
 from typing import TextIO
 
 from ldog_tools.experiment_config import ExperimentConfig
-from ldog_tools.experiment_trials import Trial, load_result, result_path, trial_spec
+from ldog_tools.experiment_trials import Trial, load_result, result_path, same_spec, trial_spec
 from ldog_tools.shared_prefix import run_trial_group, share_groups
 from msg_defs.errors import ConfigError
 
@@ -58,8 +57,9 @@ class RunSummary:
     wall_s: float = 0.0
 
 
-def _same_spec(stored: dict | None, spec: dict) -> bool:
-    return stored is not None and stored.get("spec") == json.loads(json.dumps(spec))
+def _failed(group: list[Trial], exc: BaseException) -> dict[str, str]:
+    """Every trial of ``group`` failed with ``exc``: trial id -> its error message."""
+    return {t.trial_id: f"{type(exc).__name__}: {exc}" for t in group}
 
 
 def _clock(seconds: float) -> str:
@@ -102,7 +102,7 @@ def run_trials(trials: list[Trial], cfg: ExperimentConfig, out: Path, jobs: int 
     mine = shard.select(trials)
     for trial in mine:
         stored = load_result(result_path(out, trial))
-        if _same_spec(stored, trial_spec(trial, cfg)):
+        if same_spec(stored, trial_spec(trial, cfg)):
             by_id[trial.trial_id] = stored
             summary.kept += 1
         else:
@@ -128,7 +128,7 @@ def run_trials(trials: list[Trial], cfg: ExperimentConfig, out: Path, jobs: int 
             try:
                 finish_group(group, run_trial_group(group, cfg, out, bags, runner))
             except Exception as exc:  # a broken trial must not stop the sweep; it is reported
-                finish_group(group, {t.trial_id: f"{type(exc).__name__}: {exc}" for t in group})
+                finish_group(group, _failed(group, exc))
     else:
         with ProcessPoolExecutor(max_workers=min(jobs, len(groups))) as pool:
             futures = {pool.submit(run_trial_group, g, cfg, out, bags, runner): g for g in groups}
@@ -138,8 +138,7 @@ def run_trials(trials: list[Trial], cfg: ExperimentConfig, out: Path, jobs: int 
                 for fut in done:
                     exc = fut.exception()
                     group = futures[fut]
-                    finish_group(group, {t.trial_id: f"{type(exc).__name__}: {exc}" for t in group} if exc
-                                 else fut.result())
+                    finish_group(group, _failed(group, exc) if exc else fut.result())
     progress.close()
     summary.results = [by_id[t.trial_id] for t in mine if t.trial_id in by_id]
     summary.wall_s = time.perf_counter() - t0

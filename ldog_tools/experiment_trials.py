@@ -158,6 +158,11 @@ def load_result(path: Path) -> dict | None:
         return None
 
 
+def same_spec(stored: dict | None, spec: dict) -> bool:
+    """Whether a stored result was run as ``spec`` says (compared as JSON, as it is stored)."""
+    return stored is not None and stored.get("spec") == json.loads(json.dumps(spec))
+
+
 def _finite(x):
     """JSON has no NaN: non-finite floats become null."""
     if isinstance(x, float) and not np.isfinite(x):

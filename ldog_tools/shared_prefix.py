@@ -29,6 +29,7 @@ from ldog_tools.experiment_trials import (
     load_result,
     result_path,
     run_trial,
+    same_spec,
     trial_spec,
     walk_inprocess,
     write_inprocess_result,
@@ -107,9 +108,9 @@ class HeightBranches:
 def run_trial_group(group: list[Trial], cfg: ExperimentConfig, out: Path, bags: bool,
                     runner: str = "inprocess") -> dict[str, dict | str]:
     """Run a ``share_groups`` group (a single trial: ``run_trial``); trial id -> its result, or an error."""
-    specs = [trial_spec(t, cfg) for t in group]
     if len(group) == 1:
         return {group[0].trial_id: run_trial(group[0], cfg, out, bags, runner)}
+    specs = [trial_spec(t, cfg) for t in group]
     branches = HeightBranches([s["sim"]["obstacle_height"] for s in specs])
     try:
         rec = walk_inprocess(specs[-1], on_reveal=branches)
@@ -129,7 +130,7 @@ def run_trial_group(group: list[Trial], cfg: ExperimentConfig, out: Path, bags: 
             write_inprocess_result(out, trial, spec, rec, branches.wall(), bags,
                                    {"shared_prefix": {"trials": len(group), "ticks": None}})
         stored = load_result(result_path(out, trial))
-        results[trial.trial_id] = stored if stored is not None and stored.get("spec") == json.loads(
-            json.dumps(spec)) else f"its branch process exited with code {branches.exit_codes.get(i)}"
+        results[trial.trial_id] = stored if same_spec(stored, spec) else \
+            f"its branch process exited with code {branches.exit_codes.get(i)}"
     return results
 
