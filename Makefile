@@ -32,15 +32,16 @@ $(VENV)/.ldog-installed: $(VENV)/.msgs-installed setup.py setup.cfg package.xml
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $@
 
-# The demo walk; override e.g. `make demo COURSE=round_rocks OBSTACLE=0.02 CONTROLLER=HG-PD`.
+# The demo walk; override e.g. `make demo COURSE=round_rocks OBSTACLE=0.02 CONTROLLER=HG-PD SERVO=host`.
 COURSE     ?= logs
 OBSTACLE   ?= 0.01
 CONTROLLER ?= LG-F/ID
+SERVO      ?= onboard
 DEMO_TIME  ?= 90
 
 demo: setup
 	$(VENV)/bin/ldog_walk --course $(COURSE) --obstacle-height $(OBSTACLE) --controller $(CONTROLLER) \
-	  --duration $(DEMO_TIME) --out runs/$$(date +%Y%m%d-%H%M%S)
+	  --servo $(SERVO) --duration $(DEMO_TIME) --out runs/$$(date +%Y%m%d-%H%M%S)
 
 test: setup
 	$(PY) -m pytest -q --durations=25 -m "not soak" test

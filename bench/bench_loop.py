@@ -1,8 +1,11 @@
-"""Lockstep loop speed: separate processes vs the bare ping-pong ceiling, recorder cost, composed.
+"""Loop speed of both servo settings: separate processes vs the bare ping-pong and the bare in-process loop.
 
 All figures are measured side by side in this one run (medians of REPEATS); nothing is
-asserted. The loop figures come from ``ldog_walk`` runs on ``flat`` (sim + planner +
-controller [+ recorder]): control ticks per wall second while walking.
+asserted. The walk figures come from ``ldog_walk`` runs on ``flat`` (sim + planner +
+controller [+ recorder], each its own process): simulated seconds per wall second while
+walking (``real_time_factor`` in ``result.json``). The bare in-process loop steps the sim and
+controller cores of the same setting in one Python loop, without ROS. The ping-pong is the
+ceiling of one state/command round trip between two processes (per host tick).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from ldog_tools.processes import NodeProcess, private_domain_id, ros_env
@@ -21,6 +25,10 @@ HERE = Path(__file__).parent
 REPEATS = 3
 PING_ROUND_TRIPS = 3000
 WALK_SECONDS = 4.0
+INPROCESS_SECONDS = 4.0
+SERVO_SETTINGS = ("onboard", "host")
+GOAL_REAL_TIME = 3.0
+GOAL_SHARE_OF_INPROCESS = 0.6
 
 
 def pingpong() -> float:
@@ -36,31 +44,59 @@ def pingpong() -> float:
     return float(re.search(r"round_trips_per_s ([\d.]+)", out).group(1))
 
 
-def walk(*flags: str) -> float:
+def walk(servo: str, *flags: str) -> float:
+    """Sim seconds per wall second of an ``ldog_walk`` between processes."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         subprocess.run([str(Path(sys.executable).parent / "ldog_walk"), "--course", "flat", "--duration",
-                        str(WALK_SECONDS), "--no-report", "--out", str(out), *flags],
+                        str(WALK_SECONDS), "--no-report", "--servo", servo, "--out", str(out), *flags],
                        capture_output=True, text=True, timeout=600, check=False)
-        return float(json.loads((out / "result.json").read_text())["ticks_per_second"])
+        return float(json.loads((out / "result.json").read_text())["real_time_factor"])
+
+
+def inprocess(servo: str) -> float:
+    """Sim seconds per wall second of the sim and controller cores in one loop (no ROS, no planner)."""
+    from dataclasses import replace
+
+    from ldog_control.control_law import ControllerConfig
+    from ldog_control.controller import WholeBodyController
+    from ldog_control.robot_model import load_robot
+    from ldog_sim.physics import LittleDogSim
+    from ldog_sim.sim_config import SimConfig
+    from ldog_tools.batch import default_controller_params
+
+    config = ControllerConfig.from_params(default_controller_params() | {"servo": servo})
+    robot = load_robot()
+    sim = LittleDogSim(replace(SimConfig(), control_period=config.control_period), robot)
+    ctrl = WholeBodyController(robot, config, sway_amplitude=0.02, sway_period=1.0)
+    try:
+        s = sim.reset()
+        t0 = time.perf_counter()
+        while s.t < INPROCESS_SECONDS:
+            s = sim.step(ctrl.step(s.t, s.q, s.v, s.foot_forces).command)
+        return s.t / (time.perf_counter() - t0)
+    finally:
+        sim.close()
 
 
 def main() -> None:
-    rows = {
-        "bare ping-pong, 2 processes (ceiling)": [pingpong() for _ in range(REPEATS)],
-        "walk, separate processes, recorder on": [walk() for _ in range(REPEATS)],
-        "walk, separate processes, no recorder": [walk("--no-record") for _ in range(REPEATS)],
-        "walk, composed (one process), recorder on": [walk("--composed") for _ in range(REPEATS)],
-    }
+    rows: dict[str, list[float]] = {}
+    ping = [pingpong() for _ in range(REPEATS)]
+    for servo in SERVO_SETTINGS:
+        rows[f"{servo}: walk, separate processes, recorder on"] = [walk(servo) for _ in range(REPEATS)]
+        rows[f"{servo}: walk, separate processes, no recorder"] = [walk(servo, "--no-record") for _ in range(REPEATS)]
+        rows[f"{servo}: bare in-process loop (cores, no ROS)"] = [inprocess(servo) for _ in range(REPEATS)]
     med = {k: statistics.median(v) for k, v in rows.items()}
-    print(f"{'loop':45s} {'median /s':>10s}   runs")
+    print(f"bare ping-pong, 2 processes: {statistics.median(ping):.0f} round trips/s "
+          f"({', '.join(f'{x:.0f}' for x in ping)})")
+    print(f"{'loop (sim seconds per wall second)':55s} {'median':>7s}   runs")
     for k, v in rows.items():
-        print(f"{k:45s} {med[k]:10.0f}   {', '.join(f'{x:.0f}' for x in v)}")
-    names = list(rows)
-    ceiling, rec, norec, comp = (med[n] for n in names)
-    print(f"separate / ceiling         {norec / ceiling:.2f}  (goal >= 0.8)")
-    print(f"recorder cost              {100 * (1 - rec / norec):.1f} %  (goal <= 10 %)")
-    print(f"composed                   {comp:.0f} ticks/s  (goal >= 5000)")
+        print(f"{k:55s} {med[k]:7.2f}   {', '.join(f'{x:.2f}' for x in v)}")
+    for servo in SERVO_SETTINGS:
+        rec, bare = med[f"{servo}: walk, separate processes, recorder on"], \
+            med[f"{servo}: bare in-process loop (cores, no ROS)"]
+        print(f"{servo}: processes+recorder {rec:.2f}x real time (goal >= {GOAL_REAL_TIME:g} for onboard), "
+              f"{rec / bare:.2f} of the bare in-process loop (goal >= {GOAL_SHARE_OF_INPROCESS:g})")
 
 
 if __name__ == "__main__":

@@ -14,30 +14,50 @@ ldog_controller:
     # One of the paper's twelve controllers: HG|MG|LG - PD|F|F/ID|ID (MG = HG/2, LG = HG/6
     # for kp and kd). LG-F/ID is the paper's most robust one.
     variant: "LG-F/ID"
-    # HG ("high gain") PD gains per joint type, N m/rad and N m s/rad. The paper tunes HG
-    # so that PD alone tracks the walk well; tuned here the same way, with in-process walks
+    # --- servo setting (paper Sec. III.A) ---
+    # onboard: every control_period the host sends references q_d, q̇_d, feed-forward u_ID,
+    # gains K_P, K_D and, for the force laws, F̂ and K_F; the simulator's on-board servo
+    # evaluates eqs. (6) and (9) every servo_period (config/sim.yaml). host: the host sends
+    # the whole joint torque every control_period (a pure torque command). Each setting has
+    # its own block below (<servo>_control_period, HG gains per joint type, K_F); the sim's
+    # control_period must equal the block's (ldog_walk --servo and ldog_experiment set both).
+    servo: onboard
+    # HG ("high gain") PD gains per joint type, N m/rad and N m s/rad; MG = HG/2, LG = HG/6.
+    # onboard, the rule (docs/method.md "Gains"): HG is the stiffest K_P of the grid
+    # {16, 24, 32, 48, 56, 64, 96, 128}, with K_D = 2 zeta sqrt(K_P I), zeta = 0.5 and
+    # I = 5.7e-5 kg m^2 (the shank about the knee, the lightest link), for which HG-PD reaches
+    # the goal on flat ground with a mean foothold error <= 2 mm in each of the tuning seeds
+    # 200-203 (Table I trial settings, in-process, servo_hold_time 0). Mean foothold error (mm):
+    #   K_P  16: 2.94   24: 1.66   32: 1.12   48: 1.14   56, 64: fall at the start (all 4 seeds)
+    # -> HG 48 / 0.0523. At 56 the servo's explicit 1 kHz loop is unstable on the shank.
+    onboard_control_period: 0.01   # s, 100 Hz host (the paper's)
+    onboard_kp_hip_roll: 48.0
+    onboard_kp_hip_pitch: 48.0
+    onboard_kp_knee: 48.0
+    onboard_kd_hip_roll: 0.0523
+    onboard_kd_hip_pitch: 0.0523
+    onboard_kd_knee: 0.0523
+    onboard_kf: 0.5
+    # host: the gains tuned for a PD sampled every 2 ms across processes, with in-process walks
     # (ldog_tools/batch.run_walk, flat, 0.4 m goal, 12 s, planner m_s 0.04) of HG-PD:
     #   kp/kd  8/0.03: 37 mm mean foothold error, does not get far;  12/0.03: 7.5 mm;
     #   16/0.03: 6.3 mm, min margin 22 mm (chosen);  16/0.02: 10 mm;  20/0.03: 22 mm;
     #   24/0.03: 21 mm;  16/0.04, 24/0.05, 40/0.05: unstable (falls / large errors).
     # kd is bounded by the sampled loop: kd < ~2 I/dt for the lightest link (the shank
     # about the knee, I ~ 5.7e-5 kg m^2; dt = 2 ms) gives kd < ~0.057, less with kp high.
-    # With these HG, in that tuning walk: MG-PD walks (16 mm), LG-PD falls, LG-ID / LG-F/ID
-    # walk (10 mm) with 93 % of the command feed-forward. In Table I's trials (sensor noise,
-    # friction jitter, the planner's m_s 0.035) MG-PD falls with ideal joints and walks with
-    # joint damping 0.02, which in turn destabilises HG (README "Experiments").
-    kp_hip_roll: 16.0
-    kp_hip_pitch: 16.0
-    kp_knee: 16.0
-    kd_hip_roll: 0.03
-    kd_hip_pitch: 0.03
-    kd_knee: 0.03
+    host_control_period: 0.002     # s, 500 Hz
+    host_kp_hip_roll: 16.0
+    host_kp_hip_pitch: 16.0
+    host_kp_knee: 16.0
+    host_kd_hip_roll: 0.03
+    host_kd_hip_pitch: 0.03
+    host_kd_knee: 0.03
     # Eq. (9) force-control gain K_F (dimensionless, not scaled by the gain set); the term is
     # +K_F J_f^T (F_measured - F_predicted), which makes a leg yield to unexpected contact.
     # Must stay < 1 (stiff contact closes a one-tick loop F[n+1] ~ F0 - K_F F[n]): 1.0
     # chattered while standing in PyBullet, 0.7 disturbed HG-F, 0.5 was clean for all four
     # F variants. 0.5 cuts unexpected forces to 2/3 (quasi-static 1/(1+K_F)).
-    kf: 0.5
+    host_kf: 0.5
     # Fraction of the URDF effort limit (3 N m) the clamped command may use, (0, 1].
     effort_limit_scale: 1.0
     # Safety state (stale state or tilted body): joint damping only, N m s/rad.

@@ -18,6 +18,10 @@ ldog_experiment:
     # closer than 0.02 m): before that nothing depends on its height, so the heights of one
     # controller and seed share that prefix, simulated once (README "Experiments").
     obstacle_reveal_distance: 0.03  # m
+    # The controller's servo setting (config/controller.yaml `servo`): onboard (the paper's: a
+    # 100 Hz host and the sim's on-board servo) or host (the whole torque every 2 ms); `--servo`.
+    # It is part of each trial's spec: a result folder resumed with the other setting re-runs.
+    servo: onboard
     # time limit: the plan's end plus ldog_tools.batch.PLAN_END_MARGIN
   variation:
     # Per-trial variation, drawn from the trial's seed (the same seed gives the same draws

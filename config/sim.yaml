@@ -4,8 +4,13 @@ ldog_sim:
     course: flat
     mode: lockstep            # lockstep | realtime
     seed: 0
-    control_period: 0.002     # s, 500 Hz control
+    control_period: 0.01      # s, the host tick: 100 Hz (the controller's onboard_control_period;
+                              # servo: host runs at its host_control_period 0.002)
     physics_period: 0.001     # s, 1 kHz physics
+    servo_period: 0.001       # s, the on-board servo (ldog_sim/servo.py): a whole multiple of
+                              # physics_period dividing control_period
+    servo_hold_time: 0.0      # s after a command's time during which the servo's position reference
+                              # follows the commanded velocity; then it holds (0 = zero-order hold)
     gui: false
     urdf: ""                  # empty: the package's urdf/littledog.urdf
     start_x: 0.0
@@ -26,7 +31,7 @@ ldog_sim:
     noise_gyro: 0.0           # rad/s
     noise_accel: 0.0          # m/s^2
     noise_mocap_position: 0.0 # m
-    latency_ticks: 0          # sensor latency in control ticks
+    latency_ticks: 0          # sensor latency in control (host) ticks of control_period
     fall_height: 0.06         # m, body this close to the terrain = fallen
     fall_tilt: 1.0            # rad, body tilt beyond this = fallen
     fall_speed: 0.6           # m/s, body COM faster than this = fallen (thrown: a contact solver kick sent

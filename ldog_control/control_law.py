@@ -42,6 +42,7 @@ from ldog_control.inverse_dynamics import DIM_FOOT, FORCE_DISTRIBUTIONS, ID_METH
 from ldog_control.robot_model import RobotModel
 from msg_defs import contract
 from msg_defs.errors import ConfigError, check_choice, check_range
+from msg_defs.servo_command import SERVO_SETTINGS, ServoCommand
 
 GAIN_SETS: tuple[str, ...] = ("HG", "MG", "LG")
 GAIN_SCALE: dict[str, float] = {"HG": 1.0, "MG": 1.0 / 2.0, "LG": 1.0 / 6.0}
@@ -73,6 +74,13 @@ DEFAULT_FORCE_DISTRIBUTION = "min_tangential"
 MAX_TILT = math.pi
 PARAM_KP_PREFIX = "kp_"
 PARAM_KD_PREFIX = "kd_"
+DEFAULT_SERVO = "onboard"
+DEFAULT_CONTROL_PERIOD = 0.01
+"""s: the host controller's tick (paper Sec. III.A: 100 Hz)."""
+MAX_CONTROL_PERIOD = 0.1
+BLOCK_KEYS: tuple[str, ...] = ("control_period", *(PARAM_KP_PREFIX + j for j in contract.JOINTS_PER_LEG),
+                               *(PARAM_KD_PREFIX + j for j in contract.JOINTS_PER_LEG), "kf")
+"""Keys of one servo setting's block in config/controller.yaml, each prefixed ``<servo>_``."""
 
 
 def _per_joint(per_type: tuple[float, ...]) -> np.ndarray:
@@ -151,7 +159,11 @@ class ControllerConfig:
     written) or ``kkt`` (the same numbers by one LU, see ``inverse_dynamics``);
     ``force_distribution``: ``min_torque`` (eq. 4) or ``min_tangential`` (see ``inverse_dynamics``);
     ``heading_blend_time``: s over which a new plan's heading is entered from the measured yaw
-    (0 = at once; see ``heading_blend``).
+    (0 = at once; see ``heading_blend``). ``servo``: ``host`` (the whole torque every tick, a pure
+    torque command) or ``onboard`` (references, gains and feed-forward for the sim's servo);
+    ``control_period``: the host tick (s) the setting is run at. ``from_params`` takes the gains and
+    the period from the setting's block (``<servo>_kp_knee`` ...); plain ``kp_*``/``kd_*``/``kf``/
+    ``control_period`` keys, if given, override it.
     """
 
     variant: Variant = field(default_factory=lambda: Variant.parse(DEFAULT_VARIANT))
@@ -165,8 +177,13 @@ class ControllerConfig:
     id_method: str = DEFAULT_ID_METHOD
     force_distribution: str = DEFAULT_FORCE_DISTRIBUTION
     heading_blend_time: float = DEFAULT_HEADING_BLEND_TIME
+    servo: str = DEFAULT_SERVO
+    control_period: float = DEFAULT_CONTROL_PERIOD
 
     def __post_init__(self) -> None:
+        check_choice("servo", self.servo, SERVO_SETTINGS)
+        object.__setattr__(self, "control_period", check_range("control_period", self.control_period, 0.0,
+                                                               MAX_CONTROL_PERIOD, low_open=True))
         check_choice("id_method", self.id_method, ID_METHODS)
         check_choice("force_distribution", self.force_distribution, FORCE_DISTRIBUTIONS)
         if not isinstance(self.variant, Variant):
@@ -194,9 +211,15 @@ class ControllerConfig:
     def param_names() -> tuple[str, ...]:
         """Every key ``from_params`` accepts."""
         joints = contract.JOINTS_PER_LEG
+        blocks = tuple(f"{servo}_{key}" for servo in SERVO_SETTINGS for key in BLOCK_KEYS)
         return ("variant", *(PARAM_KP_PREFIX + j for j in joints), *(PARAM_KD_PREFIX + j for j in joints),
                 "kf", "effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit", "id_method",
-                "force_distribution", "heading_blend_time")
+                "force_distribution", "heading_blend_time", "servo", "control_period", *blocks)
+
+    @staticmethod
+    def override_names() -> tuple[str, ...]:
+        """The keys that override the active servo setting's block (not in config/controller.yaml)."""
+        return BLOCK_KEYS
 
     @staticmethod
     def from_params(params: dict) -> ControllerConfig:
@@ -214,13 +237,21 @@ class ControllerConfig:
         variant = params.get("variant", defaults.variant.name)
         if not isinstance(variant, str):
             raise ConfigError(f"variant={variant!r} must be a string; choose one of: {', '.join(VARIANT_NAMES)}")
+        servo = params.get("servo", defaults.servo)
+        check_choice("servo", servo, SERVO_SETTINGS)
+
+        def block(key: str, default):  # the plain key overrides the setting's block
+            return params.get(key, params.get(f"{servo}_{key}", default))
+
         joints = contract.JOINTS_PER_LEG
-        kp = tuple(params.get(PARAM_KP_PREFIX + j, d) for j, d in zip(joints, defaults.kp_hg, strict=True))
-        kd = tuple(params.get(PARAM_KD_PREFIX + j, d) for j, d in zip(joints, defaults.kd_hg, strict=True))
+        kp = tuple(block(PARAM_KP_PREFIX + j, d) for j, d in zip(joints, defaults.kp_hg, strict=True))
+        kd = tuple(block(PARAM_KD_PREFIX + j, d) for j, d in zip(joints, defaults.kd_hg, strict=True))
         scalars = {name: params.get(name, getattr(defaults, name))
-                   for name in ("kf", "effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit",
+                   for name in ("effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit",
                                 "id_method", "force_distribution", "heading_blend_time")}
-        return ControllerConfig(variant=Variant.parse(variant), kp_hg=kp, kd_hg=kd, **scalars)
+        return ControllerConfig(variant=Variant.parse(variant), kp_hg=kp, kd_hg=kd, kf=block("kf", defaults.kf),
+                                servo=servo, control_period=block("control_period", defaults.control_period),
+                                **scalars)
 
     @property
     def hg_gains(self) -> Gains:
@@ -286,6 +317,12 @@ class ControlLaw:
         self._zero_tau.setflags(write=False)
         self._zero_forces = np.zeros((NUM_FEET, DIM_FOOT))
         self._zero_forces.setflags(write=False)
+        self._zero_feet = np.zeros(NUM_FEET)
+        self._zero_feet.setflags(write=False)
+        self._kf_feet = np.full(NUM_FEET, self._kf)
+        self._kf_feet.setflags(write=False)
+        self._damping_kd = np.full(contract.NUM_JOINTS, config.damping_kd)
+        self._damping_kd.setflags(write=False)
 
     @property
     def inverse_dynamics(self) -> FloatingBaseID:
@@ -319,3 +356,29 @@ class ControlLaw:
     def damping(self, v: np.ndarray) -> np.ndarray:
         """The safety state's command: damping with ``config.damping_kd``, clamped."""
         return damping_command(v, self.config.damping_kd, self.limit)
+
+    def command(self, t: float, q_d: np.ndarray, v_d: np.ndarray, terms: CommandTerms) -> ServoCommand:
+        """What the host sends for this tick (``config.servo``).
+
+        ``host``: the clamped total as a pure torque command. ``onboard``: u_ff = u_ID (laws with ID),
+        the desired joints q_d, q̇_d, this gain set's K_P and K_D, and for the laws with force control
+        F̂ (eq. 7) with K_F on every foot; the servo evaluates eqs. (6) and (9) itself.
+        """
+        if self.config.servo == "host":
+            return ServoCommand.torque(t, terms.tau_total)
+        nb = contract.NV - contract.NUM_JOINTS
+        if self._uses_force:
+            f_hat, kf = terms.contact_forces_predicted, self._kf_feet
+        else:
+            f_hat, kf = self._zero_forces, self._zero_feet
+        return ServoCommand(float(t), terms.tau_feedforward, q_d[nb + 1:], v_d[nb:], self._kp, self._kd, f_hat, kf)
+
+    def damping_servo(self, t: float, v: np.ndarray) -> ServoCommand:
+        """The safety state's command for ``config.servo``: ``host`` the clamped damping torque,
+        ``onboard`` a servo command of pure damping (K_D = damping_kd, q̇_ref = 0), which the servo
+        evaluates at its own rate (a damping torque held for a 10 ms host tick is not stable on the
+        lightest links)."""
+        if self.config.servo == "host":
+            return ServoCommand.torque(t, self.damping(v))
+        return ServoCommand(float(t), self._zero_tau, self._zero_tau, self._zero_tau, self._zero_tau,
+                            self._damping_kd)

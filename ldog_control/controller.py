@@ -6,7 +6,7 @@ walk runner (``ldog_tools/batch.py``) calls it directly, so both run the same co
 
 Targets: with a plan, ``plan.sample(t - plan_start)``; without one, the stance the robot
 stood in at its first tick, optionally swaying sideways. Safety: a body tilted past
-``tilt_limit``, or a target that cannot be tracked for ``MAX_BAD_TARGET_TICKS`` ticks in a
+``tilt_limit``, or a target that cannot be tracked for ``MAX_BAD_TARGET_TIME`` in a
 row, latches a damping-only command; shorter spells hold the last trackable posture.
 """
 
@@ -24,13 +24,14 @@ from ldog_control.heading_blend import HeadingBlend, yaw_of, yaw_quaternion
 from ldog_control.robot_model import RobotModel, foot_positions
 from ldog_control.task_space import TaskTarget
 from msg_defs.errors import LdogError
+from msg_defs.servo_command import ServoCommand
 
 SAFETY_OK = "ok"
 SAFETY_BAD_STATE = "bad_state"
 """Reported for a tick whose state is not finite (not latched)."""
-MAX_BAD_TARGET_TICKS = 50
-"""Consecutive ticks (0.1 s at 500 Hz) of an untrackable target before the safety state;
-shorter spells hold the last trackable posture."""
+MAX_BAD_TARGET_TIME = 0.1
+"""s of consecutive ticks with an untrackable target before the safety state (counted in host
+ticks of ``control_period``: ``max_bad_target_ticks``); shorter spells hold the last trackable posture."""
 
 
 def sway_target(base: TaskTarget, t: float, amplitude: float, period: float) -> TaskTarget:
@@ -47,7 +48,12 @@ def sway_target(base: TaskTarget, t: float, amplitude: float, period: float) -> 
 
 @dataclass(frozen=True)
 class TickOutput:
-    """One tick's command; ``terms``/``target``/desired are None in the safety state."""
+    """One tick's command; ``terms``/``target``/desired are None in the safety state.
+
+    ``command`` is what the host sends (``ControlLaw.command``); ``tau`` the law's total torque at
+    the measured state (for ``servo: host`` the command itself; for ``onboard`` what the servo
+    applies at the command's instant, before it closes its loops).
+    """
 
     tau: np.ndarray
     terms: CommandTerms | None
@@ -57,6 +63,7 @@ class TickOutput:
     safety_state: str
     safety_reason: str
     plan_time: float
+    command: ServoCommand | None = None
 
 
 class WholeBodyController:
@@ -78,6 +85,7 @@ class WholeBodyController:
         self.feet = FootTargets(len(robot.foot_frames))
         self.heading = HeadingBlend(config.heading_blend_time)
         self._bad_targets = 0
+        self.max_bad_target_ticks = max(1, round(MAX_BAD_TARGET_TIME / config.control_period))
         self.bad_target_ticks = 0
         """Ticks on which the target could not be tracked and the last posture was held."""
 
@@ -90,6 +98,14 @@ class WholeBodyController:
 
     def damping(self, v: np.ndarray) -> np.ndarray:
         return damping_command(v, self.config.damping_kd, self.law.limit)
+
+    def damping_command(self, t: float, v: np.ndarray) -> ServoCommand:
+        """The safety state's command for this controller's servo setting (``ControlLaw.damping_servo``)."""
+        return self.law.damping_servo(t, v)
+
+    def _safe(self, t: float, v: np.ndarray, state: str, reason: str, plan_time: float) -> TickOutput:
+        command = self.damping_command(t, v)
+        return TickOutput(self.damping(v), None, None, None, None, state, reason, plan_time, command)
 
     def target(self, t: float, q: np.ndarray) -> TaskTarget:
         if self.plan is not None:
@@ -118,27 +134,26 @@ class WholeBodyController:
         if not (np.isfinite(q).all() and np.isfinite(v).all() and np.isfinite(foot_forces).all()):
             # one bad sample (the node refuses these before they get here): damp this tick with
             # the finite part of v and go on; it does not latch, the next good state is tracked
-            return TickOutput(self.damping(np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)), None, None, None,
-                              None, SAFETY_BAD_STATE, "non-finite robot state (q, v or foot forces)", plan_time)
+            return self._safe(t, np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0), SAFETY_BAD_STATE,
+                              "non-finite robot state (q, v or foot forces)", plan_time)
         tilt = tilt_angle(rotation_rows(*unit_quaternion(q[3:7].tolist()))[2][2])
         if tilt > self.config.tilt_limit and self.safety_state == SAFETY_OK:
             self.set_safety("tilt", f"body tilt {tilt:.2f} rad exceeds tilt_limit {self.config.tilt_limit} rad")
         if self.safety_state != SAFETY_OK:
-            return TickOutput(self.damping(v), None, None, None, None, self.safety_state, self.safety_reason,
-                              plan_time)
+            return self._safe(t, v, self.safety_state, self.safety_reason, plan_time)
         target = self.adapt_feet(self.target(t, q), t, q, foot_forces)
         try:
             q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess)
             self._bad_targets = 0
         except LdogError as exc:
             self._bad_targets += 1
-            if self._last_desired is None or self._bad_targets > MAX_BAD_TARGET_TICKS:
+            if self._last_desired is None or self._bad_targets > self.max_bad_target_ticks:
                 self.set_safety("bad_plan", f"cannot track the target at t={t:.3f}: {exc}")
-                return TickOutput(self.damping(v), None, None, None, None, self.safety_state, self.safety_reason,
-                                  plan_time)
+                return self._safe(t, v, self.safety_state, self.safety_reason, plan_time)
             self.bad_target_ticks += 1  # ride it out: hold the last trackable posture, at rest
             q_d, v_d, a_d = self._last_desired[0], np.zeros_like(v), np.zeros_like(v)
         self._last_desired = (q_d, v_d, a_d)
         self._q_guess = q_d[7:]
         terms = self.law.compute(q, v, q_d, v_d, a_d, target.stance, foot_forces)
-        return TickOutput(terms.tau_total, terms, target, q_d, v_d, SAFETY_OK, "", plan_time)
+        return TickOutput(terms.tau_total, terms, target, q_d, v_d, SAFETY_OK, "", plan_time,
+                          self.law.command(t, q_d, v_d, terms))

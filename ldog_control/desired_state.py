@@ -18,6 +18,8 @@ leg also raises ``UnreachableTargetError``.
 
 from __future__ import annotations
 
+import math
+
 import eigenpy
 import numpy as np
 import pinocchio as pin
@@ -88,7 +90,10 @@ def leg_inverse_kinematics(robot: RobotModel, data: pin.Data, p_B_feet: np.ndarr
         D = np.array([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3, s]
                       for f, s in zip(robot.foot_frames, robot.leg_v_slices, strict=True)])
         Dt = D.transpose(0, 2, 1)
-        step = (Dt @ np.linalg.solve(D @ Dt + IK_DAMPING**2 * eye, err[:, :, None]))[:, :, 0]
+        try:
+            step = (Dt @ np.linalg.solve(D @ Dt + IK_DAMPING**2 * eye, err[:, :, None]))[:, :, 0]
+        except np.linalg.LinAlgError as exc:  # only with non-finite kinematics: refused like an unreachable target
+            raise UnreachableTargetError(f"foot targets {target.tolist()} (in B): the leg IK failed ({exc})") from exc
         scale = min(1.0, IK_MAX_STEP / max(np.abs(step).max(), IK_MAX_STEP * 1e-12))
         q[NB_Q:] = np.clip(q[NB_Q:] + scale * step.reshape(-1), lower, upper)
     worst = int(np.argmax(np.linalg.norm(best_err, axis=1)))
@@ -135,6 +140,8 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
     p_body = target.p_W_body.tolist()
     p_B_feet = [transpose_times(R, [a - b for a, b in zip(p, p_body, strict=True)])
                 for p in target.p_W_feet.tolist()]  # Rᵀ (p_W_foot − p_W_body)
+    if not all(map(math.isfinite, (c for p in p_B_feet for c in p))):
+        raise UnreachableTargetError(f"foot targets {p_B_feet} (in B) are not finite")
     q_legs, _ = _closed_form_ik(robot).solve(p_B_feet, q_guess)
     if q_legs is None:
         q_legs = leg_inverse_kinematics(robot, data, np.array(p_B_feet), q_guess)

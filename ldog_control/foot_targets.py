@@ -53,8 +53,10 @@ ANCHOR_MIN_FORCE = 1.0
 ANCHOR_MAX_SPEED = 0.02
 """A loaded stance foot re-anchors only while it moves slower than this (m/s)."""
 SPEED_WINDOW_TICKS = 10
-"""Foot speed = displacement over this many ticks (20 ms at 500 Hz): white position noise of
-0.2 mm per tick (motion capture) then reads as at most ~1.4 cm/s instead of 14 cm/s."""
+"""Foot speed = displacement over this many host ticks (18 ms at 500 Hz, 90 ms at 100 Hz): white
+position noise of 0.2 mm per tick (motion capture) then reads as at most ~1.4 cm/s instead of
+14 cm/s. Counted in ticks [choice]: at 100 Hz a span of 18 ms instead (3 ticks) re-anchors a foot
+that just touched down sooner, and Table I lost 33 of its 75 passes (docs/method.md "Servo")."""
 
 
 def _supports(f: list[float]) -> bool:

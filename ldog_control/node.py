@@ -1,7 +1,9 @@
 """``ldog_controller``: the whole-body controller as a ROS 2 node (thin: converts, calls the core).
 
 Subscribes to the RobotState of each tick and the latched WalkPlan; publishes the
-TorqueCommand answering that tick and a ControllerDiagnostics message with every term
+TorqueCommand answering that tick (the core's ``ServoCommand``: the whole torque for
+``servo: host``, references, gains and feed-forward for the sim's servo for ``onboard``)
+and a ControllerDiagnostics message with every term
 of eq. (6)/(9), the predicted contact forces (eq. 7) and the tracking errors, so a bag
 shows why each torque was sent. Without a plan it holds the stance it started in (ID +
 PD, four feet down), optionally swaying the body sideways (``sway_amplitude``).
@@ -78,7 +80,8 @@ class ControllerNode(Node):
         self.create_subscription(WalkPlanMsg, t.plan, self._on_plan, contract.latched_qos())
         self.create_timer(SAFETY_CHECK_PERIOD, self._check_staleness)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_status)
-        self.get_logger().info(f"variant {self.config.variant.name}; waiting for "
+        self.get_logger().info(f"variant {self.config.variant.name}, servo {self.config.servo} "
+                               f"(control period {self.config.control_period} s); waiting for "
                                f"{'a plan and ' if self.wait_for_plan else ''}robot states")
 
     def _on_plan(self, msg: WalkPlanMsg) -> None:
@@ -117,7 +120,8 @@ class ControllerNode(Node):
                 self.stale_events += 1
             self._set_safety("no_state", f"no robot state for {age:.2f} s (timeout {self.config.state_timeout} s)")
             tau = self.core.damping(self._last_v)
-            self.pub_cmd.publish(convert.torque_command(self._last_tick or 0, 0.0, tau))
+            command = self.core.damping_command(0.0, self._last_v)
+            self.pub_cmd.publish(convert.torque_command_msg(self._last_tick or 0, command))
             d = ControllerDiagnostics(tick=self._last_tick or 0, variant=self.config.variant.name,
                                       safety_state=self.safety_state, safety_reason=self.core.safety_reason,
                                       joint_names=list(contract.JOINT_NAMES), tau_total=convert.f64(tau))
@@ -153,7 +157,7 @@ class ControllerNode(Node):
         out = self.core.step(s.t, s.q, s.v, s.foot_forces)
         if out.safety_state != before:
             self.get_logger().warning(f"safety state {out.safety_state}: {out.safety_reason}")
-        self.pub_cmd.publish(convert.torque_command(s.tick, s.t, out.tau))
+        self.pub_cmd.publish(convert.torque_command_msg(s.tick, out.command))
         self.ticks += 1
         self._publish_diag(s, out)
 

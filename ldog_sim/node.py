@@ -4,7 +4,9 @@ Publishes per tick: ``/clock``, RobotState (first, it is what the controller wai
 for), JointState, FootForces, Imu, PoseStamped (motion capture), SimStatus, and on ticks
 the robot touches an unperceived obstacle ObstacleContacts (ground truth, for analysis); the
 perceived height map once (latched, and again to each new subscriber: ``msg_defs.latched``).
-Subscribes to TorqueCommand.
+Subscribes to TorqueCommand: references, gains and feed-forward for the simulator's servo, or a
+pure torque (``msg_defs.convert.servo_command_from_msg``); SimStatus carries what the servo
+applied in the tick, split into feed-forward, PD and force terms.
 
 Modes: **lockstep** publishes the state of tick k and steps when the command answering
 tick k arrives. **realtime** steps on a wall-clock timer with the latest command. A
@@ -13,11 +15,13 @@ is held, the error logged with the values, ``rejected_commands`` counts it.
 
 Safe stop (issue #7): when no command comes within ``command_timeout`` (wall clock) the
 tick is stepped with a safe command: the last command fading into torque-limited joint
-damping (``ldog_tools/fault_safety.py``, no spike; the fade clock runs while no command
-comes, so one lost message steps with the held command). Every such tick is a missed
-command (``SimStatus.missed_commands``). After ``FREE_RUN_AFTER_MISSES`` in a row the
-controller counts as gone and the sim keeps stepping in real time (lockstep would crawl at
-one tick per timeout). Each safe stop is logged and published at once on
+damping (no spike; the fade clock runs while no command comes, so one lost message steps
+with the held command). A held pure torque command fades per tick here
+(``ldog_tools/fault_safety.py``); any other is handed to the servo with ``fade``, which fades
+it every servo period (its PD and force loops keep running at the measured state) until a
+new command is applied. Every such tick is a missed command (``SimStatus.missed_commands``).
+After ``FREE_RUN_AFTER_MISSES`` in a row the controller counts as gone and the sim keeps
+stepping in real time (lockstep would crawl at one tick per timeout). Each safe stop is logged and published at once on
 ``/diagnostics`` (``command_timeouts``, ``safe_stop``). A valid command for one of the last
 ``RESUME_TICK_WINDOW`` ticks ends the safe stop: lockstep resumes and the sim waits for the
 answer to the current tick (a late command is never applied to a newer state: with the
@@ -47,6 +51,7 @@ from msg_defs.errors import MessageError
 from msg_defs.latched import LatchedPublisher
 from msg_defs.node_params import declare_from_config
 from msg_defs.runner import log_final, run_node
+from msg_defs.servo_command import ServoCommand
 
 NODE_NAME = "ldog_sim"
 WAITING_REPUBLISH_PERIOD = 0.1
@@ -57,7 +62,7 @@ DIAGNOSTICS_PERIOD = 1.0
 LOG_THROTTLE = 1.0
 BODY_FRAME = contract.BASE_LINK
 RESUME_TICK_WINDOW = 100
-"""A free-running sim takes an answer to one of this many latest ticks (0.2 s at 500 Hz) as the controller's
+"""A free-running sim takes an answer to one of this many latest ticks (1 s at 100 Hz) as the controller's
 return (the answer lags the sim by the round trip; it is not applied, the sim waits for the current tick's)."""
 FREE_RUN_AFTER_MISSES = 3
 """Lockstep: after this many consecutive timed-out ticks the controller counts as gone and the sim
@@ -84,12 +89,22 @@ class SimNode(Node):
         self.command_timeouts = 0
         """Times the controller was lost (each starts a safe stop)."""
         self.safe_ticks = 0
+        self._pace_start: tuple[float, float] | None = None
+        """(wall clock, sim time) of the first real-time tick."""
+        self.max_behind = 0.0
+        """s: the largest lag of the sim's clock behind the wall clock in real-time mode."""
+        self.missed_servo_periods = 0
         self._safe_since_tick: int | None = None
         """Tick at which the current safe stop began (None: a controller is in charge)."""
         self._tau_held = np.zeros(contract.NUM_JOINTS)
+        """The held pure torque command of a safe stop, as the physics clamps it."""
+        self._fade: tuple[float, float, float, float] | None = None
+        """The servo's fade (t_lost, ramp, kd, limit) from a safe stop that held a servo command until the
+        next command is applied (kept over a late answer, so a second loss continues the fade), else None."""
         self._last_command_wall = time.monotonic()
         self._running = not self.config.wait_for_controller
-        self._tau = np.zeros(contract.NUM_JOINTS)
+        self._command: ServoCommand | np.ndarray = ServoCommand.torque(0.0, np.zeros(contract.NUM_JOINTS))
+        """What the next step applies: the latest command, or a safe-stop tick's torques."""
         self._fresh_command = False
         qos, out = contract.sensor_qos(), contract.stream_publisher_qos()
         t = contract.TOPICS
@@ -130,7 +145,7 @@ class SimNode(Node):
     # -- commands ------------------------------------------------------------------------
     def _on_command(self, msg: TorqueCommand) -> None:
         try:
-            tau = convert.torques_from_msg(msg)
+            command = convert.servo_command_from_msg(msg)
         except MessageError as exc:
             self.rejected += 1
             self.last_rejection = f"tick {msg.tick}: {exc}"
@@ -141,7 +156,7 @@ class SimNode(Node):
         self._last_command_wall = time.monotonic()
         if self.config.mode == "realtime":
             self._end_safe_stop(msg.tick)
-            self._tau, self._fresh_command, self._running = tau, True, True
+            self._command, self._fade, self._fresh_command, self._running = command, None, True, True
             return
         if self.done:
             return
@@ -154,7 +169,7 @@ class SimNode(Node):
         if msg.tick != self.state.tick:
             return  # an answer to an older tick (or a repeat of tick 0 while waiting)
         self._end_safe_stop(msg.tick)
-        self._tau = tau
+        self._command, self._fade = command, None
         self._running = True
         self._advance()
 
@@ -194,8 +209,14 @@ class SimNode(Node):
         p = self.safe_params
         self.command_timeouts += 1
         self._safe_since_tick = self.state.tick
-        # what the motors really apply: the last command as the physics clamps it (continuity of the actual torque)
-        self._tau_held = np.clip(self._tau, -self.sim.effort_limit, self.sim.effort_limit)
+        held = self._command
+        if isinstance(held, ServoCommand) and not held.pure_torque:
+            if self._fade is None:  # the servo fades the held command itself, from this sim time on
+                self._fade = (self.state.t, p.safe_ramp_time, p.safe_damping_kd, p.safe_torque_limit)
+        else:
+            # what the motors really apply: the last torque as the physics clamps it (continuity of the actual torque)
+            tau = held.tau_ff if isinstance(held, ServoCommand) else held
+            self._tau_held = np.clip(tau, -self.sim.effort_limit, self.sim.effort_limit)
         self.get_logger().warning(
             f"controller lost: no command for tick {self.state.tick} for {age:.3f} s (command_timeout "
             f"{self.config.command_timeout} s); safe stop: fading the last command into damping "
@@ -214,9 +235,11 @@ class SimNode(Node):
                                f"{self.config.mode} control resumes", throttle_duration_sec=LOG_THROTTLE)
         self._publish_diagnostics()
 
-    def _safe_torques(self) -> np.ndarray:
-        elapsed = (self.state.tick - self._safe_since_tick) * self.config.control_period
-        return fault_safety.safe_torques(self._tau_held, self.state.v[6:], elapsed, self.safe_params)
+    def _hold_safely(self) -> None:
+        """Set up one safe-stop tick: the faded held torque, or the held servo command (faded by the servo)."""
+        if self._fade is None:
+            elapsed = (self.state.tick - self._safe_since_tick) * self.config.control_period
+            self._command = fault_safety.safe_torques(self._tau_held, self.state.v[6:], elapsed, self.safe_params)
 
     def _safe_tick(self) -> None:
         """One tick of the safe stop without a command (lockstep mode)."""
@@ -225,7 +248,7 @@ class SimNode(Node):
             return
         self.missed += 1
         self.safe_ticks += 1
-        self._tau = self._safe_torques()
+        self._hold_safely()
         self._advance()
 
     def _realtime_tick(self) -> None:
@@ -236,11 +259,28 @@ class SimNode(Node):
         self._fresh_command = False
         if self.safe_stop:
             self.safe_ticks += 1
-            self._tau = self._safe_torques()
+            self._hold_safely()
         self._advance()
+        self._keep_pace()
+
+    def _keep_pace(self) -> None:
+        """Real time: how far the sim's clock is behind the wall clock since the first stepped tick.
+
+        A tick (its physics steps and servo periods) that ends more than one control period behind
+        means the servo and physics did not keep wall-clock pace: ``missed_servo_periods`` counts the
+        servo periods by which the sim fell behind at most."""
+        now = time.monotonic()
+        if self._pace_start is None:
+            self._pace_start = (now, self.state.t)
+            return
+        behind = (now - self._pace_start[0]) - (self.state.t - self._pace_start[1])
+        self.max_behind = max(self.max_behind, behind)
+        late = self.max_behind - self.config.control_period
+        self.missed_servo_periods = max(0, int(late / self.config.servo_period)) if late > 0 else 0
 
     def _advance(self) -> None:
-        self.state = self.sim.step(self._tau)
+        self.state = self.sim.step(self._command) if self._fade is None else \
+            self.sim.step(self._command, fade=self._fade)
         self._published_at = time.monotonic()
         self._publish(self.state)
         if self.config.duration > 0 and self.state.t >= self.config.duration - 1e-9:
@@ -275,6 +315,8 @@ class SimNode(Node):
         status.tick, status.missed_commands, status.rejected_commands = s.tick, self.missed, self.rejected
         status.last_rejection, status.fallen = self.last_rejection, s.fallen
         status.base_pose_truth = convert.pose(s.truth_q[:3], s.truth_q[3:7])
+        if s.servo_ff is not None:
+            convert.set_servo_split(status, convert.ServoSplit(s.tau_measured, s.servo_ff, s.servo_pd, s.servo_force))
         self.pub_status.publish(status)
         if s.obstacle_contacts:
             contacts = ObstacleContacts(tick=s.tick, links=[link for link, _ in s.obstacle_contacts],
@@ -292,7 +334,8 @@ class SimNode(Node):
         values = {"tick": self.state.tick, "sim_time": f"{self.state.t:.3f}", "missed_commands": self.missed,
                   "rejected_commands": self.rejected, "commands_received": self.commands_received,
                   "command_timeouts": self.command_timeouts, "safe_stop": str(self.safe_stop).lower(),
-                  "safe_ticks": self.safe_ticks,
+                  "safe_ticks": self.safe_ticks, "realtime_max_behind_s": f"{self.max_behind:.4f}",
+                  "missed_servo_periods": self.missed_servo_periods,
                   "safe_since_tick": -1 if self._safe_since_tick is None else self._safe_since_tick}
         st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         arr.status = [st]
@@ -301,7 +344,10 @@ class SimNode(Node):
     def close(self) -> None:
         log_final(self, f"stopping at tick {self.state.tick} (t={self.state.t:.3f} s): "
                         f"{self.missed} missed, {self.rejected} rejected commands; "
-                        f"{self.command_timeouts} controller losses, {self.safe_ticks} safe-stop ticks")
+                        f"{self.command_timeouts} controller losses, {self.safe_ticks} safe-stop ticks"
+                        + (f"; real time: at most {self.max_behind * 1e3:.1f} ms behind the wall clock, "
+                           f"{self.missed_servo_periods} missed servo periods" if self.config.mode == "realtime"
+                           else ""))
         self.sim.close()
 
 

@@ -1,10 +1,12 @@
 """PyBullet simulation of LittleDog: the simulator core (no ROS).
 
 ``LittleDogSim(config)`` owns one explicit PyBullet client. ``reset()`` places the
-robot in its nominal posture on the course; ``step(tau)`` applies the 12 joint torques
-(contract order, clamped to the URDF effort limits) for one control period
-(``control_period / physics_period`` physics steps with the default motors disabled)
-and returns the measured ``SimState``. States use pinocchio conventions, converted by
+robot in its nominal posture on the course; ``step(command)`` runs one control (host) period,
+``control_period / physics_period`` physics steps with the default motors disabled, and
+returns the measured ``SimState``. The command is either 12 joint torques (contract order,
+clamped to the URDF effort limits, held for the period) or a ``ServoCommand`` for the robot's
+on-board servo (``ldog_sim.servo``), which evaluates eqs. (6) and (9) every ``servo_period`` at
+the joint state and foot forces of that instant. States use pinocchio conventions, converted by
 ``conversions.py`` only. Foot forces are the force of the ground on each foot in W,
 averaged over the physics steps of the tick. Noise and latency are seeded and off
 by default, so a run is reproducible from its config.
@@ -23,12 +25,14 @@ from ldog_control.fastmath import tilt_angle
 from ldog_control.heading_blend import yaw_quaternion
 from ldog_control.robot_model import RobotModel, load_robot
 from ldog_sim.conversions import BulletBaseState, bullet_to_pin_with_rotation, pin_to_bullet
+from ldog_sim.servo import OnboardServo
 from ldog_sim.sim_config import SimConfig
 from ldog_sim.terrain import Box, Course, Field, Log, load_course, obstacle
 from msg_defs import contract
 from msg_defs.errors import SimulationError
 from msg_defs.height_map import HeightMap
 from msg_defs.resources import urdf_path
+from msg_defs.servo_command import ServoCommand
 
 GRAVITY = 9.81
 TERRAIN_COLOR = (0.55, 0.5, 0.45, 1.0)
@@ -36,6 +40,8 @@ OBSTACLE_COLOR = (0.85, 0.2, 0.2, 1.0)
 FLOOR_HALF_THICKNESS = 0.05
 RESET_CLEARANCE = 0.0005
 """Gap between the feet and the terrain at reset (m), so nothing starts interpenetrating."""
+ZERO_JOINTS = np.zeros(contract.NUM_JOINTS)
+ZERO_JOINTS.setflags(write=False)
 NOISE_CHANNELS: tuple[tuple[str, int], ...] = (
     ("joint_angle", contract.NUM_JOINTS), ("joint_velocity", contract.NUM_JOINTS),
     ("foot_force", len(contract.FOOT_FRAMES) * 3), ("gyro", 3), ("accel", 3), ("mocap_position", 3))
@@ -77,6 +83,12 @@ class SimState:
     obstacle_contacts: tuple[tuple[str, float], ...] = ()
     """Ground truth for analysis, no sensor: (robot link, z of the obstacle's surface normal there) for
     every contact with an unperceived obstacle in the tick's last physics step (1: its top face)."""
+    servo_ff: np.ndarray | None = None
+    """(12,) N m: the tick's mean feed-forward torque the servo applied (before clamping); with
+    ``servo_pd`` and ``servo_force`` the split of what it applied (a pure torque command: all
+    feed-forward). ``tau_measured`` is the tick's mean applied torque, after clamping."""
+    servo_pd: np.ndarray | None = None
+    servo_force: np.ndarray | None = None
 
 
 class LittleDogSim:
@@ -91,6 +103,10 @@ class LittleDogSim:
         self._build_world()
         self._tick = 0
         self._tau = np.zeros(contract.NUM_JOINTS)
+        self._servo_split = (self._tau, ZERO_JOINTS, ZERO_JOINTS)
+        self.servo = OnboardServo(self.robot, self.robot.effort_limit, self.config.servo_hold_time)
+        self._last_step_forces = [[0.0, 0.0, 0.0] for _ in contract.FOOT_FRAMES]
+        """Ground-on-foot forces (W) of the last physics step: what the servo's force sensors read."""
         self._history: collections.deque[SimState] = collections.deque(maxlen=self.config.latency_ticks + 1)
         self._last_v_W = np.zeros(3)
         self._noise_layout: list[tuple[str, float, int, int]] = []
@@ -279,15 +295,28 @@ class LittleDogSim:
         self.set_state(q0, np.zeros(contract.NV))
         self._tick = 0
         self._tau = np.zeros(contract.NUM_JOINTS)
+        self._servo_split = (self._tau, ZERO_JOINTS, ZERO_JOINTS)
+        self._last_step_forces = [[0.0, 0.0, 0.0] for _ in self.foot_links]
         self._history.clear()
         self._rng = np.random.default_rng(self.config.seed)
         state = self._measure([[0.0, 0.0, 0.0] for _ in self.foot_links], self._last_v_W)
         self._history.append(state)
         return state
 
-    def step(self, tau: np.ndarray) -> SimState:
-        """Apply joint torques (contract order) for one control period; the new measured state."""
-        tau = np.asarray(tau, dtype=float)
+    def step(self, command: np.ndarray | ServoCommand,
+             fade: tuple[float, float, float, float] | None = None) -> SimState:
+        """Run one control period; the new measured state.
+
+        ``command``: (12,) joint torques (contract order, held for the period) or a ``ServoCommand``
+        for the on-board servo (``ldog_sim.servo``: evaluated every ``servo_period`` at the measured
+        joint state; a pure torque command is applied as torques). ``fade`` = (t_lost, ramp_time,
+        damping_kd, torque_limit): the servo fades the command into damping (the safe stop).
+        """
+        if isinstance(command, ServoCommand):
+            if command.pure_torque and fade is None:
+                return self.step(command.tau_ff)
+            return self._step_servo(command, fade)
+        tau = np.asarray(command, dtype=float)
         # Per-tick work on a dozen numbers is done in floats: after a physics step numpy's
         # per-call cost (~10-30 µs each, cold caches) is many times the arithmetic.
         values = tau.tolist() if tau.shape == (contract.NUM_JOINTS,) else None
@@ -295,10 +324,7 @@ class LittleDogSim:
             raise ValueError(f"tau must be {contract.NUM_JOINTS} finite torques, got {tau!r}")
         torques = [min(max(t, -lim), lim) for t, lim in zip(values, self._effort_limits, strict=True)]
         self._tau = np.array(torques)
-        if self.obstacle_reveal_pending:
-            self._add_obstacles()
-            self.obstacle_reveal_pending = False
-            self.obstacle_revealed_tick = self._tick
+        self._reveal_if_pending()
         client, body = self.client, self.body
         forces = [[0.0, 0.0, 0.0] for _ in self.foot_links]
         touching: list[tuple[str, float]] = []
@@ -308,6 +334,55 @@ class LittleDogSim:
             pb.stepSimulation(physicsClientId=client)
             touching.clear()
             self._add_foot_forces(forces, touching)
+        self._servo_split = (self._tau, ZERO_JOINTS, ZERO_JOINTS)
+        return self._finish_tick(forces, touching)
+
+    def _step_servo(self, command: ServoCommand, fade: tuple[float, float, float, float] | None) -> SimState:
+        """One control period with the on-board servo evaluating ``command`` every servo period."""
+        command.validate()
+        self._reveal_if_pending()
+        client, body, c = self.client, self.body, self.config
+        forces = [[0.0, 0.0, 0.0] for _ in self.foot_links]
+        touching: list[tuple[str, float]] = []
+        every = c.servo_substeps
+        t0 = self._tick * c.control_period
+        applied = np.zeros(contract.NUM_JOINTS)
+        split = [np.zeros(contract.NUM_JOINTS) for _ in range(3)]
+        torques: list[float] = []
+        quat = None
+        for k in range(c.substeps):
+            if k % every == 0:
+                js = pb.getJointStates(body, self.joint_ids, physicsClientId=client)
+                q_j = np.array([s[0] for s in js])
+                v_j = np.array([s[1] for s in js])
+                if command.uses_force:
+                    quat = pb.getBasePositionAndOrientation(body, physicsClientId=client)[1]
+                tau, u_ff, u_pd, u_f = self.servo.evaluate(command, t0 + k * c.physics_period, q_j, v_j, quat,
+                                                           np.array(self._last_step_forces), fade)
+                torques = tau.tolist()
+                for acc, part in zip(split, (u_ff, u_pd, u_f), strict=True):
+                    acc += part
+                applied += tau
+            pb.setJointMotorControlArray(body, self.joint_ids, pb.TORQUE_CONTROL, forces=torques,
+                                         physicsClientId=client)
+            pb.stepSimulation(physicsClientId=client)
+            touching.clear()
+            step_forces = [[0.0, 0.0, 0.0] for _ in self.foot_links]
+            self._add_foot_forces(forces, touching, step_forces)
+            self._last_step_forces = step_forces
+        evaluations = c.substeps // every
+        self._tau = applied / evaluations
+        self._servo_split = tuple(part / evaluations for part in split)
+        return self._finish_tick(forces, touching)
+
+    def _reveal_if_pending(self) -> None:
+        if self.obstacle_reveal_pending:
+            self._add_obstacles()
+            self.obstacle_reveal_pending = False
+            self.obstacle_revealed_tick = self._tick
+
+    def _finish_tick(self, forces: list[list[float]], touching: list[tuple[str, float]]) -> SimState:
+        """Average the tick's foot forces, measure, apply the sensor latency, check the reveal."""
         n = self.config.substeps
         forces = [[f / n for f in foot] for foot in forces]
         v_before = self._last_v_W
@@ -323,9 +398,10 @@ class LittleDogSim:
         pos = self._pb(pb.getBasePositionAndOrientation, self.body)[0]
         self._pb(pb.applyExternalForce, self.body, -1, list(map(float, force_W)), list(pos), pb.WORLD_FRAME)
 
-    def _add_foot_forces(self, sums: list[list[float]], touching: list[tuple[str, float]]) -> None:
-        """Add this physics step's force of the ground (and obstacles) on each foot (W) to ``sums``;
-        append (link, normal z) of each contact with an obstacle to ``touching``."""
+    def _add_foot_forces(self, sums: list[list[float]], touching: list[tuple[str, float]],
+                         step: list[list[float]] | None = None) -> None:
+        """Add this physics step's force of the ground (and obstacles) on each foot (W) to ``sums``
+        (and to ``step``, if given); append (link, normal z) of each contact with an obstacle to ``touching``."""
         # One query for the whole robot (not one per foot), summed in plain floats.
         for cp in pb.getContactPoints(bodyA=self.body, physicsClientId=self.client):
             if cp[2] in self._obstacle_ids:
@@ -339,8 +415,15 @@ class LittleDogSim:
             # steady push: the feet's horizontal forces sum to minus the push).
             fn, n, f1, d1, f2, d2 = cp[9], cp[7], cp[10], cp[11], cp[12], cp[13]
             acc = sums[i]
-            for a in range(3):
-                acc[a] += fn * n[a] - f1 * d1[a] - f2 * d2[a]
+            if step is None:
+                for a in range(3):
+                    acc[a] += fn * n[a] - f1 * d1[a] - f2 * d2[a]
+            else:
+                mine = step[i]
+                for a in range(3):
+                    f = fn * n[a] - f1 * d1[a] - f2 * d2[a]
+                    acc[a] += f
+                    mine[a] += f
 
     def _measure(self, forces: list[list[float]], v_before_W: np.ndarray,
                  obstacle_contacts: tuple[tuple[str, float], ...] = ()) -> SimState:
@@ -373,6 +456,7 @@ class LittleDogSim:
             foot_forces=fm, contact=contact, imu_quat=quat.copy(), imu_gyro=gyro, imu_accel=accel,
             mocap_position=mocap, mocap_quat=quat.copy(), truth_q=q, truth_v=v,
             fallen=self._fallen(q, float(R_WB[2, 2]), v_W_com), obstacle_contacts=obstacle_contacts,
+            servo_ff=self._servo_split[0], servo_pd=self._servo_split[1], servo_force=self._servo_split[2],
         )
 
     def _noise(self) -> dict[str, np.ndarray]:

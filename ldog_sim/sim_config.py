@@ -17,6 +17,8 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "seed": (0, MAX_SEED, False),
     "control_period": (0.0, 0.1, True),
     "physics_period": (0.0, 0.01, True),
+    "servo_period": (0.0, 0.01, True),
+    "servo_hold_time": (0.0, 1.0, False),
     "obstacle_height": (0.0, 0.10, False),
     "obstacle_x": (-10.0, 10.0, False),
     "obstacle_y": (-10.0, 10.0, False),
@@ -49,9 +51,12 @@ INTEGER_FIELDS = ("seed", "latency_ticks")
 class SimConfig:
     """Everything that defines a simulation run; with ``seed`` it is reproducible.
 
-    Periods in seconds, ``start_yaw`` in rad (about world z); noise values are standard
-    deviations (rad, rad/s, N, m, rad);
-    ``latency_ticks`` delays every sensor reading by that many control ticks.
+    Periods in seconds: ``control_period`` the host tick (one state out, one command in),
+    ``servo_period`` the on-board servo's (``ldog_sim.servo``; a whole multiple of ``physics_period``
+    that divides ``control_period``), ``servo_hold_time`` how long the servo's reference follows the
+    commanded velocity after the command's time before it holds. ``start_yaw`` in rad (about world
+    z); noise values are standard deviations (rad, rad/s, N, m, rad);
+    ``latency_ticks`` delays every sensor reading by that many control (host) ticks.
     The robot has fallen when its body origin is less than ``fall_height`` (m) above the terrain,
     tilts more than ``fall_tilt`` (rad), or its COM moves faster than ``fall_speed`` (m/s, 0 = no
     such check): thrown by the contact solver, not walking. An ``obstacle_height`` of 0 means no
@@ -66,8 +71,10 @@ class SimConfig:
     course: str = "flat"
     mode: str = "lockstep"
     seed: int = 0
-    control_period: float = 0.002
+    control_period: float = 0.01
     physics_period: float = 0.001
+    servo_period: float = 0.001
+    servo_hold_time: float = 0.0
     gui: bool = False
     urdf: str = ""
     start_x: float = 0.0
@@ -112,6 +119,12 @@ class SimConfig:
         if abs(ratio - round(ratio)) > PERIOD_RATIO_TOLERANCE * ratio or round(ratio) < 1:
             raise ConfigError(f"control_period={self.control_period} must be a whole multiple of "
                               f"physics_period={self.physics_period}")
+        servo_ratio = self.servo_period / self.physics_period
+        per_tick = self.control_period / self.servo_period
+        if (abs(servo_ratio - round(servo_ratio)) > PERIOD_RATIO_TOLERANCE * servo_ratio or round(servo_ratio) < 1
+                or abs(per_tick - round(per_tick)) > PERIOD_RATIO_TOLERANCE * per_tick or round(per_tick) < 1):
+            raise ConfigError(f"servo_period={self.servo_period} must be a whole multiple of physics_period="
+                              f"{self.physics_period} and divide control_period={self.control_period}")
         for name in INTEGER_FIELDS:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
@@ -119,7 +132,13 @@ class SimConfig:
 
     @property
     def substeps(self) -> int:
+        """Physics steps per control (host) tick."""
         return round(self.control_period / self.physics_period)
+
+    @property
+    def servo_substeps(self) -> int:
+        """Physics steps per servo period."""
+        return round(self.servo_period / self.physics_period)
 
     @staticmethod
     def from_params(params: dict) -> SimConfig:

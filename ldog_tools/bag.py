@@ -6,8 +6,13 @@ them (metadata version 9, storage ``mcap``). The MCAP file uses profile ``ros2``
 ``MSG: pkg/msg/Type``), message encoding ``cdr`` and zstd chunks. Each channel carries
 ``offered_qos_profiles`` (the YAML text rosbag2 stores) and ``topic_type_hash``.
 
-No rclpy node here: only ``rclpy.qos`` (lazily, to build QoS profiles) and the message packages
-(lazily, to resolve types) are imported.
+Reading decodes each message into the installed message class (``BagReader.decode``). A channel
+whose recorded schema lays the type out differently from the installed ``.msg`` (a bag recorded
+before a message gained fields) is decoded by its own recorded schema (``mcap_ros2``) and copied
+into the installed class by field name; fields the recorded layout lacks keep their defaults.
+
+No rclpy node here: only ``rclpy.qos`` and ``rclpy.serialization`` (lazily, to build QoS profiles
+and (de)serialize) and the message packages (lazily, to resolve types) are imported.
 """
 
 from __future__ import annotations
@@ -58,6 +63,10 @@ _BOUND_SUFFIX = re.compile(r"<=\d+$")
 _TYPE_NAME = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)/(?:(msg)/)?([A-Za-z][A-Za-z0-9_]*)$")
 _PLAIN_SCALAR = re.compile(r"^[A-Za-z0-9_/.+-][A-Za-z0-9_/.+ -]*$")
 _YAML_SPECIAL_WORDS = frozenset({"true", "false", "yes", "no", "on", "off", "null", "~", "y", "n"})
+_COMMENT = re.compile(r"#.*$")
+_SEQUENCE_TYPE = re.compile(r"^sequence<([^,>]+)(?:,\s*\d+)?>$")
+"""A rosidl field type ``sequence<T>`` or ``sequence<T, N>`` (bounded)."""
+_FIXED_ARRAY_TYPE = re.compile(r"^(.+)\[\d+\]$")
 
 
 class BagError(LdogError):
@@ -160,6 +169,84 @@ def type_hash(type_name: str) -> str:
     except (OSError, ValueError):
         return ""
     return next((h.get("hash_string", "") for h in hashes if h.get("type_name") == name), "")
+
+
+def _layout(schema_text: str) -> tuple[str, ...]:
+    """A ``ros2msg`` schema text without comments, blank lines and spacing: what fixes its CDR layout."""
+    lines = (" ".join(_COMMENT.sub("", line).split()) for line in schema_text.splitlines())
+    return tuple(line for line in lines if line)
+
+
+@functools.lru_cache(maxsize=256)
+def schema_is_current(type_name: str, schema_text: str) -> bool:
+    """True when ``schema_text`` (a recorded schema of ``type_name``) has the installed type's layout."""
+    try:
+        current = message_definition_text(type_name)
+    except BagError:
+        return False
+    return _layout(current) == _layout(schema_text)
+
+
+def _message_field_type(type_text: str) -> tuple[str | None, bool]:
+    """(nested message type or None, is an array) of a rosidl field type text such as
+    ``std_msgs/Header``, ``sequence<geometry_msgs/Point>``, ``double[4]``, ``sequence<double>``."""
+    element, array = type_text, False
+    for pattern in (_SEQUENCE_TYPE, _FIXED_ARRAY_TYPE):
+        match = pattern.match(element)
+        if match:
+            element, array = match.group(1).strip(), True
+    return (element if "/" in element else None), array
+
+
+def fill_message(cls: type, value: Any) -> Any:
+    """A ``cls`` message with the fields of ``value`` (any object with attributes, e.g. one decoded by
+    a recorded schema) copied by name, nested messages recursively; fields ``value`` lacks keep
+    their defaults. BagError names a field whose recorded value does not fit the installed type."""
+    msg = cls()
+    for name, type_text in cls.get_fields_and_field_types().items():
+        if not hasattr(value, name):
+            continue
+        got = getattr(value, name)
+        nested, array = _message_field_type(type_text)
+        if nested is not None:
+            sub = message_class(nested)
+            got = [fill_message(sub, v) for v in got] if array else fill_message(sub, got)
+        try:
+            setattr(msg, name, got)
+        except (TypeError, ValueError, AssertionError) as exc:
+            raise BagError(f"{cls.__name__}.{name}: the recorded value {got!r:.80} does not fit the installed "
+                           f"type {type_text} ({exc})") from exc
+    return msg
+
+
+class MessageDecoder:
+    """CDR bytes of a bag -> installed message objects, by the recorded schema where its layout differs."""
+
+    def __init__(self) -> None:
+        self._dynamic: dict[tuple[str, str], Any] = {}
+
+    def decode(self, type_name: str, data: bytes, schema_text: str = "") -> Any:
+        """The message of ``type_name`` in ``data``, recorded with ``schema_text`` ("" = the installed layout)."""
+        from rclpy.serialization import deserialize_message
+
+        cls = message_class(type_name)
+        if not schema_text or schema_is_current(type_name, schema_text):
+            return deserialize_message(data, cls)
+        key = (type_name, schema_text)
+        decoder = self._dynamic.get(key)
+        if decoder is None:
+            from mcap_ros2._dynamic import generate_dynamic
+
+            try:
+                decoder = generate_dynamic(type_name, schema_text)[type_name]
+            except Exception as exc:  # the parser's errors have no common base class
+                raise BagError(f"the recorded schema of {type_name} cannot be parsed: {exc}") from exc
+            self._dynamic[key] = decoder
+        try:
+            decoded = decoder(data)
+        except Exception as exc:  # a CDR reader error: the bytes do not match their recorded schema
+            raise BagError(f"a {type_name} message does not decode by its recorded schema: {exc}") from exc
+        return fill_message(cls, decoded)
 
 
 def message_class(type_name: str) -> type:
@@ -486,6 +573,8 @@ class BagMessage:
     type: str
     data: bytes
     log_time_ns: int
+    schema: str = field(default="", repr=False)
+    """The channel's recorded schema text ("" = the installed layout of ``type``)."""
 
 
 @dataclass
@@ -609,7 +698,9 @@ class BagReader:
         self._complete = [s.complete for s in scans]
         self.truncated = not all(self._complete)
         self.warnings += [s.problem for s in scans if s.problem]
-        self._channels: dict[tuple[int, int], tuple[str, str]] = {}
+        self._channels: dict[tuple[int, int], tuple[str, str, str]] = {}
+        """(file index, channel id) -> (topic, type, recorded schema text)."""
+        self._decoder = MessageDecoder()
         self.topics = self._collect_topics(scans)
         starts = [s.start_ns for s in scans if s.start_ns is not None]
         ends = [s.end_ns for s in scans if s.end_ns is not None]
@@ -660,7 +751,8 @@ class BagReader:
                     raise BagError(f"{scan.path}: channel {channel.topic} uses schema encoding "
                                    f"{schema.encoding!r} / message encoding {channel.message_encoding!r}; "
                                    f"a ROS 2 bag needs {SCHEMA_ENCODING!r} / {MESSAGE_ENCODING!r}")
-                self._channels[(index, channel_id)] = (channel.topic, schema.name)
+                self._channels[(index, channel_id)] = (channel.topic, schema.name,
+                                                       schema.data.decode(errors="replace"))
                 count = scan.counts.get(channel_id, 0)
                 previous = topics.get(channel.topic)
                 if previous is not None:
@@ -691,6 +783,24 @@ class BagReader:
             if offered_list != parse_qos_yaml(topic.offered_qos_profiles):
                 self.warnings.append(f"metadata.yaml offered_qos_profiles of {name} differ from the channel's")
 
+    def current_layout(self, topic: str) -> bool:
+        """True when every channel of ``topic`` was recorded with the installed type's layout."""
+        return all(schema_is_current(type_name, schema) for name, type_name, schema in self._channels.values()
+                   if name == topic)
+
+    def decode(self, message: BagMessage) -> Any:
+        """``message`` as an installed message object (see the module docstring); BagError if it
+        cannot be decoded."""
+        return self._decoder.decode(message.type, message.data, message.schema)
+
+    def current_data(self, message: BagMessage) -> bytes:
+        """``message``'s CDR bytes in the installed layout: the recorded ones, or re-serialized."""
+        if not message.schema or schema_is_current(message.type, message.schema):
+            return message.data
+        from rclpy.serialization import serialize_message
+
+        return serialize_message(self.decode(message))
+
     def definitions(self) -> dict[str, str]:
         """Schema text of each type in the bag (from the first file that has it)."""
         result: dict[str, str] = {}
@@ -709,12 +819,12 @@ class BagReader:
         for index, (file, complete) in enumerate(zip(self.files, self._complete, strict=True)):
             source = self._complete_messages(file) if complete else self._stream_messages(file)
             for channel_id, log_time, data in source:
-                topic, type_name = self._channels.get((index, channel_id), ("", ""))
+                topic, type_name, schema = self._channels.get((index, channel_id), ("", "", ""))
                 if not topic or (wanted is not None and topic not in wanted):
                     continue
                 if (start_ns is not None and log_time < start_ns) or (end_ns is not None and log_time > end_ns):
                     continue
-                yield BagMessage(topic, type_name, data, log_time)
+                yield BagMessage(topic, type_name, data, log_time, schema)
 
     def _complete_messages(self, file: Path) -> Iterator[tuple[int, int, bytes]]:
         last = None

@@ -26,10 +26,13 @@ from ldog_sim.sim_config import SimConfig
 from ldog_tools.metrics import feedforward_share, kinematics, plan_tracking_numbers
 from ldog_tools.obstacle_contacts import obstacle_numbers
 from msg_defs import contract
+from msg_defs.errors import ConfigError
 from msg_defs.resources import node_parameters
 
 PLAN_END_MARGIN = 2.0
 """The walk may run this long (s) past the plan's end before it counts as timed out."""
+PERIOD_TOLERANCE = 1e-12
+"""s: the sim's and the controller's control periods must agree to this."""
 PLAN_CACHE_SIZE = 8
 """Plans ``initial_plan`` keeps per process (a sweep needs one per seed and course)."""
 _PLANS: OrderedDict[tuple, WalkPlan] = OrderedDict()
@@ -46,7 +49,9 @@ class WalkRecord:
     q: np.ndarray
     v: np.ndarray
     tau: np.ndarray
+    """Joint torques: ``servo: host`` the command; ``onboard`` the tick's mean the servo applied."""
     tau_ff: np.ndarray
+    """Their feed-forward part: u_ID of the command (host) or the servo's applied u_ff (onboard)."""
     forces: np.ndarray
     forces_predicted: np.ndarray
     q_d: np.ndarray
@@ -119,7 +124,12 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
         except Exception as exc:
             return WalkRecord("plan_failed", None, 0.0, *(np.zeros((0,)) for _ in range(8)), error=str(exc))
         params = default_controller_params() | {"variant": variant} | (controller_overrides or {})
-        ctrl = WholeBodyController(controller_robot or robot, ControllerConfig.from_params(params))
+        config = ControllerConfig.from_params(params)
+        if abs(config.control_period - sim_config.control_period) > PERIOD_TOLERANCE:
+            raise ConfigError(f"the sim's control_period={sim_config.control_period} s differs from the controller's "
+                              f"{config.servo}_control_period={config.control_period} s (config/controller.yaml)")
+        ctrl = WholeBodyController(controller_robot or robot, config)
+        onboard = config.servo == "onboard"
         ctrl.set_plan(plan, s.t + delay)
         limit = time_limit if time_limit is not None else plan_time_limit(plan, delay)
         rows = []
@@ -130,11 +140,14 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
             ff = out.terms.tau_feedforward if out.terms is not None else np.zeros(12)
             fp = out.terms.contact_forces_predicted if out.terms is not None else np.zeros((4, 3))
             qd = out.q_d[7:] if out.q_d is not None else np.full(12, np.nan)
-            rows.append((s.t, s.truth_q, s.truth_v, out.tau, ff, s.foot_forces, fp, qd))
+            row = (s.t, s.truth_q, s.truth_v, out.tau, ff, s.foot_forces, fp, qd)
             if push is not None and push[0] <= s.t < push[0] + push[2]:
                 for _ in range(sim_config.substeps):
                     sim.apply_push(push[1])
-            s = sim.step(out.tau)
+            s = sim.step(out.command)
+            if onboard:  # what the servo applied over the tick (mean), and its feed-forward part
+                row = (*row[:3], s.tau_measured, s.servo_ff, *row[5:])
+            rows.append(row)
             if on_reveal is not None and sim.obstacle_reveal_pending:
                 on_reveal(sim)
                 on_reveal = None

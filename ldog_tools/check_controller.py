@@ -2,15 +2,20 @@
 
 Every recorded TorqueCommand answered one RobotState; a fresh ``WholeBodyController`` (the
 core the ``ldog_controller`` node runs) is fed the same states in the same order, with the
-WalkPlan in force at each state (the latest one logged before it), and its torques are
-compared with the recorded ones. With the same code and parameters the result is
-bit-identical; a changed gain (``overrides``) shows how far the commands move.
+WalkPlan in force at each state (the latest one logged before it), and its commands, as they
+go on the wire, are compared with the recorded ones field by field: effort (u_ff, N m),
+position (rad), velocity (rad/s), kp, kd, contact_forces_predicted (N) and kf. With the same
+code and parameters the result is bit-identical; a changed gain (``overrides``) shows how
+far the commands move.
 
 Parameters: ``config/controller.yaml`` (the bag does not record them) with the variant the
-recorded diagnostics name, then ``variant`` and ``overrides``. Commands the node's
-wall-clock staleness path sent (``no_state``: damping with the last tick, no matching
-step) cannot be replayed; they are skipped and counted. Safety-state ticks (tilt,
-bad_plan) are compared: the fresh controller goes through the same logic.
+recorded diagnostics name and the servo setting the recorded commands show (any command
+with servo gains: ``onboard``, else ``host``), then ``variant`` and ``overrides``. A bag
+whose TorqueCommand has the pure-torque layout from before the servo fields is checked
+against a ``servo: host`` controller, effort only (its commands were whole torques).
+Commands the node's wall-clock staleness path sent (``no_state``: damping with the last
+tick, no matching step) cannot be replayed; they are skipped and counted. Safety-state
+ticks (tilt, bad_plan) are compared: the fresh controller goes through the same logic.
 """
 
 from __future__ import annotations
@@ -24,15 +29,29 @@ from typing import Any
 
 import numpy as np
 
-from ldog_tools.bag import BagError, BagMessage, BagReader, message_class
+from ldog_tools.bag import BagError, BagMessage, BagReader, MessageDecoder
 from msg_defs import contract
 from msg_defs.errors import LdogError, MessageError, check_range
+from msg_defs.servo_command import SERVO_SETTINGS
 
 NO_STATE = "no_state"
 """The node's wall-clock staleness state (ldog_control/node.py): not replayable."""
 CONFIG_FILE, CONFIG_NODE = "controller", "ldog_controller"
 HOLD_KEYS: tuple[str, ...] = ("sway_amplitude", "sway_period")
 """Node keys that change the commands (the hold-mode sway); ``wait_for_plan`` does not matter here."""
+HOST_SERVO, ONBOARD_SERVO = SERVO_SETTINGS
+COMPARED_FIELDS: tuple[tuple[str, str, str], ...] = (
+    ("effort", "tau_ff", "N m"), ("position", "q_ref", "rad"), ("velocity", "v_ref", "rad/s"),
+    ("kp", "kp", "N m/rad"), ("kd", "kd", "N m s/rad"), ("contact_forces_predicted", "f_hat", "N"),
+    ("kf", "kf", ""))
+"""(TorqueCommand field, ServoCommand attribute, unit) of everything compared."""
+EFFORT_ONLY = COMPARED_FIELDS[:1]
+LEGACY_LAYOUT = "recorded with the pure-torque TorqueCommand layout from before the servo fields"
+LEGACY_LAYOUT_NOTE = f"{LEGACY_LAYOUT}: effort compared with a servo: {HOST_SERVO} controller"
+_AXES = ("x", "y", "z")
+_ELEMENTS = {"f_hat": tuple(f"{foot} {axis}" for foot in contract.FOOT_FRAMES for axis in _AXES),
+             "kf": contract.FOOT_FRAMES}
+"""Element labels of the per-foot fields; the others are per joint."""
 
 
 class CheckInputError(LdogError):
@@ -52,7 +71,10 @@ class CheckResult:
     last_tick: int
     max_abs_deviation: float
     worst_tick: int | None
-    worst_joint: str | None
+    worst_field: str | None
+    """The TorqueCommand field of the largest deviation (``effort``, ``kp`` ...)."""
+    worst_element: str | None
+    """Its joint (or foot, and axis of F̂)."""
     worst_recorded: float
     worst_fresh: float
     ticks_differing: int
@@ -63,9 +85,17 @@ class CheckResult:
     refused_plans: int
     duration_s: float
     warnings: list[str] = field(default_factory=list)
+    servo: str = ONBOARD_SERVO
+    servo_source: str = ""
+    legacy_layout: bool = False
+    """The bag's TorqueCommand has the pure-torque layout from before the servo fields (effort only)."""
+
+    @property
+    def worst_unit(self) -> str:
+        return next((unit for name, _, unit in COMPARED_FIELDS if name == self.worst_field), "")
 
     def passed(self, tolerance: float = 0.0) -> bool:
-        """Identical, or no torque deviates more than ``tolerance`` (N m)."""
+        """Identical, or no compared value deviates more than ``tolerance`` (in its field's unit)."""
         return self.identical or self.max_abs_deviation <= tolerance
 
     def report_lines(self, tolerance: float = 0.0) -> list[str]:
@@ -73,6 +103,7 @@ class CheckResult:
         given = ", ".join(f"{k}={v}" for k, v in self.overrides.items()) or "none"
         lines = [f"check-controller   bag {self.bag}",
                  f"variant            {self.variant} ({self.variant_source})",
+                 f"servo              {self.servo} ({self.servo_source})",
                  f"parameters         config/{CONFIG_FILE}.yaml; overrides: {given}",
                  f"ticks compared     {self.ticks_compared} (ticks {self.first_tick}..{self.last_tick}) "
                  f"in {self.duration_s:.1f} s",
@@ -80,33 +111,31 @@ class CheckResult:
                  f"not replayable); {self.skipped_unmatched} without a recorded state",
                  f"bit-identical      {'yes' if self.identical else 'no'}"
                  + ("" if self.identical else f" ({self.ticks_differing} tick(s) differ)")]
+        if self.legacy_layout:
+            lines.insert(1, f"command layout     {LEGACY_LAYOUT_NOTE}")
         if self.worst_tick is None:
-            lines.append("largest deviation  0 N m")
+            lines.append("largest deviation  0")
         else:
-            lines.append(f"largest deviation  {self.max_abs_deviation:.6g} N m at tick {self.worst_tick}, "
-                         f"joint {self.worst_joint} (recorded {self.worst_recorded:.6g}, "
-                         f"fresh {self.worst_fresh:.6g})")
+            lines.append(f"largest deviation  {self.max_abs_deviation:.6g} {self.worst_unit} at tick "
+                         f"{self.worst_tick}, {self.worst_field} {self.worst_element} (recorded "
+                         f"{self.worst_recorded:.6g}, fresh {self.worst_fresh:.6g})")
         if self.safety_mismatches:
             lines.append(f"safety state       differs from the recorded one at {self.safety_mismatches} tick(s)")
         if self.refused_plans:
             lines.append(f"plans              {self.refused_plans} malformed plan(s) refused, as the node does")
         lines += [f"warning            {w}" for w in self.warnings]
         verdict = "PASS" if self.passed(tolerance) else "FAIL"
-        lines.append(f"result             {verdict} (tolerance {tolerance:g} N m)")
+        lines.append(f"result             {verdict} (tolerance {tolerance:g} in each field's unit)")
         return lines
 
 
-@dataclass(frozen=True)
-class _Recorded:
-    """One logged message: its log time and CDR bytes."""
-
-    log_time_ns: int
-    data: bytes
+_Recorded = BagMessage
+"""One logged message (log time, CDR bytes, recorded schema)."""
+_DECODER = MessageDecoder()
 
 
 @dataclass
 class _Diag:
-    tau_total: np.ndarray
     safety_state: str
     used: bool = False
 
@@ -119,6 +148,7 @@ class _Bag:
     commands: list[_Recorded] = field(default_factory=list)
     plans: list[_Recorded] = field(default_factory=list)
     diagnostics: dict[int, list[_Diag]] = field(default_factory=lambda: defaultdict(list))
+    """Per tick in log order: the node publishes each command, then its diagnostics."""
     variants: list[str] = field(default_factory=list)
     has_diagnostics: bool = False
 
@@ -156,29 +186,29 @@ def controller_setup(variant: str, overrides: dict[str, Any] | None = None) -> t
     return config, amplitude, period
 
 
-def _deserialize(record: _Recorded, type_name: str) -> Any:
-    from rclpy.serialization import deserialize_message
-
-    return deserialize_message(record.data, message_class(type_name))
+def _deserialize(record: _Recorded) -> Any:
+    """``record`` as an installed message (by its recorded schema if the layout differs)."""
+    try:
+        return _DECODER.decode(record.type, record.data, record.schema)
+    except BagError as exc:
+        raise CheckInputError(f"a recorded {record.topic} message cannot be decoded: {exc}") from exc
 
 
 def _read_bag(reader: BagReader) -> _Bag:
     t = contract.TOPICS
     bag = _Bag(has_diagnostics=_has_messages(reader, t.controller_diagnostics))
     wanted = (t.robot_state, t.torque_command, t.plan, t.controller_diagnostics)
-    state_type = contract.TOPIC_TYPES[t.robot_state]
     message: BagMessage
     for message in reader.messages(wanted):
-        record = _Recorded(message.log_time_ns, message.data)
         if message.topic == t.robot_state:
-            bag.states[int(_deserialize(record, state_type).tick)].append(record)
+            bag.states[int(_deserialize(message).tick)].append(message)
         elif message.topic == t.torque_command:
-            bag.commands.append(record)
+            bag.commands.append(message)
         elif message.topic == t.plan:
-            bag.plans.append(record)
+            bag.plans.append(message)
         else:
-            d = _deserialize(record, message.type)
-            bag.diagnostics[int(d.tick)].append(_Diag(np.asarray(d.tau_total, dtype=float), d.safety_state))
+            d = _deserialize(message)
+            bag.diagnostics[int(d.tick)].append(_Diag(d.safety_state))
             if d.variant and (not bag.variants or bag.variants[-1] != d.variant):
                 bag.variants.append(d.variant)
     return bag
@@ -220,10 +250,9 @@ class _PlanTimeline:
         self.times: list[int] = []
         self.plans: list[tuple[Any, float]] = []
         self.refused = 0
-        plan_type = contract.TOPIC_TYPES[contract.TOPICS.plan]
         for record in plans:
             try:
-                converted = plan_from_msg(_deserialize(record, plan_type))
+                converted = plan_from_msg(_deserialize(record))
             except MessageError:
                 self.refused += 1  # the node keeps the previous plan
                 continue
@@ -235,13 +264,32 @@ class _PlanTimeline:
         return self.plans[i - 1] if i > 0 else None
 
 
-def _match_diag(bag: _Bag, tick: int, effort: np.ndarray) -> _Diag | None:
-    """The unused diagnostics of ``tick`` that published exactly ``effort`` (the same step)."""
+def _match_diag(bag: _Bag, tick: int) -> _Diag | None:
+    """The first unused diagnostics of ``tick``: the node publishes a command, then its diagnostics."""
     for d in bag.diagnostics.get(tick, ()):
-        if not d.used and np.array_equal(d.tau_total, effort):
+        if not d.used:
             d.used = True
             return d
     return None
+
+
+def _flat(command: Any, fields: tuple[tuple[str, str, str], ...]) -> np.ndarray:
+    """The compared arrays of a ServoCommand, one after the other."""
+    return np.concatenate([np.ravel(getattr(command, attr)) for _, attr, _ in fields])
+
+
+def _labels(fields: tuple[tuple[str, str, str], ...]) -> list[tuple[str, str]]:
+    """(field, element) of each value of ``_flat``."""
+    return [(name, element) for name, attr, _ in fields
+            for element in _ELEMENTS.get(attr, contract.JOINT_NAMES)]
+
+
+def _recorded_servo(commands: list[Any]) -> str:
+    """The servo setting the recorded commands show: ``onboard`` if any has servo gains."""
+    from msg_defs.convert import GAIN_FIELDS
+
+    return ONBOARD_SERVO if any(any(len(getattr(c, f)) and np.any(getattr(c, f)) for f in GAIN_FIELDS)
+                                for c in commands) else HOST_SERVO
 
 
 def check_controller(bag_path: str | Path, variant: str | None = None,
@@ -255,7 +303,7 @@ def check_controller(bag_path: str | Path, variant: str | None = None,
     from ldog_control.control_law import DEFAULT_VARIANT, VARIANT_NAMES
     from ldog_control.controller import WholeBodyController
     from ldog_control.robot_model import load_robot
-    from msg_defs.convert import state_from_msg, torques_from_msg
+    from msg_defs.convert import servo_command_from_msg, state_from_msg, torque_command_msg
 
     started = time.monotonic()
     overrides = dict(overrides or {})
@@ -277,22 +325,33 @@ def check_controller(bag_path: str | Path, variant: str | None = None,
     else:
         raise CheckInputError(f"the diagnostics of bag {bag_path} name no variant; pass --variant "
                               f"(one of: {', '.join(VARIANT_NAMES)})")
-    config, sway_amplitude, sway_period = controller_setup(variant, overrides)
+    messages = [_deserialize(record) for record in bag.commands]
+    legacy = not reader.current_layout(contract.TOPICS.torque_command)
+    if legacy:
+        given = overrides.get("servo", HOST_SERVO)
+        if given != HOST_SERVO:
+            raise CheckInputError(f"bag {bag_path} was {LEGACY_LAYOUT}: its commands are whole torques, checked "
+                                  f"against a servo: {HOST_SERVO} controller (effort only); servo={given!r} "
+                                  f"cannot be checked against them (valid: {HOST_SERVO})")
+        servo, servo_source, fields = HOST_SERVO, "the bag's command layout", EFFORT_ONLY
+    elif "servo" in overrides:
+        servo, servo_source, fields = overrides["servo"], "given", COMPARED_FIELDS
+    else:
+        servo, servo_source, fields = _recorded_servo(messages), "from the recorded commands", COMPARED_FIELDS
+    config, sway_amplitude, sway_period = controller_setup(variant, {**overrides, "servo": servo})
     controller = WholeBodyController(load_robot(), config, sway_amplitude, sway_period)
     plans = _PlanTimeline(bag.plans)
-    state_type = contract.TOPIC_TYPES[contract.TOPICS.robot_state]
-    command_type = contract.TOPIC_TYPES[contract.TOPICS.torque_command]
+    labels = _labels(fields)
 
     compared = differing = skipped_no_state = unmatched = safety_mismatches = 0
-    worst = (0.0, None, None, 0.0, 0.0)  # deviation, tick, joint, recorded, fresh
+    worst = (0.0, None, None, None, 0.0, 0.0)  # deviation, tick, field, element, recorded, fresh
     first_tick = last_tick = -1
     last_answered: tuple[int, int] | None = None  # (tick, log time of the state) of the last step
-    for record in bag.commands:
-        cmd = _deserialize(record, command_type)
+    for record, cmd in zip(bag.commands, messages, strict=True):
         tick = int(cmd.tick)
         states = bag.states.get(tick)
         try:
-            recorded = torques_from_msg(cmd)
+            recorded = _flat(servo_command_from_msg(cmd), fields)
         except MessageError as exc:
             warnings.append(f"tick {tick}: malformed recorded command skipped: {exc}")
             unmatched += 1
@@ -303,7 +362,7 @@ def check_controller(bag_path: str | Path, variant: str | None = None,
         state_record = _state_for(states, record.log_time_ns)
         diag = None
         if bag.has_diagnostics:
-            diag = _match_diag(bag, tick, np.asarray(cmd.effort, dtype=float))
+            diag = _match_diag(bag, tick)
             if diag is None or diag.safety_state == NO_STATE:
                 skipped_no_state += 1  # a staleness command: no step published it
                 continue
@@ -314,22 +373,24 @@ def check_controller(bag_path: str | Path, variant: str | None = None,
         plan = plans.at(state_record.log_time_ns)
         if plan is not None and plan[0] is not controller.plan:
             controller.set_plan(*plan)
-        s = state_from_msg(_deserialize(state_record, state_type))
+        s = state_from_msg(_deserialize(state_record))
         out = controller.step(s.t, s.q, s.v, s.foot_forces)
         if diag is not None and out.safety_state != diag.safety_state:
             safety_mismatches += 1
-        deviation = np.abs(out.tau - recorded)
+        fresh = _flat(servo_command_from_msg(torque_command_msg(tick, out.command)), fields)  # as sent
+        deviation = np.abs(fresh - recorded)
         compared += 1
         first_tick = tick if first_tick < 0 else first_tick
         last_tick = tick
-        if not np.array_equal(out.tau, recorded):
+        if not np.array_equal(fresh, recorded):
             differing += 1
         j = int(np.argmax(deviation))
         if deviation[j] > worst[0]:
-            worst = (float(deviation[j]), tick, contract.JOINT_NAMES[j], float(recorded[j]), float(out.tau[j]))
+            worst = (float(deviation[j]), tick, *labels[j], float(recorded[j]), float(fresh[j]))
     if compared == 0:
         raise CheckInputError(f"bag {bag_path}: none of its {len(bag.commands)} torque commands answers a recorded "
                               f"robot state, nothing to compare")
     return CheckResult(Path(bag_path), variant, source, overrides, compared, first_tick, last_tick, worst[0],
-                       worst[1], worst[2], worst[3], worst[4], differing, differing == 0, skipped_no_state,
-                       unmatched, safety_mismatches, plans.refused, time.monotonic() - started, warnings)
+                       worst[1], worst[2], worst[3], worst[4], worst[5], differing, differing == 0, skipped_no_state,
+                       unmatched, safety_mismatches, plans.refused, time.monotonic() - started, warnings,
+                       servo, servo_source, legacy)

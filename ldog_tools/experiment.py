@@ -23,6 +23,7 @@ from ldog_tools.experiment_runner import RunSummary, Shard, load_results, run_tr
 from ldog_tools.experiment_trials import EXPERIMENTS, RUNNERS, TRIALS_DIR, Trial, check_runner
 from msg_defs.errors import ConfigError, LdogError
 from msg_defs.params import parse_key_values
+from msg_defs.servo_command import SERVO_SETTINGS
 
 DEFAULT_OUT = Path("runs") / "experiments"
 EXIT_TRIAL_ERROR = 1
@@ -191,6 +192,9 @@ def parser() -> argparse.ArgumentParser:
         s.add_argument("--quick", action="store_true", help="the small preset (table1: 3 controllers x 3 heights)")
         s.add_argument("--sim-param", action="append", default=[], metavar="KEY=VALUE",
                        help="a further config/sim.yaml key for every trial, e.g. joint_damping=0.02 (repeatable)")
+        s.add_argument("--servo", choices=SERVO_SETTINGS,
+                       help="servo setting of every trial: onboard (100 Hz host, the sim's servo) or host "
+                            "(torque every 2 ms); default experiments.yaml trial.servo")
         s.add_argument("--runner", default="inprocess", choices=RUNNERS,
                        help="inprocess (no ROS, fastest), composed (ROS nodes in one process) or processes "
                             "(each node its own process, own ROS_DOMAIN_ID); the ROS runners record MCAP bags")
@@ -199,6 +203,7 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--controller", help="controller of the walk (default from the config)")
     t.add_argument("--joint", help="joint to plot, e.g. lf_knee")
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--servo", choices=SERVO_SETTINGS, help="servo setting (default experiments.yaml trial.servo)")
     t.add_argument("--out", type=Path, default=DEFAULT_OUT / "tracking")
     m = sub.add_parser("merge", help="join result folders (shards) and write their tables")
     m.add_argument("dirs", nargs="+", help="result folders (each with trials/)")
@@ -212,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
         cfg = ExperimentConfig.load(args.config)
         if getattr(args, "sim_param", None):
             cfg = replace(cfg, sim=cfg.sim.with_params(parse_key_values(args.sim_param, "--sim-param")))
+        if getattr(args, "servo", None) is not None:
+            cfg = replace(cfg, trial=replace(cfg.trial, servo=args.servo))
         if getattr(args, "swing_clearance", None) is not None:
             cfg = replace(cfg, table1=replace(cfg.table1, swing_clearance=args.swing_clearance))
         if args.cmd == "merge":

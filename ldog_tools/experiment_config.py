@@ -68,8 +68,12 @@ class TrialGeometry:
     body_length: float
     goal_margin: float
     obstacle_reveal_distance: float
+    servo: str
 
     def __post_init__(self) -> None:
+        from msg_defs.servo_command import SERVO_SETTINGS
+
+        check_choice("trial.servo", self.servo, SERVO_SETTINGS)
         for name in ("obstacle_x", "obstacle_y"):
             check_range(f"trial.{name}", getattr(self, name), -10.0, 10.0)
         for name in ("approach", "body_length", "goal_margin", "obstacle_reveal_distance"):

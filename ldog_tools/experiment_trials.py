@@ -106,7 +106,7 @@ def trial_spec(trial: Trial, cfg: ExperimentConfig) -> dict:
               for k in ("obstacle_x", "obstacle_y", "start_x", "start_y", "friction")}
     jitter["start_yaw"] = float(rng.uniform(-1.0, 1.0) * var.start_yaw_jitter)  # drawn after the others:
     # the same seed keeps the draws it gave before start_yaw_jitter existed
-    sim = replace(SIM_DEFAULTS, **cfg.sim.overrides())
+    sim = replace(SIM_DEFAULTS, control_period=servo_control_period(geo.servo), **cfg.sim.overrides())
     sim = replace(sim, course=trial.course, seed=trial.seed,
                   foot_friction=SIM_DEFAULTS.foot_friction + jitter["friction"],
                   noise_joint_angle=var.noise_joint_angle, noise_joint_velocity=var.noise_joint_velocity,
@@ -130,8 +130,16 @@ def trial_spec(trial: Trial, cfg: ExperimentConfig) -> dict:
         time_limit = p.time + p.survive
     planner = cfg.table1.planner_overrides() if trial.experiment == "table1" else {}
     return {"trial": asdict(trial), "sim": asdict(sim), "planner": planner, "goal": goal, "time_limit": time_limit,
-            "push": push,
+            "push": push, "servo": geo.servo,
             "model_error": {"scale_error": trial.model_error, "com_offset_B": [trial.com_offset_x, 0.0, 0.0]}}
+
+
+def servo_control_period(servo: str) -> float:
+    """The host tick (s) of a servo setting: config/controller.yaml's ``<servo>_control_period``."""
+    from ldog_control.control_law import ControllerConfig
+    from ldog_tools.batch import default_controller_params
+
+    return ControllerConfig.from_params(default_controller_params() | {"servo": servo}).control_period
 
 
 def _atomic_write(path: Path, write) -> None:
@@ -220,7 +228,7 @@ def run_trial_ros(trial: Trial, cfg: ExperimentConfig, out: Path, composed: bool
                        controller=trial.controller, obstacle_height=sim.obstacle_height,
                        obstacle_x=sim.obstacle_x, obstacle_y=sim.obstacle_y, seed=sim.seed, composed=composed,
                        out=run_dir, duration=float(time_limit), report=False, sim_overrides=overrides,
-                       planner_overrides=spec["planner"])
+                       planner_overrides=spec["planner"], servo=spec.get("servo"))
     t0 = time.perf_counter()
     res = walk(opts)
     wall = time.perf_counter() - t0
@@ -252,7 +260,9 @@ def walk_inprocess(spec: dict, on_reveal=None):
     if me["scale_error"] or any(me["com_offset_B"]):
         controller_robot = perturbed_robot(load_robot(), me["scale_error"], me["com_offset_B"])
     push = spec["push"]
+    overrides = {"servo": spec["servo"]} if "servo" in spec else None
     return run_walk(SimConfig(**spec["sim"]), spec["trial"]["controller"], goal=tuple(spec["goal"]),
+                    controller_overrides=overrides,
                     time_limit=spec["time_limit"], controller_robot=controller_robot,
                     planner_params=planner_params_with(spec["planner"]),
                     push=None if push is None else (push[0], np.asarray(push[1]), push[2]), on_reveal=on_reveal)

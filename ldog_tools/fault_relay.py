@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ldog_sim.sim_config import DEFAULTS as SIM_DEFAULTS
 from ldog_tools.fault_inject import FaultInjector, FaultSpec
 from msg_defs import contract
 from msg_defs.errors import ConfigError, LdogError
@@ -30,7 +31,8 @@ NODE_NAME = "ldog_fault_relay"
 FAULTY_NAMESPACE = "/ldog/faulty"
 STATE_STREAM, COMMAND_STREAM = 0, 1
 """Independent random streams of the two directions."""
-DEFAULT_CONTROL_PERIOD = 0.002
+DEFAULT_CONTROL_PERIOD = SIM_DEFAULTS.control_period
+"""s: the sim's default host tick (config/sim.yaml); ``--control-period`` for another."""
 EXIT_USAGE = 2
 
 

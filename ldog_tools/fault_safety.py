@@ -30,7 +30,7 @@ DEFAULT_SAFE_DAMPING_KD = 0.05
 DEFAULT_SAFE_TORQUE_LIMIT = 1.0
 """N m per joint: a third of the URDF effort limit, enough to damp a falling leg."""
 DEFAULT_SAFE_RAMP_TIME = 0.05
-"""s: the last command fades out over this time (25 ticks at 500 Hz)."""
+"""s: the last command fades out over this time (5 host ticks at 100 Hz, 50 servo periods)."""
 MAX_SAFE_DAMPING_KD = 1.0
 MAX_SAFE_TORQUE_LIMIT = 3.0
 """The URDF effort limit of every LittleDog joint."""

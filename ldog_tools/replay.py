@@ -1,14 +1,17 @@
 """``ldog_replay``: republish a bag (directory or bare ``.mcap``) on its topics with its timing.
 
 Messages are published as the recorded CDR bytes (``Publisher.publish`` takes ``bytes`` in
-Jazzy), with the QoS the original publishers offered. ``--clock`` publishes ``/clock`` from bag
-time so ``use_sim_time`` nodes follow the replay. A damaged bag is replayed as far as it reads.
+Jazzy), with the QoS the original publishers offered. A topic recorded with another layout of
+its type than the installed one (e.g. a TorqueCommand from before the servo fields) is decoded
+by its recorded schema and published in the installed layout (``BagReader.current_data``).
+``--clock`` publishes ``/clock`` from bag time so ``use_sim_time`` nodes follow the replay. A
+damaged bag is replayed as far as it reads.
 
 ``--check-controller`` publishes nothing: it feeds the recorded robot states to a fresh
-controller in this process and compares its torques with the recorded commands
+controller in this process and compares its commands with the recorded ones
 (``ldog_tools/check_controller.py``). The same code and parameters give bit-identical
 commands, hence the default ``--tolerance 0``; another machine's numpy/BLAS may round
-differently and need a small tolerance (e.g. 1e-9 N m). Exit 0 on pass, 1 on fail, 2 on
+differently and need a small tolerance (e.g. 1e-9). Exit 0 on pass, 1 on fail, 2 on
 bad input.
 """
 
@@ -39,7 +42,8 @@ ACK_TIMEOUT_S = 2.0
 """How long to wait at the end for reliable subscribers to acknowledge the last messages."""
 DISCOVERY_POLL_S = 0.01
 DEFAULT_CHECK_TOLERANCE = 0.0
-"""``--check-controller`` default (N m): the same code and parameters reproduce the commands exactly."""
+"""``--check-controller`` default (in each command field's unit): the same code and parameters reproduce
+the commands exactly."""
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
@@ -186,7 +190,7 @@ class Player:
                 break
             if self.clock_publisher is not None:
                 self._publish_clock(message.log_time_ns)
-            self.publishers[message.topic].publish(message.data)
+            self.publishers[message.topic].publish(self.reader.current_data(message))
             self.stats.published[message.topic] += 1
             count += 1
         return count
@@ -221,14 +225,17 @@ def _parser() -> argparse.ArgumentParser:
                         help="wait up to S seconds for a subscriber on every topic before playing")
     check = parser.add_argument_group("controller check (no ROS graph, nothing published)")
     check.add_argument("--check-controller", action="store_true",
-                       help="re-run the controller on the recorded states and compare with the recorded commands")
+                       help="re-run the controller on the recorded states and compare with the recorded commands "
+                            "(a bag with the pure-torque command layout from before the servo fields: effort "
+                            "only, against a servo: host controller)")
     check.add_argument("--variant", default=None, metavar="V",
                        help="controller variant (default: the one the recorded diagnostics name)")
     check.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                        help="controller parameter override, e.g. kp_knee=20 (repeatable)")
-    check.add_argument("--tolerance", type=float, default=DEFAULT_CHECK_TOLERANCE, metavar="NM",
-                       help="largest torque deviation (N m) that still passes; 0 = bit-identical required "
-                            "(another machine's numpy/BLAS may need a small one)")
+    check.add_argument("--tolerance", type=float, default=DEFAULT_CHECK_TOLERANCE, metavar="TOL",
+                       help="largest deviation of any command field (in its unit: N m, rad, rad/s, gains, N) "
+                            "that still passes; 0 = bit-identical required (another machine's numpy/BLAS may "
+                            "need a small one)")
     return parser
 
 

@@ -2,7 +2,8 @@
 
 Plots: top view (footholds, support diagonals, planned vs actual COG), a knee joint's
 desired vs actual angle with its motor command split into feed-forward and feedback
-(paper Fig. 5), predicted vs measured vertical foot forces, base height and orientation.
+(paper Fig. 5; with the split the sim's servo applied, feed-forward, PD and force, when the
+bag's SimStatus carries it), predicted vs measured vertical foot forces, base height and orientation.
 Numbers: distance, time, fall, foothold error at touch-down, minimum stability margin,
 missed ticks, messages recorded; the bring-up's ``result.json`` adds loop speed.
 """
@@ -16,11 +17,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from rclpy.serialization import deserialize_message
 
-from ldog_tools.bag import BagError, BagReader, message_class
+from ldog_tools.bag import BagError, BagReader
 from msg_defs import contract, convert
-from msg_defs.errors import LdogError
+from msg_defs.errors import LdogError, MessageError
 
 KNEE_JOINT = "lf_knee"
 PLOT_DPI = 110
@@ -43,6 +43,9 @@ class RunData:
     missed: int
     rejected: int
     diag: dict[str, np.ndarray] = field(default_factory=dict)
+    servo: dict[str, np.ndarray] = field(default_factory=dict)
+    """The servo's split per SimStatus tick: ``t`` (s) and SERVO_SPLIT's arrays (ticks × 12, N m);
+    empty if the bag's SimStatus has none (recorded before the servo split was published)."""
     plan: object | None = None
     plan_start: float = 0.0
     obstacle_contacts: list | None = None
@@ -54,6 +57,8 @@ class RunData:
 
 
 DIAG_FIELDS = ("tau_total", "tau_feedforward", "tau_feedback_p", "tau_feedback_d", "tau_force", "q_desired")
+SERVO_SPLIT = ("applied", "feedforward", "pd", "force")
+"""Fields of ``convert.ServoSplit`` kept in ``RunData.servo``."""
 
 
 def load_run(bag: Path) -> RunData:
@@ -62,15 +67,14 @@ def load_run(bag: Path) -> RunData:
 
     reader = BagReader(bag, require_metadata=False)
     types = reader.types
-    classes = {t: message_class(types[t]) for t in types}
-    state_rows, truth_rows, diag_rows = [], [], {}
+    state_rows, truth_rows, diag_rows, servo_rows = [], [], {}, []
     fallen, missed, rejected, plan, plan_start = False, 0, 0, None, 0.0
     contacts: dict[float, tuple] = {}  # by sim time
     skipped: list[str] = []
     wanted = [contract.TOPICS.robot_state, contract.TOPICS.sim_status, contract.TOPICS.controller_diagnostics,
               contract.TOPICS.obstacle_contacts, contract.TOPICS.plan]
     for m in reader.messages([t for t in wanted if t in types]):
-        msg = deserialize_message(m.data, classes[m.topic])
+        msg = reader.decode(m)
         if m.topic == contract.TOPICS.robot_state:
             ff = np.array(msg.foot_forces)
             state_rows.append((msg.tick, convert.seconds(msg.header.stamp), np.array(msg.q), np.array(msg.v),
@@ -80,6 +84,13 @@ def load_run(bag: Path) -> RunData:
             truth_rows.append((convert.seconds(msg.header.stamp), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)))
             fallen |= msg.fallen
             missed, rejected = msg.missed_commands, msg.rejected_commands
+            try:
+                split = convert.servo_split_from_msg(msg)
+            except MessageError as exc:
+                skipped.append(f"{m.topic} at tick {msg.tick}: servo split skipped: {exc}")
+                split = None
+            if split is not None:
+                servo_rows.append((truth_rows[-1][0], *(getattr(split, f) for f in SERVO_SPLIT)))
         elif m.topic == contract.TOPICS.obstacle_contacts:
             if len(msg.links) != len(msg.normal_z):
                 skipped.append(f"{m.topic} at tick {msg.tick}: {len(msg.links)} links but "
@@ -107,13 +118,18 @@ def load_run(bag: Path) -> RunData:
         names = ("stance", "forces_predicted", *DIAG_FIELDS)
         for i, name in enumerate(names):
             diag[name] = np.array([diag_rows[k][i] for k in common])
+    servo = {}
+    if servo_rows:
+        servo["t"] = np.array([r[0] for r in servo_rows])
+        for i, name in enumerate(SERVO_SPLIT, start=1):
+            servo[name] = np.array([r[i] for r in servo_rows])
     return RunData(
         tick=ticks, t=np.array([r[1] for r in rows]), q=np.array([r[2] for r in rows]),
         v=np.array([r[3] for r in rows]), forces=np.array([r[4] for r in rows]),
         truth_pos=np.array([r[1] for r in truth_rows]).reshape(-1, 3),
         truth_quat=np.array([r[2] for r in truth_rows]).reshape(-1, 4),
         truth_t=np.array([r[0] for r in truth_rows]), fallen=fallen, missed=missed, rejected=rejected,
-        diag=diag, plan=plan, plan_start=plan_start,
+        diag=diag, servo=servo, plan=plan, plan_start=plan_start,
         obstacle_contacts=sorted(contacts.items()) if contract.TOPICS.obstacle_contacts in types else None,
         counts={k: v.count for k, v in reader.topics.items()},
         truncated=reader.truncated, warnings=[*reader.warnings, *skipped])
@@ -202,11 +218,17 @@ def _plots(run: RunData, feet: np.ndarray, com: np.ndarray, out_dir: Path) -> li
         a2.plot(td, run.diag["tau_feedforward"][:, j], label="feed-forward (ID)")
         fb = run.diag["tau_feedback_p"][:, j] + run.diag["tau_feedback_d"][:, j] + run.diag["tau_force"][:, j]
         a2.plot(td, fb, label="feedback (PD + force)")
+    if run.servo:
+        sv = run.servo
+        a2.plot(sv["t"], sv["applied"][:, j], color="0.4", lw=0.8, ls=":", label="servo: applied")
+        for name, label in (("feedforward", "servo: feed-forward"), ("pd", "servo: PD"), ("force", "servo: force")):
+            a2.plot(sv["t"], sv[name][:, j], lw=0.8, ls="--", label=label)
     a1.set_ylabel(f"{KNEE_JOINT} (rad)")
     a1.legend(fontsize=8)
     a2.set_ylabel("command (N m)")
     a2.set_xlabel("t (s)")
-    a2.legend(fontsize=8)
+    if a2.get_legend_handles_labels()[0]:  # a bag without diagnostics or servo split has nothing to plot here
+        a2.legend(fontsize=8)
     paths.append(_save(fig, out_dir / "knee_tracking.png"))
     # forces
     fig, axs = plt.subplots(4, 1, figsize=(9, 7), sharex=True)

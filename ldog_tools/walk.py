@@ -6,6 +6,10 @@ one executor, like ROS 2 composition), waits until each is ready (graph and topi
 conditions with deadlines, never fixed sleeps), runs until the body reaches the goal,
 the robot falls or the time limit passes, stops everything (SIGINT, then SIGTERM after a
 grace period), and writes the report. Exit code 0 when the goal was reached.
+
+``--servo host|onboard`` (default: config/controller.yaml's ``servo``) sets the controller's
+servo setting and the simulator's ``control_period`` to that setting's
+``<servo>_control_period`` (config/controller.yaml), so host and sim tick together.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from msg_defs import contract
 from msg_defs.errors import ConfigError, LdogError, check_range
 from msg_defs.params import parse_key_values
 from msg_defs.resources import config_path, load_yaml
+from msg_defs.servo_command import SERVO_SETTINGS
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG = 0, 1, 2
 READY_TIMEOUT = 60.0
@@ -39,6 +44,17 @@ SIM_DURATION_MARGIN = 1.0
 OPTION_OWNED_SIM_PARAMS = frozenset({"course", "seed", "mode", "gui", "obstacle_height", "obstacle_x",
                                      "obstacle_y", "duration"})
 """Simulator parameters that have their own option; ``sim_overrides`` may not set them."""
+PERIOD_KEY = "control_period"
+"""The sim parameter ``servo`` sets (``sim_overrides`` may only repeat the setting's value)."""
+
+
+def controller_config(variant: str, servo: str | None = None):
+    """The ControllerConfig of config/controller.yaml with ``variant`` and ``servo`` (None: the file's)."""
+    from ldog_control.control_law import ControllerConfig
+    from ldog_tools.batch import default_controller_params
+
+    params = default_controller_params() | {"variant": variant}
+    return ControllerConfig.from_params(params if servo is None else params | {"servo": servo})
 
 
 @dataclass(frozen=True)
@@ -63,6 +79,8 @@ class WalkOptions:
     """Further ``ldog_sim`` parameters (config/sim.yaml keys), e.g. {"joint_damping": 0.02}."""
     planner_overrides: dict = field(default_factory=dict)
     """Planner parameters (config/planner.yaml keys of PlannerParams), e.g. {"clearance": 0.08}."""
+    servo: str | None = None
+    """The controller's servo setting (``host``/``onboard``); None: config/controller.yaml's ``servo``."""
 
     def __post_init__(self) -> None:
         from ldog_control.control_law import VARIANT_NAMES
@@ -73,6 +91,14 @@ class WalkOptions:
         check_choice("course", self.course, course_names())
         check_choice("controller", self.controller, VARIANT_NAMES)
         check_choice("mode", self.mode, MODES)
+        if self.servo is not None:
+            check_choice("servo", self.servo, SERVO_SETTINGS)
+        object.__setattr__(self, "servo", controller_config(self.controller, self.servo).servo)
+        given = self.sim_overrides.get(PERIOD_KEY)
+        if given is not None and given != self.control_period:
+            raise ConfigError(f"sim parameter {PERIOD_KEY}={given} s differs from the servo setting "
+                              f"{self.servo}'s {self.servo}_{PERIOD_KEY}={self.control_period} s "
+                              f"(config/controller.yaml); choose the setting with --servo")
         check_range("obstacle_height", self.obstacle_height, 0.0, 0.10)
         check_range("duration", self.duration, 0.0, 3600.0, low_open=True)
         if self.domain_id is not None and not 0 <= self.domain_id <= 101:
@@ -90,6 +116,11 @@ class WalkOptions:
             planner_params_with(self.planner_overrides)
 
     @property
+    def control_period(self) -> float:
+        """The host tick (s) of the servo setting, for the controller and the sim alike."""
+        return controller_config(self.controller, self.servo).control_period
+
+    @property
     def goal(self) -> tuple[float, float]:
         if self.goal_x is not None:
             return self.goal_x, self.goal_y
@@ -99,7 +130,7 @@ class WalkOptions:
     def sim_params(self) -> dict:
         params = {"course": self.course, "seed": self.seed, "mode": self.mode, "gui": self.gui,
                   "obstacle_height": float(self.obstacle_height),
-                  "duration": float(self.duration + SIM_DURATION_MARGIN)}
+                  "duration": float(self.duration + SIM_DURATION_MARGIN), PERIOD_KEY: self.control_period}
         if self.obstacle_x is not None:
             params["obstacle_x"] = float(self.obstacle_x)
         if self.obstacle_y is not None:
@@ -112,7 +143,7 @@ class WalkOptions:
 
     def controller_params(self) -> dict:
         # the sim and the recorder take the commands, the monitor and the recorder the diagnostics
-        return {"variant": self.controller, "wait_for_plan": True,
+        return {"variant": self.controller, "servo": self.servo, "wait_for_plan": True,
                 "wait_for_subscribers": SUBSCRIBERS_RECORDED if self.record else SUBSCRIBERS_UNRECORDED}
 
 
@@ -140,7 +171,7 @@ class WalkResult:
 
 def _result(monitor, outcome: str, wall: float, composed: bool, domain: int, error: str = "") -> WalkResult:
     p = monitor.progress
-    rtf = p.sim_time / wall if wall > 0 else 0.0
+    rtf = p.ticks_per_second * monitor.control_period  # while walking: start-up and shut-down excluded
     return WalkResult(outcome, p.distance, p.sim_time, wall, p.tick, p.ticks_per_second, rtf, p.missed,
                       p.rejected, (p.x, p.y, p.z), composed, domain, error=error)
 
@@ -198,14 +229,13 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
 
-    from ldog_sim.sim_config import SimConfig
     from ldog_tools.monitor import WalkMonitor
     from ldog_tools.processes import NodeProcess, ros_args
 
     logs = opts.out / "logs"
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
-    monitor = WalkMonitor(opts.goal[0], opts.duration, SimConfig().control_period, context=ctx)
+    monitor = WalkMonitor(opts.goal[0], opts.duration, opts.control_period, context=ctx)
     executor = EventsExecutor(context=ctx)
     executor.add_node(monitor)
     graph = _Graph(monitor, executor)
@@ -245,7 +275,6 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
     from ldog_control.node import ControllerNode
     from ldog_planner.node import PlannerNode
     from ldog_sim.node import SimNode
-    from ldog_sim.sim_config import SimConfig
     from ldog_tools.monitor import WalkMonitor
     from ldog_tools.record import Recorder, RecordOptions
 
@@ -255,7 +284,7 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     nodes, recorder, outcome, error, wall = [], None, "error", "", 0.0
-    monitor = WalkMonitor(opts.goal[0], opts.duration, SimConfig().control_period, context=ctx)
+    monitor = WalkMonitor(opts.goal[0], opts.duration, opts.control_period, context=ctx)
     executor = EventsExecutor(context=ctx)
     executor.add_node(monitor)
     graph = _Graph(monitor, executor)
@@ -328,6 +357,10 @@ def parse_args(argv: list[str] | None) -> WalkOptions:
     ap.add_argument("--course", default="flat")
     ap.add_argument("--goal", nargs="+", type=float, metavar=("X", "Y"), help="goal (m, course frame)")
     ap.add_argument("--controller", default="LG-F/ID", help="variant, e.g. LG-F/ID, HG-PD")
+    ap.add_argument("--servo", choices=SERVO_SETTINGS, default=None,
+                    help="onboard: the controller sends references, gains and feed-forward every "
+                         "onboard_control_period and the sim's servo closes the loops; host: it sends the whole "
+                         "torque every host_control_period (default: config/controller.yaml servo)")
     ap.add_argument("--obstacle-height", type=float, default=0.0, help="unperceived obstacle height (m)")
     ap.add_argument("--obstacle-x", type=float)
     ap.add_argument("--obstacle-y", type=float)
@@ -353,7 +386,7 @@ def parse_args(argv: list[str] | None) -> WalkOptions:
                        obstacle_height=a.obstacle_height, obstacle_x=a.obstacle_x, obstacle_y=a.obstacle_y,
                        seed=a.seed, mode=a.mode, gui=a.gui, composed=a.composed, duration=a.duration,
                        domain_id=a.domain_id, record=not a.no_record, report=not a.no_report,
-                       sim_overrides=parse_key_values(a.sim_param, "--sim-param"), **kwargs)
+                       sim_overrides=parse_key_values(a.sim_param, "--sim-param"), servo=a.servo, **kwargs)
 
 
 def summary_lines(result: WalkResult) -> list[str]:

@@ -13,12 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, Vector3
-from ldog_msgs.msg import FootForces, RobotState, TorqueCommand
+from ldog_msgs.msg import FootForces, RobotState, SimStatus, TorqueCommand
 from ldog_msgs.msg import HeightMap as HeightMapMsg
 
 from msg_defs import contract
 from msg_defs.errors import ConfigError, MessageError
 from msg_defs.height_map import HeightMap
+from msg_defs.servo_command import FOOT_DIM, NUM_FEET, ServoCommand
 
 NS_PER_S = 1_000_000_000
 JOINT_NAME_LIST = list(contract.JOINT_NAMES)
@@ -69,17 +70,21 @@ def _finite(name: str, arr: np.ndarray) -> np.ndarray:
     return arr
 
 
-def _sized(name: str, values, size: int) -> np.ndarray:
+def _shaped(name: str, values, size: int) -> np.ndarray:
     arr = np.asarray(values, dtype=float)
     if arr.shape != (size,):
         raise MessageError(f"{name} has {arr.size} values, expected {size}")
-    return _finite(name, arr)
+    return arr
 
 
-def joint_order(names, expected: tuple[str, ...] = contract.JOINT_NAMES) -> np.ndarray | None:
+def _sized(name: str, values, size: int) -> np.ndarray:
+    return _finite(name, _shaped(name, values, size))
+
+
+def joint_order(names, expected: tuple[str, ...] = contract.JOINT_NAMES, what: str = "joint") -> np.ndarray | None:
     """Permutation putting ``names`` in contract order (None if already in order).
 
-    Raises MessageError for unknown, missing or repeated names.
+    Raises MessageError for unknown, missing or repeated names (``what``: "joint" or "foot").
     """
     names = tuple(names)
     if names == expected:
@@ -87,26 +92,134 @@ def joint_order(names, expected: tuple[str, ...] = contract.JOINT_NAMES) -> np.n
     unknown = sorted(set(names) - set(expected))
     missing = sorted(set(expected) - set(names))
     if unknown or missing or len(names) != len(expected):
-        raise MessageError(f"joint names do not match the contract: unknown {unknown}, missing {missing}, "
+        raise MessageError(f"{what} names do not match the contract: unknown {unknown}, missing {missing}, "
                            f"got {len(names)} names; valid: {', '.join(expected)}")
     index = {n: i for i, n in enumerate(names)}
     return np.array([index[n] for n in expected])
 
 
 def torque_command(tick: int, t: float, effort: np.ndarray) -> TorqueCommand:
+    """A pure torque command: ``effort`` (12, N m, contract order) is the whole joint torque; the
+    servo arrays stay empty (the .msg reads empty as zeros)."""
     msg = TorqueCommand()
     msg.header.stamp = stamp(t)
     msg.tick = int(tick)
-    msg.joint_names = list(contract.JOINT_NAMES)
+    msg.joint_names = JOINT_NAME_LIST
     msg.effort = f64(effort)
     return msg
 
 
-def torques_from_msg(msg: TorqueCommand) -> np.ndarray:
-    """The 12 torques of a command in contract order; MessageError if malformed."""
+def torque_command_msg(tick: int, command: ServoCommand) -> TorqueCommand:
+    """``command`` on the wire, answering ``tick``. A pure torque command sends ``tau_ff`` only
+    (its references and F̂ do nothing in the servo); any other sends every servo array."""
+    msg = torque_command(tick, command.t, command.tau_ff)
+    if command.pure_torque:
+        return msg
+    msg.position = f64(command.q_ref)
+    msg.velocity = f64(command.v_ref)
+    msg.kp = f64(command.kp)
+    msg.kd = f64(command.kd)
+    msg.foot_names = FOOT_NAME_LIST
+    msg.contact_forces_predicted = f64(command.f_hat)
+    msg.kf = f64(command.kf)
+    return msg
+
+
+SERVO_JOINT_FIELDS = ("position", "velocity", "kp", "kd")
+"""TorqueCommand arrays per joint besides ``effort``: q_ref, v_ref, kp, kd of ServoCommand."""
+SERVO_FOOT_FIELDS = ("contact_forces_predicted", "kf")
+GAIN_FIELDS = ("kp", "kd", "kf")
+_SERVO_SIZES = (("effort", contract.NUM_JOINTS), *((f, contract.NUM_JOINTS) for f in SERVO_JOINT_FIELDS),
+                ("contact_forces_predicted", NUM_FEET * FOOT_DIM), ("kf", NUM_FEET))
+"""Every array of a servo command and its size, in ServoCommand's field order."""
+
+
+def _is_pure_torque_layout(msg: TorqueCommand) -> bool:
+    """True when every servo array is empty (a pure torque command)."""
+    return not (msg.foot_names or any(len(getattr(msg, f)) for f in (*SERVO_JOINT_FIELDS, *SERVO_FOOT_FIELDS)))
+
+
+def _nonnegative(name: str, arr: np.ndarray) -> np.ndarray:
+    if np.any(arr < 0.0):
+        bad = np.flatnonzero(arr.ravel() < 0.0)
+        raise MessageError(f"{name} must be >= 0; indices {bad.tolist()} hold {arr.ravel()[bad].tolist()}")
+    return arr
+
+
+def servo_command_from_msg(msg: TorqueCommand) -> ServoCommand:
+    """Validate and convert a TorqueCommand (arrays put in contract order by name).
+
+    MessageError names the field and values: unknown, missing or repeated joint or foot names,
+    arrays of the wrong size (each servo array is empty in a pure torque command, else full),
+    NaN/inf, negative gains.
+    """
     order = joint_order(msg.joint_names)
-    tau = _sized("effort", msg.effort, contract.NUM_JOINTS)
-    return tau if order is None else tau[order]
+    t = seconds(msg.header.stamp)
+    if _is_pure_torque_layout(msg):
+        tau = _sized("effort", msg.effort, contract.NUM_JOINTS)
+        return ServoCommand(t, tau if order is None else tau[order])
+    arrays = [_shaped(name, getattr(msg, name), size) for name, size in _SERVO_SIZES]
+    feet = joint_order(msg.foot_names, contract.FOOT_FRAMES, "foot")
+    if not np.isfinite(np.concatenate(arrays)).all():  # one check for all; the slow path names the field
+        for (name, _), arr in zip(_SERVO_SIZES, arrays, strict=True):
+            _finite(name, arr)
+    tau, q_ref, v_ref, kp, kd, f_hat, kf = arrays
+    if min(kp.min(), kd.min(), kf.min()) < 0.0:
+        for name, gain in zip(GAIN_FIELDS, (kp, kd, kf), strict=True):
+            _nonnegative(name, gain)
+    if order is not None:
+        tau, q_ref, v_ref, kp, kd = tau[order], q_ref[order], v_ref[order], kp[order], kd[order]
+    f_hat = f_hat.reshape(NUM_FEET, FOOT_DIM)
+    if feet is not None:
+        f_hat, kf = f_hat[feet], kf[feet]
+    return ServoCommand(t, tau, q_ref, v_ref, kp, kd, f_hat, kf)
+
+
+def torques_from_msg(msg: TorqueCommand) -> np.ndarray:
+    """The 12 torques of a pure torque command in contract order; MessageError if malformed or if
+    the command has servo gains (its torque depends on the state the servo measures: use
+    ``servo_command_from_msg``)."""
+    command = servo_command_from_msg(msg)
+    if not command.pure_torque:
+        raise MessageError(f"torque command of tick {msg.tick} is not a pure torque command (kp, kd or kf "
+                           f"nonzero: kp {command.kp.tolist()}, kd {command.kd.tolist()}, kf "
+                           f"{command.kf.tolist()}); its joint torque is the servo's, read it with "
+                           f"servo_command_from_msg")
+    return command.tau_ff
+
+
+@dataclass(frozen=True)
+class ServoSplit:
+    """What the sim's servo did in one tick (SimStatus), contract joint order, N m, tick means:
+    the applied (clamped) torque and the feed-forward, PD and force terms before clamping."""
+
+    applied: np.ndarray
+    feedforward: np.ndarray
+    pd: np.ndarray
+    force: np.ndarray
+
+
+SERVO_SPLIT_FIELDS = ("tau_applied", "tau_servo_feedforward", "tau_servo_pd", "tau_servo_force")
+"""SimStatus arrays of the servo split, in the order of ServoSplit's fields."""
+
+
+def set_servo_split(msg: SimStatus, split: ServoSplit) -> SimStatus:
+    """Fill ``msg``'s servo split fields (and its joint names) from ``split``."""
+    msg.joint_names = JOINT_NAME_LIST
+    for name, values in zip(SERVO_SPLIT_FIELDS, (split.applied, split.feedforward, split.pd, split.force),
+                            strict=True):
+        setattr(msg, name, f64(values))
+    return msg
+
+
+def servo_split_from_msg(msg: SimStatus) -> ServoSplit | None:
+    """The servo split of a SimStatus in contract order; None if it has none (a SimStatus layout
+    without it, or empty arrays); MessageError if malformed."""
+    if not any(len(getattr(msg, name, ())) for name in SERVO_SPLIT_FIELDS):
+        return None
+    order = joint_order(msg.joint_names)
+    arrays = [_sized(name, getattr(msg, name), contract.NUM_JOINTS) for name in SERVO_SPLIT_FIELDS]
+    return ServoSplit(*(a if order is None else a[order] for a in arrays))
 
 
 @dataclass(frozen=True)

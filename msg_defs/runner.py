@@ -7,6 +7,7 @@ context shuts down (SIGINT/SIGTERM). Used by every entry point and by composed r
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -65,6 +66,9 @@ def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None
         print(f"{program}: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return EXIT_CONFIG
+    # what the node built (model, simulator, plans) stays alive to the end: moved out of the collector's
+    # generations, a full collection no longer walks it while the loop runs (shorter pauses per tick)
+    gc.freeze()
     try:
         spin_until([node], lambda: getattr(node, "done", False))
         return int(getattr(node, "exit_code", EXIT_OK))

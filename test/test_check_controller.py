@@ -23,10 +23,11 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 T = contract.TOPICS
 NEEDED = (T.robot_state, T.torque_command, T.plan, T.controller_diagnostics)
 WALK_GOAL_X, WALK_DURATION = 0.1, 6.0
-CHANGED_KNEE_GAIN = 20  # the config's kp_knee is 16
+CHANGED_KNEE_GAIN = 20  # differs from the config's onboard_kp_knee and host_kp_knee
 STALE_DELAY_NS = 600_000_000
 """A staleness command comes after the node's state_timeout (0.5 s) without a state."""
-WORST_LINE = re.compile(r"largest deviation  (?P<dev>\S+) N m at tick (?P<tick>\d+), joint (?P<joint>\w+)")
+WORST_LINE = re.compile(r"largest deviation  (?P<dev>\S+) (?P<unit>[^,]*) at tick (?P<tick>\d+), "
+                        r"(?P<field>\w+) (?P<joint>\w+)")
 
 Transform = Callable[[BagMessage], Iterator[BagMessage]]
 
@@ -92,6 +93,9 @@ def test_changed_gain_is_reported(walk_bag: Path, baseline: CheckResult,
     deviation, tick, joint = float(found["dev"]), int(found["tick"]), found["joint"]
     assert deviation > 0.0 and baseline.first_tick <= tick <= baseline.last_tick
     assert joint in contract.JOINT_NAMES and joint.endswith("knee")  # only the knee gain changed
+    # an onboard command carries the gains (the knee's kp moves most), a host command only the torque
+    expected = ("kp", "N m/rad") if baseline.servo == "onboard" else ("effort", "N m")
+    assert (found["field"], found["unit"]) == expected
     changed = replace(baseline, identical=False, max_abs_deviation=deviation)
     assert changed.passed(deviation) and not changed.passed(deviation / 2)
 

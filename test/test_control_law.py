@@ -79,11 +79,15 @@ def test_gain_sets_scale_kp_and_kd_but_not_kf(robot):
 
 def test_yaml_section_is_accepted(robot):
     params = controller_section(node_parameters("controller", "ldog_controller"))
-    assert set(params) == set(ControllerConfig.param_names())
-    cfg = ControllerConfig.from_params(params)
-    assert cfg.variant.name == "LG-F/ID"
-    assert cfg.kf == params["kf"] and cfg.kp_hg == (params["kp_hip_roll"], params["kp_hip_pitch"],
-                                                      params["kp_knee"])
+    assert set(params) | set(ControllerConfig.override_names()) == set(ControllerConfig.param_names())
+    assert not set(params) & set(ControllerConfig.override_names())
+    for servo in ("host", "onboard"):  # each setting takes its own block
+        cfg = ControllerConfig.from_params(params | {"servo": servo})
+        assert cfg.variant.name == "LG-F/ID" and cfg.servo == servo
+        assert cfg.kf == params[f"{servo}_kf"] and cfg.control_period == params[f"{servo}_control_period"]
+        assert cfg.kp_hg == tuple(params[f"{servo}_kp_{j}"] for j in ("hip_roll", "hip_pitch", "knee"))
+        assert cfg.kd_hg == tuple(params[f"{servo}_kd_{j}"] for j in ("hip_roll", "hip_pitch", "knee"))
+    assert ControllerConfig.from_params(params | {"kp_knee": 3.0}).kp_hg[2] == 3.0  # a plain key overrides
 
 
 @pytest.mark.parametrize(("key", "value", "match"), [

@@ -12,13 +12,18 @@ import pytest
 import ros_util
 from ldog_msgs.msg import ControllerDiagnostics, SimStatus
 
+from ldog_tools.walk import controller_config
 from msg_defs import contract
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 SWAY_AMPLITUDE = 0.02
 SWAY_PERIOD = 2.0
 DURATION = 5.0
-CONTROL_PERIOD = 0.002
+SERVO = "host"
+"""The sway runs with the host computing the whole torque, the setting its limits were measured with
+(with ``onboard`` and its stiffer gains LG-PD follows the sway about as well as LG-F/ID)."""
+CONTROL_PERIOD = controller_config("LG-F/ID", SERVO).control_period
+"""The setting's host tick (config/controller.yaml), s; the sim is run at the same."""
 SETTLE = 1.0
 """The first second (transient from rest) is left out of the RMS."""
 TIMEOUT = 120.0
@@ -40,8 +45,10 @@ class Recorder(ros_util.GraphProbe):
         self.truth: dict[int, tuple[float, float]] = {}
         self.missed = 0
         self.diag: list[ControllerDiagnostics] = []
-        self.subscribe(SimStatus, contract.TOPICS.sim_status, contract.sensor_qos(), self._on_status)
-        self.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, contract.sensor_qos(),
+        # deep histories: at the 100 Hz host tick the lockstep loop outruns this observer's spinning
+        self.subscribe(SimStatus, contract.TOPICS.sim_status, contract.sensor_qos(LISTENER_DEPTH), self._on_status)
+        self.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics,
+                       contract.sensor_qos(LISTENER_DEPTH),
                        self.diag.append)
 
     def _on_status(self, msg: SimStatus) -> None:
@@ -54,13 +61,17 @@ def _sway_run(variant: str, tmp_path) -> tuple[float, float, int, list]:
     domain = ros_util.fresh_domain_id()
     ticks = round(DURATION / CONTROL_PERIOD)
     rec = Recorder(domain)
-    sim = ros_util.start(["ldog_sim"], domain, tmp_path, f"sim_{variant.replace('/', '')}")
+    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", f"control_period:={CONTROL_PERIOD}"], domain, tmp_path,
+                         f"sim_{variant.replace('/', '')}")
+    # the loop starts once this observer's diagnostics subscription is matched (the sim takes the commands):
+    # at the 100 Hz host tick the lockstep loop would otherwise run ahead of the DDS discovery
     ctrl = ros_util.start(["ldog_controller", "--ros-args", "-p", f"variant:={variant}", "-p",
-                           f"sway_amplitude:={SWAY_AMPLITUDE}", "-p", f"sway_period:={SWAY_PERIOD}"],
-                          domain, tmp_path, f"ctrl_{variant.replace('/', '')}")
+                           f"sway_amplitude:={SWAY_AMPLITUDE}", "-p", f"sway_period:={SWAY_PERIOD}", "-p",
+                           "wait_for_subscribers:=1", "-p", f"servo:={SERVO}"], domain, tmp_path,
+                          f"ctrl_{variant.replace('/', '')}")
     try:
-        ros_util.wait_for(lambda: ticks in rec.truth, TIMEOUT, f"{ticks} ticks of {variant}", poll=rec.spin,
-                          procs=(sim, ctrl))
+        ros_util.wait_for(lambda: max(rec.truth, default=-1) >= ticks, TIMEOUT, f"{ticks} ticks of {variant}",
+                          poll=rec.spin, procs=(sim, ctrl))
         missed = rec.missed
     finally:
         ros_util.stop(ctrl)

@@ -8,7 +8,7 @@ import ros_util
 from ldog_msgs.msg import ControllerDiagnostics, RobotState, TorqueCommand
 
 from ldog_control.control_law import ControllerConfig
-from ldog_control.controller import MAX_BAD_TARGET_TICKS, WholeBodyController
+from ldog_control.controller import WholeBodyController
 from ldog_control.robot_model import foot_positions
 from ldog_control.task_space import TaskTarget
 from msg_defs import contract, convert
@@ -41,12 +41,12 @@ def test_brief_untrackable_targets_hold_the_last_posture_then_stop(robot):
     good = ctrl.step(0.0, q, v, f)
     far = TaskTarget.standing(q[:3], foot_positions(robot, robot.data(), q) + [0.5, 0.0, 0.0])
     ctrl.target = lambda t, q: far  # a target no leg can reach
-    for k in range(MAX_BAD_TARGET_TICKS):
+    for k in range(ctrl.max_bad_target_ticks):
         out = ctrl.step(0.002 * (k + 1), q, v, f)
         assert out.safety_state == "ok"
         np.testing.assert_array_equal(out.q_d, good.q_d)
     assert ctrl.step(1.0, q, v, f).safety_state == "bad_plan"
-    assert ctrl.bad_target_ticks == MAX_BAD_TARGET_TICKS
+    assert ctrl.bad_target_ticks == ctrl.max_bad_target_ticks
 
 
 @pytest.mark.ros

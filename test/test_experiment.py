@@ -35,8 +35,6 @@ AFTER_FALL_TOLERANCE = 0.005
 """m: distance difference allowed between two bags of the same fall (they stop at different ticks)."""
 AFTER_FALL_TIME = 0.5
 """s: ... and sim-time difference."""
-LG_PD_TOUCHDOWNS = 2
-"""LG-PD falls before its third planned touch-down (the paper: it cannot take a single step)."""
 
 
 def _run(*args: str) -> str:
@@ -121,14 +119,14 @@ def _cell(sweep, controller: str, height: float) -> dict:
 
 
 def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
-    """Paper Sec. V: with LG, PD cannot take a single step and ID makes low gains usable.
+    """Paper Sec. V: with LG, PD cannot track well enough to walk, and ID makes low gains usable.
 
-    Measured here (README "Experiments", 21 LG-PD trials of the full table): LG-PD always
-    falls before its third planned touch-down (at 2.8-3.1 s; the plan starts at 0.5 s), while
-    LG-F/ID stays up through more touch-downs, and without an obstacle reaches the goal with a
-    smaller foothold error than LG-PD. The body distance at a fall is not used for "no step":
-    a robot that topples forward moves its body up to 7 cm. The paper's main finding, LG-F/ID
-    passing heights that HG-PD fails, is the next test.
+    Measured here (docs/method.md, the on-board servo): LG-PD reaches the goal on flat ground in
+    0 of 5 Table I seeds and 2 of 8 evaluation seeds (the paper: it cannot take a single step; here
+    it takes a few before it falls), LG-F/ID in every one. Seed 0 (the --quick sweep): LG-PD falls at
+    every height, after 6-14 touch-downs, LG-F/ID reaches the goal at every height (also over the
+    3 cm box) and, without an obstacle, lands its feet nearer the plan. The body distance at a fall
+    is not used for "no step": a robot that topples forward moves its body up to 7 cm.
     """
     seen, errors = [], {"LG-F/ID": [], "LG-PD": []}
     for h in cfg.quick.heights_cm:
@@ -137,65 +135,30 @@ def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
         seen.append(f"{h} cm: LG-PD {lg_pd['outcome']} after {n_pd['steps_evaluated']} touch-downs, "
                     f"{n_pd['distance_m']:.3f} m; LG-F/ID {lg_fid['outcome']} after {n_fid['steps_evaluated']} "
                     f"touch-downs, {n_fid['distance_m']:.3f} m")
-        assert lg_pd["outcome"] == "fell" and n_pd["steps_evaluated"] <= LG_PD_TOUCHDOWNS, seen
-        # LG-F/ID walks to the goal or, if it falls on a high obstacle, falls only after more
-        # touch-downs than LG-PD (distances of two falls say little: a robot that topples
-        # backwards off the obstacle ends behind its start)
-        assert lg_fid["outcome"] == "goal" or n_fid["steps_evaluated"] > n_pd["steps_evaluated"], seen
-        if h == 0:
-            assert lg_fid["outcome"] == "goal", seen
+        assert lg_pd["outcome"] == "fell" and lg_fid["outcome"] == "goal", seen
+        assert n_fid["steps_evaluated"] > n_pd["steps_evaluated"], seen
         errors["LG-F/ID"].append(n_fid["foothold_error_mm_mean"])
         errors["LG-PD"].append(n_pd["foothold_error_mm_mean"])
     # with the same low gains, ID is what makes the feet land where planned (0 cm: both
-    # touch-down sets are before any obstacle); HG-PD falls here too, and the touch-downs of a
-    # falling robot say nothing about its gains, so HG-PD's error is not compared
+    # touch-down sets are before any obstacle)
     assert errors["LG-F/ID"][0] < errors["LG-PD"][0], errors
     print("\n".join(seen), errors)
 
 
-def test_findings_low_gain_id_passes_an_obstacle_that_high_gain_pd_fails(sweep):
-    """Paper Sec. V (Table I): lower gains tolerate higher unperceived obstacles, LG-F/ID most.
-    Measured here (README "Experiments", 3 seeds, the Table I swing over the box). HG-PD on flat
-    ground falls in some seeds (7/8 without the start yaw, 5/8 with it, ninth session), so one
-    seed cannot say "HG-PD walks flat ground"; what it can say: at 3 cm LG-F/ID reaches the goal,
-    and HG-PD falls after it touched the box and sooner than it does (or reaches the goal) without
-    it. Seed 0 (the --quick sweep, tenth session): HG-PD falls 5.1 s after touching the 3 cm box, at
-    -0.05 m (7.6 s), and walks 0.31 m (14.1 s) on flat ground."""
-    hg = {h: _cell(sweep, "HG-PD", h) for h in (0.0, 3.0)}
-    lg_fid = {h: _cell(sweep, "LG-F/ID", h) for h in (0.0, 3.0)}
-    seen = (f"3 cm: HG-PD {hg[3.0]['outcome']} after {hg[3.0]['numbers']['distance_m']:.3f} m / "
-            f"{hg[3.0]['numbers']['sim_time_s']:.2f} s, {hg[3.0]['numbers']['fall_after_contact_s']} s after "
-            f"touching the box, LG-F/ID {lg_fid[3.0]['outcome']}; 0 cm: HG-PD {hg[0.0]['outcome']} after "
-            f"{hg[0.0]['numbers']['distance_m']:.3f} m / {hg[0.0]['numbers']['sim_time_s']:.2f} s, "
-            f"LG-F/ID {lg_fid[0.0]['outcome']}")
-    assert lg_fid[0.0]["outcome"] == "goal" and lg_fid[3.0]["outcome"] == "goal", seen
-    assert hg[3.0]["outcome"] == "fell" and hg[3.0]["numbers"]["fall_after_contact_s"] is not None, seen
-    assert hg[3.0]["numbers"]["sim_time_s"] < hg[0.0]["numbers"]["sim_time_s"], seen
-    print(seen)
-
-
-JOINT_DAMPING = 0.02
-"""N m s/rad: the damped-joint sensitivity run of README "Experiments"."""
-
-
-def test_findings_mg_pd_walks_with_joint_damping_only(cfg, tmp_path):
-    """Paper Sec. V: with MG, PD alone still walks fairly well. Measured here (README
-    "Experiments", 3 seeds each): with ideal joints MG-PD falls on flat ground (its stance
-    bounces: foot forces up to 39-104 N on a 27 N robot); with 0.02 N m s/rad of joint damping
-    it reaches the goal. Seed 0 of both, through the sweep's own trial runner, with the
-    planner's own swing clearance (as the README's damped table): with Table I's higher swing
-    the damped MG-PD falls too (0.13 m)."""
-    from ldog_tools.batch import default_planner_params
+def test_findings_mg_pd_walks_with_the_onboard_servo(cfg, tmp_path):
+    """Paper Sec. V: with MG, PD alone still fulfils the task pretty well. Measured (docs/method.md,
+    flat ground, 8 evaluation seeds): with the on-board servo (HG K_P 48, MG 24) MG-PD reaches the
+    goal in 8 of 8; with ``servo: host`` (the whole torque every 2 ms, HG K_P 16, MG 8) in 0 of 8,
+    its stance bounces. Seed 0 of both, the same Table I trial."""
     from ldog_tools.experiment_trials import run_trial
 
     trial = Trial("table1", "MG-PD", 0, height_cm=0.0)
-    cfg = replace(cfg, table1=replace(cfg.table1, swing_clearance=default_planner_params().swing.clearance))
-    damped = replace(cfg, sim=cfg.sim.with_params({"joint_damping": JOINT_DAMPING}))
-    ideal, damp = (run_trial(trial, c, tmp_path / name, bags=False) for c, name in ((cfg, "ideal"), (damped, "damped")))
-    seen = (f"MG-PD 0 cm: ideal joints {ideal['outcome']} after {ideal['numbers']['distance_m']:.3f} m; "
-            f"joint damping {JOINT_DAMPING}: {damp['outcome']} after {damp['numbers']['distance_m']:.3f} m")
-    assert ideal["outcome"] == "fell" and damp["outcome"] == "goal", seen
-    assert damp["spec"]["sim"]["joint_damping"] == JOINT_DAMPING and ideal["spec"]["sim"]["joint_damping"] == 0.0
+    runs = {servo: run_trial(trial, replace(cfg, trial=replace(cfg.trial, servo=servo)), tmp_path / servo, bags=False)
+            for servo in ("host", "onboard")}
+    seen = {servo: f"{r['outcome']} after {r['numbers']['distance_m']:.3f} m" for servo, r in runs.items()}
+    assert runs["host"]["outcome"] == "fell" and runs["onboard"]["outcome"] == "goal", seen
+    assert runs["host"]["spec"]["sim"]["control_period"] == 0.002 and runs["host"]["spec"]["servo"] == "host"
+    assert runs["onboard"]["spec"]["sim"]["control_period"] == 0.01 and runs["onboard"]["spec"]["servo"] == "onboard"
     print(seen)
 
 

@@ -65,6 +65,49 @@ def test_torque_command_parsing(effort, joint_names):
     _tally("torque command parsing", False)
 
 
+# -- servo commands ------------------------------------------------------------------------
+SERVO_ARRAYS = {"position": 12, "velocity": 12, "kp": 12, "kd": 12, "contact_forces_predicted": 12, "kf": 4}
+GAINS = ("kp", "kd", "kf")
+
+
+@FUZZ
+@given(seed=st.integers(0, 2**16), field=st.sampled_from(sorted(SERVO_ARRAYS)),
+       size_delta=st.sampled_from([0, 0, -1, 1, -12]), bad=st.one_of(st.none(), floats),
+       joint_names=st.one_of(st.permutations(contract.JOINT_NAMES), st.lists(names, min_size=12, max_size=12)),
+       foot_names=st.one_of(st.permutations(contract.FOOT_FRAMES),
+                            st.lists(st.sampled_from([*contract.FOOT_FRAMES, "tail"]), min_size=4, max_size=4)))
+def test_servo_command_parsing(seed, field, size_delta, bad, joint_names, foot_names):
+    _try("servo command parsing")
+    rng = np.random.default_rng(seed)
+    values = {"effort": rng.normal(0, 1, 12), **{k: rng.normal(0, 1, n) for k, n in SERVO_ARRAYS.items()}}
+    for gain in GAINS:
+        values[gain] = np.abs(values[gain])
+    changed = values[field]
+    if bad is not None:
+        changed[rng.integers(changed.size)] = bad
+    values[field] = changed[:max(0, changed.size + size_delta)] if size_delta <= 0 else \
+        np.r_[changed, np.zeros(size_delta)]
+    msg = convert.torque_command(0, 0.0, values["effort"])
+    for name in SERVO_ARRAYS:
+        setattr(msg, name, convert.f64(values[name]))
+    msg.joint_names, msg.foot_names = list(joint_names), list(foot_names)
+    refused, command = _cases.attempt("servo command parsing", lambda: convert.servo_command_from_msg(msg),
+                                      MessageError)
+    if refused:
+        return
+    command.validate()  # the contract's shapes, finite, gains >= 0
+    # the reference reordering: by name, joint and foot arrays alike
+    joint = [dict(zip(joint_names, values[k], strict=True)) for k in ("effort", "position", "velocity", "kp", "kd")]
+    for got, expected in zip((command.tau_ff, command.q_ref, command.v_ref, command.kp, command.kd), joint,
+                             strict=True):
+        assert got.tolist() == [expected[n] for n in contract.JOINT_NAMES]
+    rows = dict(zip(foot_names, values["contact_forces_predicted"].reshape(4, 3).tolist(), strict=True))
+    assert command.f_hat.tolist() == [rows[f] for f in contract.FOOT_FRAMES]
+    kf = dict(zip(foot_names, values["kf"], strict=True))
+    assert command.kf.tolist() == [kf[f] for f in contract.FOOT_FRAMES]
+    _tally("servo command parsing", False)
+
+
 # -- robot states --------------------------------------------------------------------------
 def _state_msg(rng: np.random.Generator):
     q = np.r_[rng.normal(0, 0.05, 3), [0, 0, 0, 1.0], rng.normal(0, 0.3, 12)]

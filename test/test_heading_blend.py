@@ -102,8 +102,9 @@ def test_a_yawed_robot_enters_the_plan_heading_without_a_step(blend_time):
     from ldog_sim.sim_config import SimConfig
     from ldog_tools.batch import default_controller_params, initial_plan
 
-    start_yaw, ticks = 0.05, 400  # 0.8 s: the blend and then some, before the first lift-off
+    start_yaw, seconds = 0.05, 0.8  # the blend and then some, before the first lift-off
     with LittleDogSim(SimConfig(start_yaw=start_yaw)) as sim:
+        ticks = round(seconds / sim.config.control_period)
         s = sim.reset()
         plan = initial_plan(sim, s.q, (0.6, 0.0), sim.robot)
         params = default_controller_params() | {"variant": "LG-F/ID", "heading_blend_time": blend_time}
@@ -113,14 +114,15 @@ def test_a_yawed_robot_enters_the_plan_heading_without_a_step(blend_time):
         for _ in range(ticks):
             out = ctrl.step(s.t, s.q, s.v, s.foot_forces)
             yaws.append((yaw_of(out.q_d[3:7]), yaw_of(s.truth_q[3:7])))
-            s = sim.step(out.tau)
+            s = sim.step(out.command)
             assert not s.fallen
     desired, measured = np.array(yaws).T
     plan_yaw = plan.heading
     assert abs(start_yaw - plan_yaw) > 0.04
     if blend_time:
         assert desired[0] == pytest.approx(start_yaw, abs=1e-9)
-        assert np.abs(np.diff(desired)).max() < 2.0 * abs(start_yaw - plan_yaw) * 0.002 / blend_time
+        period = ctrl.config.control_period
+        assert np.abs(np.diff(desired)).max() < 2.0 * abs(start_yaw - plan_yaw) * period / blend_time
         assert desired[-1] == pytest.approx(plan_yaw, abs=1e-9)
         assert measured[-1] == pytest.approx(plan_yaw, abs=0.01)
     else:

@@ -21,6 +21,8 @@ from msg_defs import contract
 
 PENETRATION_TOLERANCE = 0.0005
 """m: PyBullet's contacts allow a little overlap (and report from its collision margin)."""
+NORMAL_TOLERANCE = 0.05
+"""The reported normal's z against the geometry's (PyBullet's contact point sits within its margin)."""
 TIME_LIMIT = 3.2
 """s of sim time: past the left front foot's swing over the obstacle in these trials."""
 
@@ -53,9 +55,13 @@ def test_first_obstacle_contact_is_where_the_geometry_puts_the_foot(height_cm):
         p = feet[contract.LEGS.index(leg)]
         gap = _distance_to_box(p, box) - robot.foot_radius
         assert abs(gap) < PENETRATION_TOLERANCE, (link, p, gap)
-        face = face_of(normal_z)
-        below_top = p[2] < box.top - robot.foot_radius / 2
-        assert (face == "side") == below_top or face == "edge", (face, p, box)
+        # the contact normal of a sphere on a box points from the box's closest point to the sphere's centre
+        lo = np.array([box.x - box.sx / 2, box.y - box.sy / 2, box.bottom])
+        hi = np.array([box.x + box.sx / 2, box.y + box.sy / 2, box.top])
+        offset = p - np.clip(p, lo, hi)
+        expected_z = float(offset[2] / np.linalg.norm(offset))
+        assert abs(normal_z - expected_z) < NORMAL_TOLERANCE, (link, normal_z, expected_z, p, box)
+        print(f"  {link}: normal z {normal_z:.3f} (geometry {expected_z:.3f}), face {face_of(normal_z)}")
     print(f"{height_cm} cm: first contact {rec.numbers['obstacle_first_contact']} at {t:.3f} s")
     if height_cm == 1.0:
         assert rec.numbers["obstacle_first_contact"] == "lf foot on its top in swing"

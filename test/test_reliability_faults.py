@@ -31,7 +31,15 @@ from msg_defs import contract
 
 pytestmark = [pytest.mark.ros, pytest.mark.reliability]
 STARTUP_TIMEOUT = 90.0
-CONTROL_PERIOD = 0.002
+HOST_PERIOD = 0.002
+"""s: the ``servo: host`` tick (config/controller.yaml host_control_period)."""
+SERVO_SETUPS = {
+    # sim args, controller args, hold_controller args: host sends pure torques every 2 ms (the sim fades
+    # the held torque per tick, checked against fault_safety's formula); onboard sends servo commands at
+    # 100 Hz (the servo fades the held command every physics step, checked by its bounds)
+    "host": (["-p", f"control_period:={HOST_PERIOD}"], ["--ros-args", "-p", "servo:=host"], ["--torque"]),
+    "onboard": ([], [], []),
+}
 EFFORT_LIMIT = 3.0
 """URDF effort limit of every joint (N m)."""
 COMMAND_TIMEOUT = 0.2
@@ -50,6 +58,8 @@ sim's damping-only safe stop LittleDog sits down: body 0.159 -> 0.048 m in ~0.45
 (measured in-process with LittleDogSim and safe_torques); the new controller holds that posture, it does not
 stand back up (that needs a stand-up behaviour in the controller core)."""
 HERE = Path(__file__).parent
+SIM_PERIOD = 0.01
+"""s: config/sim.yaml control_period, the ``servo: onboard`` tick."""
 MIN_CHECKED_SHARE = 0.8
 PROBE_DEPTH = 1000
 RECORDING_BYTES = 20_000
@@ -67,14 +77,19 @@ class LoopProbe(ros_util.GraphProbe):
         super().__init__(domain_id, "reliability_probe")
         self.states: dict[int, RobotState] = {}
         self.status: SimStatus | None = None
+        self.statuses: dict[int, SimStatus] = {}
         self.diag: dict[str, list[dict[str, str]]] = {"ldog_sim": [], "ldog_controller": []}
         self.ctrl_diag: list[ControllerDiagnostics] = []
         qos = contract.sensor_qos()
         deep = QoSProfile(depth=PROBE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)  # a slow probe keeps them all
         self.subscribe(RobotState, contract.TOPICS.robot_state, deep, lambda m: self.states.__setitem__(m.tick, m))
-        self.subscribe(SimStatus, contract.TOPICS.sim_status, qos, lambda m: setattr(self, "status", m))
+        self.subscribe(SimStatus, contract.TOPICS.sim_status, deep, self._on_status)
         self.subscribe(DiagnosticArray, contract.TOPICS.diagnostics, qos, self._on_diag)
         self.subscribe(ControllerDiagnostics, contract.TOPICS.controller_diagnostics, qos, self.ctrl_diag.append)
+
+    def _on_status(self, msg: SimStatus) -> None:
+        self.status = msg
+        self.statuses[msg.tick] = msg
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -149,7 +164,8 @@ def _tau(state: RobotState) -> np.ndarray:
     return np.array(state.tau_measured)
 
 
-def _held_command(states: dict[int, RobotState], since: int, params: SafeStopParams) -> np.ndarray:
+def _held_command(states: dict[int, RobotState], since: int, params: SafeStopParams,
+                  period: float = HOST_PERIOD) -> np.ndarray:
     """The command the sim holds when it stops safely at tick ``since``.
 
     It is the torque in states ``since`` and ``since + 1`` (w = 1 at the first safe tick). If the probe
@@ -160,17 +176,17 @@ def _held_command(states: dict[int, RobotState], since: int, params: SafeStopPar
     for k in (since, since + 1):
         if k in states:
             return _tau(states[k])
-    for k in range(since + 1, since + int(params.safe_ramp_time / CONTROL_PERIOD)):
+    for k in range(since + 1, since + int(params.safe_ramp_time / period)):
         if k in states and k + 1 in states:
-            w = ramp_weight((k - since) * CONTROL_PERIOD, params.safe_ramp_time)
+            w = ramp_weight((k - since) * period, params.safe_ramp_time)
             damping = np.clip(-params.safe_damping_kd * np.array(states[k].v[6:]), -params.safe_torque_limit,
                               params.safe_torque_limit)
             return (_tau(states[k + 1]) - (1 - w) * damping) / w
     raise AssertionError(f"no state of the safe ramp from tick {since} arrived at the probe")
 
 
-def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: SafeStopParams
-                     ) -> tuple[float, float, int]:
+def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: SafeStopParams,
+                     period: float = HOST_PERIOD) -> tuple[float, float, int]:
     """The safe stop, tick by tick, against the formula (the torque of tick k is in state k+1).
 
     A probe on a loaded machine may miss a state (its subscription's reliable keep-last history is
@@ -178,13 +194,13 @@ def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: 
     but at least MIN_CHECKED_SHARE of them must be. Returns (largest per-tick change, largest
     |tau| after the ramp, ticks checked).
     """
-    held = _held_command(states, since, params)
+    held = _held_command(states, since, params, period)
     worst_step, worst_after_ramp, checked = 0.0, 0.0, 0
     for k in range(since, since + n):
         if k not in states or k + 1 not in states:
             continue
         checked += 1
-        elapsed = (k - since) * CONTROL_PERIOD
+        elapsed = (k - since) * period
         w = ramp_weight(elapsed, params.safe_ramp_time)
         damping = np.clip(-params.safe_damping_kd * np.array(states[k].v[6:]), -params.safe_torque_limit,
                           params.safe_torque_limit)
@@ -193,7 +209,7 @@ def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: 
         # tau(k+1) damps v(k) and tau(k) damped v(k-1): the damping part changes by kd |v(k) - v(k-1)| at most
         dv = (np.abs(np.array(states[k].v[6:]) - np.array(states[k - 1].v[6:])).max() if k - 1 in states
               else np.inf if k > since else 0.0)  # at k = since both torques are the held command
-        bound = CONTROL_PERIOD / params.safe_ramp_time * (np.abs(held).max() + params.safe_torque_limit) \
+        bound = period / params.safe_ramp_time * (np.abs(held).max() + params.safe_torque_limit) \
             + params.safe_damping_kd * dv + 1e-12
         step = np.abs(applied - _tau(states[k])).max()
         assert step <= bound, dict(tick=k, since=since, w=w, step=step, bound=bound, dv=dv, held=held.tolist(),
@@ -206,20 +222,55 @@ def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: 
     return worst_step, worst_after_ramp, checked
 
 
+def _check_servo_fade(statuses: dict[int, SimStatus], since: int, n: int, params: SafeStopParams,
+                      period: float) -> tuple[float, float, int]:
+    """The servo's safe stop, from what it reports it applied (SimStatus, tick means; tick k's torque is in
+    the status of tick k+1): within the effort limit throughout; once the ramp is over, no feed-forward and
+    no force term, and pure damping within the safe torque limit. Returns (largest per-tick change,
+    largest |tau| after the ramp, ticks checked)."""
+    worst_step, worst_after_ramp, checked = 0.0, 0.0, 0
+    for k in range(since, since + n):
+        if k + 1 not in statuses:
+            continue
+        st = statuses[k + 1]
+        applied = np.array(st.tau_applied)
+        assert applied.shape == (contract.NUM_JOINTS,), f"tick {k}: no servo split in SimStatus"
+        checked += 1
+        assert np.abs(applied).max() <= EFFORT_LIMIT + 1e-12
+        if k in statuses and len(statuses[k].tau_applied):
+            worst_step = max(worst_step, float(np.abs(applied - np.array(statuses[k].tau_applied)).max()))
+        if (k - since) * period > params.safe_ramp_time:  # the whole tick is past the ramp
+            np.testing.assert_array_equal(np.abs(st.tau_servo_feedforward), 0.0, err_msg=f"tick {k}")
+            np.testing.assert_array_equal(np.abs(st.tau_servo_force), 0.0, err_msg=f"tick {k}")
+            np.testing.assert_allclose(st.tau_servo_pd, applied, atol=1e-12, err_msg=f"tick {k}")
+            worst_after_ramp = max(worst_after_ramp, float(np.abs(applied).max()))
+    assert worst_after_ramp <= params.safe_torque_limit + 1e-12
+    assert checked >= MIN_CHECKED_SHARE * n, f"only {checked} of {n} safe ticks arrived at the probe"
+    return worst_step, worst_after_ramp, checked
+
+
+def _check_stop(probe: LoopProbe, servo: str, since: int, n: int, params: SafeStopParams) -> tuple[float, float, int]:
+    if servo == "host":
+        return _check_safe_stop(probe.states, since, n, params, HOST_PERIOD)
+    return _check_servo_fade(probe.statuses, since, n, params, SIM_PERIOD)
+
+
 def _z_at(states: dict[int, RobotState], tick: int) -> float:
     """Body height (motion capture) at ``tick`` or the first later tick the probe received."""
     return states[min(k for k in states if k >= tick)].mocap_pose[2]
 
 
-def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_takes_over(tmp_path):
+@pytest.mark.parametrize("servo", list(SERVO_SETUPS))
+def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_takes_over(tmp_path, servo):
     domain = ros_util.fresh_domain_id()
     params = SafeStopParams()
+    sim_args, ctrl_args, _ = SERVO_SETUPS[servo]
     out = tmp_path / "bag"
     rec = _recorder(out, domain, tmp_path)
     probe = LoopProbe(domain)
-    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", f"command_timeout:={COMMAND_TIMEOUT}"], domain,
+    sim = ros_util.start(["ldog_sim", "--ros-args", "-p", f"command_timeout:={COMMAND_TIMEOUT}", *sim_args], domain,
                          tmp_path, "sim")
-    ctrl = ros_util.start(["ldog_controller"], domain, tmp_path, "controller")
+    ctrl = ros_util.start(["ldog_controller", *ctrl_args], domain, tmp_path, "controller")
     ctrl2 = None
     try:
         ros_util.wait_for(lambda: probe.tick >= WARMUP_TICKS and _recording(out), STARTUP_TIMEOUT,
@@ -232,7 +283,7 @@ def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_takes_o
                           "the sim to notice the lost controller", poll=probe.spin, procs=(sim, rec))
         noticed = time.monotonic() - killed
         since = _safe_stop_after(probe, event, SAFE_TICKS_SEEN, (sim, rec))
-        ctrl2 = ros_util.start(["ldog_controller"], domain, tmp_path, "controller2")
+        ctrl2 = ros_util.start(["ldog_controller", *ctrl_args], domain, tmp_path, "controller2")
         ros_util.wait_for(lambda: probe.last("ldog_sim", "safe_stop") == "false" and probe.ctrl_diag
                           and probe.ctrl_diag[-1].tick > since + SAFE_TICKS_SEEN, STARTUP_TIMEOUT,
                           "the restarted controller to take over", poll=probe.spin, procs=(sim, ctrl2, rec))
@@ -253,10 +304,11 @@ def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_takes_o
     log = ros_util.log_text(sim)
     assert "controller lost" in log and "controller back" in log
 
-    worst_step, worst_after_ramp, n_checked = _check_safe_stop(probe.states, since, SAFE_TICKS_SEEN, params)
+    worst_step, worst_after_ramp, n_checked = _check_stop(probe, servo, since, SAFE_TICKS_SEEN, params)
     z = {k: _z_at(probe.states, k) for k in (resumed, resumed + RESUMED_TICKS)}
-    print(f"controller kill: noticed after {noticed:.2f} s (timeout {COMMAND_TIMEOUT} s), safe stop from tick "
-          f"{since}, max |dtau|/tick {worst_step:.3f} N m, max |tau| after ramp {worst_after_ramp:.3f} N m; "
+    print(f"servo {servo}: controller kill: noticed after {noticed:.2f} s (timeout {COMMAND_TIMEOUT} s), "
+          f"safe stop from tick {since}, max |dtau|/tick {worst_step:.3f} N m, "
+          f"max |tau| after ramp {worst_after_ramp:.3f} N m; "
           f"resumed at tick {resumed}, body z {z[resumed]:.4f} -> {z[resumed + RESUMED_TICKS]:.4f} m")
     # how soon the loss is noticed is reported, not asserted (a timing goal on a shared machine); asserted:
     # the sim waited its full command timeout before it stopped safely
@@ -275,17 +327,20 @@ def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_takes_o
                 if st.name == "ldog_sim"]
     assert any(d["safe_stop"] == "true" and d["safe_since_tick"] == str(since) for d in sim_diag)
     assert max(s.missed_commands for s in bag["/ldog/sim_status"]) >= SAFE_TICKS_SEEN
-    record_row("controller SIGKILL mid-stand", 1, 1, lost,
+    record_row(f"controller SIGKILL mid-stand (servo: {servo})", 1, 1, lost,
                f"noticed {noticed:.2f} s, max dtau {worst_step:.3f} N m/tick, {n_checked} safe ticks checked")
 
 
-def test_realtime_sim_also_stops_safely_when_its_controller_dies(tmp_path):
+@pytest.mark.parametrize("servo", list(SERVO_SETUPS))
+def test_realtime_sim_also_stops_safely_when_its_controller_dies(tmp_path, servo):
     domain = ros_util.fresh_domain_id()
     params = SafeStopParams()
+    sim_args, _, hold_args = SERVO_SETUPS[servo]
     probe = LoopProbe(domain)
     sim = ros_util.start(["ldog_sim", "--ros-args", "-p", "mode:=realtime", "-p",
-                          f"command_timeout:={COMMAND_TIMEOUT}"], domain, tmp_path, "sim_rt")
-    ctrl = ros_util.start([sys.executable, str(HERE / "hold_controller.py")], domain, tmp_path, "hold_rt")
+                          f"command_timeout:={COMMAND_TIMEOUT}", *sim_args], domain, tmp_path, "sim_rt")
+    ctrl = ros_util.start([sys.executable, str(HERE / "hold_controller.py"), *hold_args], domain, tmp_path,
+                          "hold_rt")
     try:
         ros_util.wait_for(lambda: probe.tick >= WARMUP_TICKS, STARTUP_TIMEOUT, "real-time ticks", poll=probe.spin,
                           procs=(sim, ctrl))
@@ -296,10 +351,10 @@ def test_realtime_sim_also_stops_safely_when_its_controller_dies(tmp_path):
         probe.close()
         ctrl.stop()
         sim.stop()
-    worst_step, worst_after_ramp, _ = _check_safe_stop(probe.states, since, SAFE_TICKS_SEEN, params)
-    print(f"real-time controller kill: safe stop from tick {since}, max |dtau|/tick {worst_step:.3f} N m, "
-          f"max |tau| after ramp {worst_after_ramp:.3f} N m")
-    record_row("controller SIGKILL, real-time sim", 1, 1, 0, f"max dtau {worst_step:.3f} N m/tick")
+    worst_step, worst_after_ramp, _ = _check_stop(probe, servo, since, SAFE_TICKS_SEEN, params)
+    print(f"servo {servo}: real-time controller kill: safe stop from tick {since}, "
+          f"max |dtau|/tick {worst_step:.3f} N m, max |tau| after ramp {worst_after_ramp:.3f} N m")
+    record_row(f"controller SIGKILL, real-time sim (servo: {servo})", 1, 1, 0, f"max dtau {worst_step:.3f} N m/tick")
 
 
 def test_sim_sigkill_puts_the_controller_in_its_safe_state_and_the_bag_closes(tmp_path):

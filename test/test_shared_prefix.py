@@ -23,8 +23,8 @@ from ldog_tools.experiment_trials import Trial, run_trial, trial_spec
 from ldog_tools.shared_prefix import group_key, run_trial_group, share_groups
 from msg_defs.errors import SimulationError
 
-CONTROLLER = "HG-PD"
-"""Falls within ~6.5 s at every height (short trials) after its left front foot meets the box."""
+CONTROLLER = "MG-PD"
+"""Seed 0: reaches the goal over the 1 cm box and falls over the 3 and 5 cm boxes, at different ticks."""
 TIME_LIMIT = 2.7
 """s of sim time: past the first contact with the 5 cm box (2.48 s) in seed 0."""
 REVEAL_DISTANCE = 0.03
@@ -54,7 +54,10 @@ def test_a_revealed_box_is_met_as_one_that_was_there_from_the_start():
     before = a.t < t_first
     # bit for bit up to the first contact, though the box entered the world more than 0.1 s earlier
     np.testing.assert_array_equal(a.q[before], b.q[before])
-    np.testing.assert_array_equal(a.tau[before], b.tau[before])
+    # a row's torque is what the servo applied over the tick after its state: the last row before the
+    # contact already holds the contact's physics steps
+    whole_tick_before = np.append(before[1:], False)
+    np.testing.assert_array_equal(a.tau[whole_tick_before], b.tau[whole_tick_before])
     print(f"revealed at tick {a.obstacle_revealed_tick}, first contact at {t_first:.3f} s")
 
 

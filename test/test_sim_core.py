@@ -9,10 +9,11 @@ from ldog_sim.physics import GRAVITY, LittleDogSim
 from ldog_sim.sim_config import SimConfig
 from msg_defs.errors import ConfigError
 
-# A PD hold of the nominal posture (N m/rad, N m s/rad). The D gain must stay below
-# about 2 I/dt for the lightest joint (shank about the knee, I ~ 8e-5 kg m^2, dt = 2 ms),
-# or the sampled loop goes unstable while a foot is unloaded.
+# A PD hold of the nominal posture (N m/rad, N m s/rad), closed by the test as joint torques at
+# 500 Hz (TORQUE_LOOP). The D gain must stay below about 2 I/dt for the lightest joint (shank
+# about the knee, I ~ 8e-5 kg m^2, dt = 2 ms), or the sampled loop goes unstable while a foot is unloaded.
 KP_HOLD, KD_HOLD = 8.0, 0.05
+TORQUE_LOOP_PERIOD = 0.002
 STAND_SECONDS = 5.0
 WEIGHT_TOL = 0.02
 
@@ -29,8 +30,12 @@ def _hold(sim: LittleDogSim, seconds: float, push=None):
     return states
 
 
+def _torque_loop(**kwargs) -> SimConfig:
+    return SimConfig(control_period=TORQUE_LOOP_PERIOD, **kwargs)
+
+
 def test_stands_five_seconds_and_feet_carry_the_weight():
-    with LittleDogSim() as sim:
+    with LittleDogSim(_torque_loop()) as sim:
         states = _hold(sim, STAND_SECONDS)
         weight = sim.robot.total_mass * GRAVITY
     assert not any(s.fallen for s in states)
@@ -45,7 +50,7 @@ def test_stands_five_seconds_and_feet_carry_the_weight():
 def test_friction_forces_balance_a_steady_push():
     """Newton: at rest, the feet's forces sum to minus (push + gravity)."""
     push = np.array([1.0, -0.7, 0.0])
-    with LittleDogSim() as sim:
+    with LittleDogSim(_torque_loop()) as sim:
         # apply_push acts for one physics step, so with 2 substeps the mean push is half of it
         states = _hold(sim, 3.0, push=push)
         weight = sim.robot.total_mass * GRAVITY
@@ -63,16 +68,51 @@ def test_torques_are_clamped_to_the_effort_limits():
             sim.step(np.full(12, np.nan))
 
 
+SERVO_KP, SERVO_KD = 48.0, 0.05
+"""A stiff hold (N m/rad, N m s/rad): stable when the on-board servo closes it every 1 ms physics step."""
+
+
+def test_the_onboard_servo_holds_a_stiff_stance_that_100_hz_torques_cannot():
+    """The same PD hold, from 100 Hz host ticks: evaluated by the servo next to the joints it stands
+    still with the feet carrying the weight; computed by the host and held for 10 ms as torque, the
+    sampled loop on the light shank (I ~ 6e-5 kg m^2) is unstable and the joints shake."""
+    from msg_defs.servo_command import ServoCommand
+
+    n = 12
+    kp, kd = np.full(n, SERVO_KP), np.full(n, SERVO_KD)
+    speeds = {}
+    for mode in ("servo", "torque"):
+        with LittleDogSim(SimConfig(control_period=0.01)) as sim:
+            state = sim.reset()
+            q_nom = sim.robot.q_nominal[7:]
+            weight = sim.robot.total_mass * GRAVITY
+            states = []
+            for _ in range(200):  # 2 s
+                if mode == "servo":
+                    cmd = ServoCommand(state.t, np.zeros(n), q_nom, np.zeros(n), kp, kd)
+                else:
+                    cmd = -kp * (state.q[7:] - q_nom) - kd * state.v[6:]
+                state = sim.step(cmd)
+                states.append(state)
+        speeds[mode] = float(np.max(np.abs([s.truth_v[6:] for s in states[-50:]])))
+        if mode == "servo":
+            assert not any(s.fallen for s in states)
+            fz = np.mean([s.foot_forces[:, 2].sum() for s in states[-50:]])
+            assert fz == pytest.approx(weight, rel=WEIGHT_TOL)
+    assert speeds["servo"] < 0.05, speeds  # rad/s: at rest
+    assert speeds["torque"] > 20 * speeds["servo"], speeds
+
+
 def _trajectory(cfg: SimConfig, ticks: int = 200) -> np.ndarray:
     with LittleDogSim(cfg) as sim:
         return np.array([np.concatenate([s.q, s.v, s.foot_forces.ravel()]) for s in _hold(sim, ticks * 0.002)])
 
 
 def test_runs_are_reproducible_from_config_and_seed():
-    noisy = SimConfig(seed=3, noise_joint_angle=0.002, noise_foot_force=0.3, noise_mocap_position=0.001)
+    noisy = _torque_loop(seed=3, noise_joint_angle=0.002, noise_foot_force=0.3, noise_mocap_position=0.001)
     a, b = _trajectory(noisy), _trajectory(noisy)
     np.testing.assert_array_equal(a, b)
-    c = _trajectory(SimConfig(seed=4, noise_joint_angle=0.002, noise_foot_force=0.3, noise_mocap_position=0.001))
+    c = _trajectory(_torque_loop(seed=4, noise_joint_angle=0.002, noise_foot_force=0.3, noise_mocap_position=0.001))
     assert np.abs(a - c).max() > 1e-4
 
 
@@ -101,8 +141,8 @@ def test_start_yaw_turns_the_standing_robot_about_world_z():
     import pinocchio as pin
 
     yaw = 0.6
-    with LittleDogSim(SimConfig(start_x=0.1, start_y=-0.05)) as straight, \
-            LittleDogSim(SimConfig(start_x=0.1, start_y=-0.05, start_yaw=yaw)) as turned:
+    with LittleDogSim(_torque_loop(start_x=0.1, start_y=-0.05)) as straight, \
+            LittleDogSim(_torque_loop(start_x=0.1, start_y=-0.05, start_yaw=yaw)) as turned:
         q0, q1 = straight.reset().truth_q, turned.reset().truth_q
         robot = turned.robot
         R = pin.Quaternion(q1[6], *q1[3:6]).toRotationMatrix()

@@ -11,10 +11,14 @@ import ros_util
 from ldog_msgs.msg import SimStatus, TorqueCommand
 
 from msg_defs import contract, convert
+from msg_defs.resources import node_parameters
 
 pytestmark = pytest.mark.ros
 HOLD_SECONDS = 2.0
-CONTROL_PERIOD = 0.002
+CONTROL_PERIOD = node_parameters("sim", "ldog_sim")["control_period"]
+"""The sim node's tick (config/sim.yaml), s."""
+EFFORT_LIMIT = 3.0
+"""N m, every LittleDog joint (URDF): the hold's torques stay well inside it, so nothing is clamped."""
 STARTUP_TIMEOUT = 60.0
 HERE = Path(__file__).parent
 REALTIME_WINDOW = 2.0
@@ -53,6 +57,14 @@ def test_sim_stands_in_lockstep_with_a_controller_process(domain, tmp_path):
         assert status.rejected_commands == 0
         assert not status.fallen
         assert status.base_pose_truth.position.z > 0.14
+        # the servo's split: hold_controller sends q_ref, kp, kd and no feed-forward or force gain,
+        # so everything applied is the servo's PD term (unclamped: the hold needs far less than the limit)
+        split = convert.servo_split_from_msg(status)
+        assert split is not None
+        assert np.all(split.feedforward == 0.0) and np.all(split.force == 0.0)
+        assert np.abs(split.applied).max() < EFFORT_LIMIT
+        np.testing.assert_allclose(split.applied, split.pd, rtol=0, atol=1e-12)
+        assert np.abs(split.pd).max() > 0.01  # the legs carry the body
     finally:
         obs.close()
         ros_util.stop(ctrl)

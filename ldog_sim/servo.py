@@ -1,0 +1,112 @@
+"""The robot's on-board servo: PD + feed-forward + force control next to the joints (paper Sec. III.A).
+
+Problem. The host sends, once per control tick, a ``ServoCommand`` (references, gains,
+feed-forward, predicted foot forces; ``msg_defs.servo_command``). Between host ticks the
+servo closes the loops itself, every ``servo_period``, from the joint state and foot forces
+measured at that instant:
+
+    q_ref(t) = q_ref + q̇_ref · s,   s = t − t_cmd,  for s ≤ T_hold          [choice, below]
+    u_PD     = K_P (q_ref(t) − q) + K_D (q̇_ref − q̇)                       (eq. 6, feedback part)
+    u_F      = K_F J_f(q)ᵀ (F_m − F̂)   per leg                             (eq. 9)
+    u        = clip(u_ff + u_PD + u_F, ±effort limit)                       (eq. 6)
+
+J_f is the leg's own 3 × 3 translational foot Jacobian in W axes at the measured joint angles
+and base orientation (``FootJacobians``, the same the host's ID uses); F_m the ground-on-foot
+force in W of the last physics step; F̂ the host's eq. (7) prediction.
+
+**[choice] reference between host ticks** (``hold_time``, ``config/sim.yaml`` ``servo_hold_time``).
+0 (the default): the paper's servo. Its host sends joint *angle* references (Sec. III.A), so
+the servo holds the latest q_ref and its D term damps the measured rate: u_PD = K_P (q_ref − q)
+− K_D q̇. > 0: a first-order hold, q_ref(t) = q_ref + q̇_ref s with the D term on q̇ − q̇_ref, for
+s = t − t_cmd ≤ ``hold_time``; after that the reference stops where it got to and q̇_ref is
+taken as 0, so a lost host leaves its last posture held (the sim's safe stop takes over after
+``command_timeout``). Measured on the gain-tuning walks (``docs/method.md`` "Servo"): the held
+angle reference tracked footholds better at every K_P of the grid, so it is the default.
+
+**[choice] servo state.** The servo reads the simulator's true joint angles, rates and foot
+forces (the encoders and force sensors next to it, without the host's sensor noise and
+latency model, which describe the host's view through the robot's sensing chain).
+
+Safe stop (``fade``): with (t_lost, ramp_time, damping_kd, torque_limit) the servo fades its
+command into torque-limited damping, u = w u_servo + (1 − w) clip(−k_d q̇, ±τ_max),
+w = max(0, 1 − (t − t_lost) / ramp_time), as ``ldog_tools.fault_safety`` does for torque commands.
+
+Pure core: no rclpy. Units SI; joint and foot order per ``msg_defs.contract``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ldog_control.inverse_dynamics import FootJacobians
+from ldog_control.robot_model import RobotModel
+from msg_defs import contract
+from msg_defs.servo_command import ServoCommand
+
+NUM_BASE_Q = 7
+"""Base coordinates in pinocchio's q (position, quaternion); the servo's Jacobian does not use the position."""
+
+
+def fade_weight(elapsed: float, ramp_time: float) -> float:
+    """w of the safe stop: 1 when the host was lost, 0 after ``ramp_time`` (0 = at once)."""
+    if ramp_time <= 0.0:
+        return 0.0
+    return max(0.0, 1.0 - elapsed / ramp_time)
+
+
+class OnboardServo:
+    """Evaluates a ``ServoCommand`` at a measured joint state; see the module docstring."""
+
+    def __init__(self, robot: RobotModel, effort_limit: np.ndarray, hold_time: float) -> None:
+        self._jacobians = FootJacobians(robot, robot.data())
+        self._q = robot.q_nominal.copy()
+        self._limit = np.asarray(effort_limit, dtype=float)
+        self._neg_limit = -self._limit
+        self.hold_time = float(hold_time)
+        self._zero = np.zeros(contract.NUM_JOINTS)
+        self._zero.setflags(write=False)
+
+    def reference(self, command: ServoCommand, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(q_ref(t), q̇_ref(t)) of the first-order hold at time ``t``."""
+        if self.hold_time <= 0.0:  # the paper's angle reference: held, the D term damps q̇
+            return command.q_ref, self._zero
+        s = t - command.t
+        if s <= 0.0:
+            return command.q_ref, command.v_ref
+        if s <= self.hold_time:
+            return command.q_ref + command.v_ref * s, command.v_ref
+        return command.q_ref + command.v_ref * self.hold_time, self._zero
+
+    def foot_jacobians(self, q_joints: np.ndarray, quat_WB) -> np.ndarray:
+        """(12, 18) stacked foot Jacobians (W axes) at these joint angles and base orientation."""
+        q = self._q
+        q[3:NUM_BASE_Q] = quat_WB
+        q[NUM_BASE_Q:] = q_joints
+        return self._jacobians(q)
+
+    def evaluate(self, command: ServoCommand, t: float, q_joints: np.ndarray, v_joints: np.ndarray,
+                 quat_WB, forces_W: np.ndarray, fade: tuple[float, float, float, float] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(applied torque clamped to the effort limits, u_ff, u_PD, u_F), each (12,), at time ``t``.
+
+        ``forces_W`` (4, 3) measured ground-on-foot forces; ``quat_WB`` (x, y, z, w) the base
+        orientation (only read when the command has a force term); ``fade`` the safe stop.
+        """
+        q_ref, v_ref = self.reference(command, t)
+        u_pd = command.kp * (q_ref - q_joints) + command.kd * (v_ref - v_joints)
+        if command.uses_force:
+            J = self.foot_jacobians(q_joints, quat_WB)
+            dF = (np.asarray(forces_W, dtype=float) - command.f_hat) * command.kf[:, None]
+            # J[:, 6:] is block diagonal with the legs' J_f: one product gives every leg's J_fᵀ ΔF
+            u_f = J[:, 6:].T @ dF.reshape(-1)
+        else:
+            u_f = self._zero
+        u_ff = command.tau_ff
+        total = u_ff + u_pd + u_f
+        if fade is not None:
+            t_lost, ramp_time, damping_kd, torque_limit = fade
+            w = fade_weight(t - t_lost, ramp_time)
+            damping = np.clip(-damping_kd * np.asarray(v_joints, dtype=float), -torque_limit, torque_limit)
+            total = w * total + (1.0 - w) * damping
+            u_ff, u_pd, u_f = w * u_ff, w * u_pd + (1.0 - w) * damping, w * u_f  # damping counts as PD
+        return np.minimum(np.maximum(total, self._neg_limit), self._limit), u_ff, u_pd, u_f

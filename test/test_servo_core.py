@@ -1,0 +1,137 @@
+"""The on-board servo (ldog_sim/servo.py) against an independent evaluation of eqs. (6) and (9)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ldog_control.control_law import ControllerConfig
+from ldog_control.controller import WholeBodyController
+from ldog_control.robot_model import load_robot
+from ldog_sim.physics import LittleDogSim
+from ldog_sim.servo import OnboardServo
+from ldog_sim.sim_config import SimConfig
+from msg_defs import contract
+from msg_defs.errors import MessageError
+from msg_defs.servo_command import ServoCommand
+
+HOLD = 0.03
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+def _random_command(rng: np.random.Generator, t: float = 0.0, kf: float = 0.4) -> ServoCommand:
+    n = contract.NUM_JOINTS
+    return ServoCommand(t, rng.normal(0, 0.2, n), rng.normal(0, 0.3, n), rng.normal(0, 1.0, n),
+                        rng.uniform(5, 20, n), rng.uniform(0.01, 0.05, n), rng.normal(0, 3, (4, 3)),
+                        np.full(4, kf))
+
+
+def _leg_jacobians_by_frame(robot, q: np.ndarray) -> list[np.ndarray]:
+    """Each foot's 3x3 translational Jacobian (W axes) w.r.t. its own leg's joints, by getFrameJacobian."""
+    model, data = robot.model, robot.data()
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    out = []
+    for i, fid in enumerate(robot.foot_frames):
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        out.append(J[:, robot.leg_v_slices[i]])
+    return out
+
+
+def test_servo_evaluates_eqs_6_and_9_at_the_measured_state(robot):
+    rng = np.random.default_rng(7)
+    servo = OnboardServo(robot, robot.effort_limit * 100, HOLD)  # limits out of the way
+    q = robot.q_nominal.copy()
+    q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3)).coeffs()
+    q[7:] += rng.normal(0, 0.2, 12)
+    v_j = rng.normal(0, 1.0, 12)
+    forces = rng.normal(0, 4, (4, 3))
+    cmd = _random_command(rng)
+    s = 0.004
+    tau, u_ff, u_pd, u_f = servo.evaluate(cmd, cmd.t + s, q[7:], v_j, q[3:7], forces)
+    expected_pd = -cmd.kp * (q[7:] - (cmd.q_ref + cmd.v_ref * s)) - cmd.kd * (v_j - cmd.v_ref)
+    expected_f = np.zeros(12)
+    for i, J_f in enumerate(_leg_jacobians_by_frame(robot, q)):
+        expected_f[3 * i:3 * i + 3] = cmd.kf[i] * J_f.T @ (forces[i] - cmd.f_hat[i])
+    np.testing.assert_allclose(u_pd, expected_pd, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(u_f, expected_f, rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(u_ff, cmd.tau_ff)
+    np.testing.assert_allclose(tau, cmd.tau_ff + expected_pd + expected_f, rtol=1e-10, atol=1e-12)
+
+
+def test_reference_follows_the_commanded_velocity_then_holds(robot):
+    servo = OnboardServo(robot, robot.effort_limit * 100, HOLD)
+    n = contract.NUM_JOINTS
+    q_ref, v_ref = np.linspace(-0.2, 0.2, n), np.linspace(1.0, -1.0, n)
+    cmd = ServoCommand(1.0, np.zeros(n), q_ref, v_ref, np.ones(n), np.ones(n))
+    q, v = np.zeros(n), np.zeros(n)
+    for s in (0.0, 0.005, 0.01, HOLD - 0.001):  # u = (q_ref(t) - 0) + (v_ref(t) - 0)
+        tau = servo.evaluate(cmd, 1.0 + s, q, v, None, np.zeros((4, 3)))[0]
+        np.testing.assert_allclose(tau, q_ref + v_ref * s + v_ref, atol=1e-15)
+    for s in (HOLD + 0.001, 1.0):  # past the hold time: the reference stops, its rate is 0
+        tau = servo.evaluate(cmd, 1.0 + s, q, v, None, np.zeros((4, 3)))[0]
+        np.testing.assert_allclose(tau, q_ref + v_ref * HOLD, atol=1e-15)
+    held = OnboardServo(robot, robot.effort_limit * 100, 0.0)  # the paper's held angle reference, D on q̇
+    for s in (0.0, 0.005, 1.0):
+        np.testing.assert_allclose(held.evaluate(cmd, 1.0 + s, q, v, None, np.zeros((4, 3)))[0], q_ref, atol=1e-15)
+
+
+def test_servo_clamps_to_the_effort_limit_and_fades_into_damping(robot):
+    servo = OnboardServo(robot, robot.effort_limit, HOLD)
+    n = contract.NUM_JOINTS
+    cmd = ServoCommand(0.0, np.full(n, 10.0))
+    v = np.linspace(-30, 30, n)
+    tau = servo.evaluate(cmd, 0.0, np.zeros(n), v, None, np.zeros((4, 3)))[0]
+    np.testing.assert_array_equal(tau, robot.effort_limit)
+    fade = (0.0, 0.05, 0.05, 1.0)
+    start = servo.evaluate(cmd, 0.0, np.zeros(n), v, None, np.zeros((4, 3)), fade)[0]
+    np.testing.assert_array_equal(start, robot.effort_limit)
+    half = servo.evaluate(ServoCommand(0.0, np.full(n, 0.5)), 0.025, np.zeros(n), v, None, np.zeros((4, 3)), fade)[0]
+    np.testing.assert_allclose(half, 0.5 * 0.5 + 0.5 * np.clip(-0.05 * v, -1.0, 1.0))
+    end = servo.evaluate(cmd, 0.2, np.zeros(n), v, None, np.zeros((4, 3)), fade)[0]
+    np.testing.assert_allclose(end, np.clip(-0.05 * v, -1.0, 1.0))
+
+
+def test_servo_at_the_command_instant_applies_what_the_host_law_computes(robot):
+    """The host's eq. (6)/(9) total at the measured state equals the servo's first evaluation of the
+    onboard command built from the same terms (same state, same measured forces)."""
+    sim = LittleDogSim(SimConfig(control_period=0.01), robot)
+    try:
+        s = sim.reset()
+        for _ in range(5):  # let the feet load, so the force term has something to act on
+            s = sim.step(np.zeros(12))
+        ctrl = WholeBodyController(robot, ControllerConfig.from_params({"variant": "MG-F/ID", "servo": "onboard"}))
+        out = ctrl.step(s.t, s.q, s.v, s.foot_forces)
+        assert not out.command.pure_torque and out.command.uses_force
+        servo = OnboardServo(robot, robot.effort_limit, HOLD)  # D on q̇ − q̇_d, as the host law has it
+        tau = servo.evaluate(out.command, s.t, s.q[7:], s.v[6:], s.q[3:7], s.foot_forces)[0]
+        np.testing.assert_allclose(tau, out.tau, rtol=1e-9, atol=1e-9)
+    finally:
+        sim.close()
+
+
+def test_a_pure_torque_servo_command_steps_exactly_as_torques(robot):
+    tau = np.linspace(-0.3, 0.3, 12)
+    runs = []
+    for command in (tau, ServoCommand.torque(0.0, tau)):
+        with LittleDogSim(SimConfig(control_period=0.002), robot) as sim:
+            sim.reset()
+            states = [sim.step(command) for _ in range(20)]
+        runs.append(np.array([np.concatenate([s.truth_q, s.truth_v, s.foot_forces.ravel()]) for s in states]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_servo_command_validation_names_the_field():
+    n = contract.NUM_JOINTS
+    with pytest.raises(MessageError, match="kp must be >= 0"):
+        ServoCommand(0.0, np.zeros(n), kp=-np.ones(n)).validate()
+    with pytest.raises(MessageError, match="q_ref has shape"):
+        ServoCommand(0.0, np.zeros(n), q_ref=np.zeros(3)).validate()
+    with pytest.raises(MessageError, match="f_hat holds NaN"):
+        ServoCommand(0.0, np.zeros(n), f_hat=np.full((4, 3), np.nan)).validate()
+    assert ServoCommand.torque(0.0, np.zeros(n)).validate().pure_torque
