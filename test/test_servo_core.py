@@ -135,3 +135,23 @@ def test_servo_command_validation_names_the_field():
     with pytest.raises(MessageError, match="f_hat holds NaN"):
         ServoCommand(0.0, np.zeros(n), f_hat=np.full((4, 3), np.nan)).validate()
     assert ServoCommand.torque(0.0, np.zeros(n)).validate().pure_torque
+
+
+MAIN_BEFORE_THE_SERVO = {"outcome": "fell", "ticks": 2579, "distance_m": 0.09718659788227707,
+                         "foothold_error_mm_mean": 2.8715482004343302, "sim_time_s": 5.156}
+"""Table I trial HG-PD, flat, seed 105, as commit ee4d3ef (before the two-rate architecture) ran it
+(``ldog_experiment table1 --heights 0 --controllers HG-PD --seeds 105``)."""
+
+
+def test_servo_host_walks_a_table1_trial_as_main_did_before_the_servo(tmp_path):
+    from dataclasses import replace
+
+    from ldog_tools.experiment_config import ExperimentConfig
+    from ldog_tools.experiment_trials import Trial, run_trial
+
+    cfg = ExperimentConfig.load()
+    cfg = replace(cfg, trial=replace(cfg.trial, servo="host"))
+    got = run_trial(Trial("table1", "HG-PD", 105, height_cm=0.0), cfg, tmp_path, bags=False)
+    seen = {"outcome": got["outcome"], "ticks": got["ticks"],
+            **{k: got["numbers"][k] for k in ("distance_m", "foothold_error_mm_mean", "sim_time_s")}}
+    assert seen == MAIN_BEFORE_THE_SERVO  # to the last bit
