@@ -29,7 +29,8 @@ latency model, which describe the host's view through the robot's sensing chain)
 
 Safe stop (``fade``): with (t_lost, ramp_time, damping_kd, torque_limit) the servo fades its
 command into torque-limited damping, u = w u_servo + (1 − w) clip(−k_d q̇, ±τ_max),
-w = max(0, 1 − (t − t_lost) / ramp_time), as ``ldog_tools.fault_safety`` does for torque commands.
+w = max(0, 1 − (t − t_lost) / ramp_time); ``ldog_tools.fault_safety`` fades a held torque command
+per tick with the same two functions.
 
 Pure core: no rclpy. Units SI; joint and foot order per ``msg_defs.contract``.
 """
@@ -47,11 +48,16 @@ NUM_BASE_Q = 7
 """Base coordinates in pinocchio's q (position, quaternion); the servo's Jacobian does not use the position."""
 
 
-def fade_weight(elapsed: float, ramp_time: float) -> float:
+def ramp_weight(elapsed: float, ramp_time: float) -> float:
     """w of the safe stop: 1 when the host was lost, 0 after ``ramp_time`` (0 = at once)."""
     if ramp_time <= 0.0:
         return 0.0
     return max(0.0, 1.0 - elapsed / ramp_time)
+
+
+def clipped_damping(v_joints: np.ndarray, damping_kd: float, torque_limit: float) -> np.ndarray:
+    """The safe stop's joint damping, clip(−k_d q̇, ±τ_max) (12,)."""
+    return np.clip(-damping_kd * v_joints, -torque_limit, torque_limit)
 
 
 class OnboardServo:
@@ -105,8 +111,8 @@ class OnboardServo:
         total = u_ff + u_pd + u_f
         if fade is not None:
             t_lost, ramp_time, damping_kd, torque_limit = fade
-            w = fade_weight(t - t_lost, ramp_time)
-            damping = np.clip(-damping_kd * np.asarray(v_joints, dtype=float), -torque_limit, torque_limit)
+            w = ramp_weight(t - t_lost, ramp_time)
+            damping = clipped_damping(np.asarray(v_joints, dtype=float), damping_kd, torque_limit)
             total = w * total + (1.0 - w) * damping
             u_ff, u_pd, u_f = w * u_ff, w * u_pd + (1.0 - w) * damping, w * u_f  # damping counts as PD
         return np.minimum(np.maximum(total, self._neg_limit), self._limit), u_ff, u_pd, u_f

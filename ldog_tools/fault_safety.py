@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ldog_sim.servo import clipped_damping, ramp_weight
 from msg_defs import contract
 from msg_defs.errors import MessageError, check_range
 from msg_defs.params import FromParams
@@ -58,13 +59,6 @@ KEYS: tuple[str, ...] = tuple(SafeStopParams.__dataclass_fields__)
 """Keys of config/sim.yaml that belong to the sim node's safe stop, not to SimConfig."""
 
 
-def ramp_weight(elapsed: float, ramp_time: float) -> float:
-    """w(s): 1 at the moment the controller is lost, 0 after ``ramp_time`` (0 = at once)."""
-    if ramp_time <= 0.0:
-        return 0.0
-    return max(0.0, 1.0 - elapsed / ramp_time)
-
-
 def safe_torques(tau_held: np.ndarray, v_joints: np.ndarray, elapsed: float, params: SafeStopParams) -> np.ndarray:
     """τ(s) of the module docstring: (12,) joint torques, contract order, N m.
 
@@ -75,7 +69,6 @@ def safe_torques(tau_held: np.ndarray, v_joints: np.ndarray, elapsed: float, par
     held = np.nan_to_num(np.asarray(tau_held, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
     if v.shape != (contract.NUM_JOINTS,) or held.shape != (contract.NUM_JOINTS,):
         raise MessageError(f"safe_torques needs {contract.NUM_JOINTS} joint values, got {v.shape} and {held.shape}")
-    limit = params.safe_torque_limit
-    damping = np.clip(-params.safe_damping_kd * v, -limit, limit)
+    damping = clipped_damping(v, params.safe_damping_kd, params.safe_torque_limit)
     w = ramp_weight(elapsed, params.safe_ramp_time)
     return w * held + (1.0 - w) * damping

@@ -62,7 +62,7 @@ TOPICS = Topics()
 HEIGHT_MAP_REQUEST_SERVICE = "/ldog/publish_height_map"
 """The sim's std_srvs/Trigger service that sends the latched height map once more. A planner still
 without a map after its waiting period asks for it: the re-send on subscription match once went
-missing for a restarted planner on a loaded machine (eighth session), and nothing retried."""
+missing for a restarted planner on a loaded machine, and nothing retried."""
 
 SENSOR_QOS_DEPTH = 10
 """History depth of the per-tick streams (state, command, diagnostics) as subscribed."""

@@ -2,7 +2,7 @@
 
 Transient-local durability alone should hand a late subscriber the last message, but a
 restarted planner over UDP was seen to never receive the sim's (large) height map that
-way (sixth session). Publishing the same message again on every new match costs a copy
+way. Publishing the same message again on every new match costs a copy
 per join; subscribers that already had it see a duplicate (the controller ignores a plan
 it already runs; the recorder counts a copy a newer one replaced as ``superseded``).
 """

@@ -50,8 +50,8 @@ SAFE_TICKS_SEEN = 150
 RESUMED_TICKS = 250
 RESUME_STALL_MISSES = 2
 """Missed commands allowed over RESUMED_TICKS after a restarted controller took over: a host stall of the
-new process longer than COMMAND_TIMEOUT costs one safe tick (a seventh-session clean-clone run, with a build
-running beside it, saw 1); a lockstep loop that did not resume would miss every one of RESUMED_TICKS."""
+new process longer than COMMAND_TIMEOUT costs one safe tick (a clean-clone run with a build
+running beside it saw 1); a lockstep loop that did not resume would miss every one of RESUMED_TICKS."""
 STAND_DRIFT = 0.01
 """A restarted controller holds the posture it finds within this body height (m) over RESUMED_TICKS. Under the
 sim's damping-only safe stop LittleDog sits down: body 0.159 -> 0.048 m in ~0.45 s, joints up to 5 rad/s
