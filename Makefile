@@ -49,7 +49,7 @@ test: setup
 test-fast: setup
 	$(PY) -m pytest -q -m "not slow" test
 
-# Issue #7's fault-injection suite, including the soak (SOAK_SECONDS of sim time, default the issue's
+# The fault-injection suite, including the soak (SOAK_SECONDS of sim time, default
 # 10 minutes: ~30 min wall on 2 loaded cores), then the table: class, cases tried, handled, lost messages.
 # `make test` runs the same tests less the `soak` ones.
 SOAK_SECONDS    ?= 600

@@ -71,8 +71,7 @@ ldog_controller:
     id_method: qr
     # How the ID splits the load between the stance feet: min_torque (eq. 4 as written, the
     # smallest joint torques) or min_tangential (the same motion, internal forces chosen for
-    # the least horizontal foot forces, so raised or inclined feet do not slip; README
-    # "Method notes").
+    # the least horizontal foot forces, so raised or inclined feet do not slip; docs/method.md).
     force_distribution: min_tangential
     # Seconds over which a new plan's body heading is entered from the yaw the robot stands
     # in (quintic, ldog_control/heading_blend.py); 0 = the plan's heading at once.

@@ -1,5 +1,5 @@
 # Defaults of `ldog_experiment` (ldog_tools/experiment_config.py validates every key).
-# SI units (m, s, N s) unless a key says cm. Paper Sec. V; see README "Experiments".
+# SI units (m, s, N s) unless a key says cm. Paper Sec. V; see docs/results.md "Experiments with servo: host".
 ldog_experiment:
   trial:
     # The Table I trial: a flat approach, an unperceived box (config/courses.yaml
@@ -16,7 +16,7 @@ ldog_experiment:
     # The box enters the physics world when a robot link first comes within this distance of
     # its footprint up to 10 cm (SimConfig obstacle_reveal_distance; Bullet processes contacts
     # closer than 0.02 m): before that nothing depends on its height, so the heights of one
-    # controller and seed share that prefix, simulated once (README "Experiments").
+    # controller and seed share that prefix, simulated once (docs/results.md "Experiments with servo: host").
     obstacle_reveal_distance: 0.03  # m
     # The controller's servo setting (config/controller.yaml `servo`): onboard (the paper's: a
     # 100 Hz host and the sim's on-board servo) or host (the whole torque every 2 ms); `--servo`.
@@ -38,12 +38,12 @@ ldog_experiment:
     noise_joint_velocity: 0.01    # rad/s
     noise_foot_force: 0.05        # N
     noise_mocap_position: 0.0     # m; 0.0002 (white, per tick) made HG-PD fall on flat ground
-                                  # after 2.7 s instead of 12.6 s (README "Experiments"), so it is off
+                                  # after 2.7 s instead of 12.6 s (docs/results.md "Experiments with servo: host"), so it is off
   sim:
     # Further config/sim.yaml keys for every trial's simulator (validated there); `--sim-param
     # KEY=VALUE` adds to them. A trial sets course, seed, obstacle, start pose, friction and
     # noise itself. Default: none, the ideal joints of config/sim.yaml (joint_damping 0); e.g.
-    # joint_damping: 0.02 models geared motors' damping (README "Experiments").
+    # joint_damping: 0.02 models geared motors' damping (docs/results.md "Experiments with servo: host").
     params: {}
   table1:
     heights_cm: [1, 2, 3, 4, 5, 6, 7]
@@ -52,7 +52,7 @@ ldog_experiment:
     # Swing clearance of the Table I walks (planner `clearance`, foot bottom above the perceived,
     # flat ground): the swing passes over the tallest box, so the foot comes down on the
     # unperceived box (the paper's test: an unexpected foothold height) instead of striking its
-    # side. With config/planner.yaml's 0.025 every swing hits the side from 3 cm (README "Experiments").
+    # side. With config/planner.yaml's 0.025 every swing hits the side from 3 cm (docs/results.md "Experiments with servo: host").
     swing_clearance: 0.06     # m
   quick:
     # `--quick` (tests, CI): 3 controllers x 3 heights x 1 trial; 0 cm (no obstacle) is the

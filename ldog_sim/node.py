@@ -13,7 +13,7 @@ tick k arrives. **realtime** steps on a wall-clock timer with the latest command
 malformed command (NaN/inf, wrong length, unknown joints) is refused: the previous command
 is held, the error logged with the values, ``rejected_commands`` counts it.
 
-Safe stop (issue #7): when no command comes within ``command_timeout`` (wall clock) the
+Safe stop: when no command comes within ``command_timeout`` (wall clock) the
 tick is stepped with a safe command: the last command fading into torque-limited joint
 damping (no spike; the fade clock runs while no command comes, so one lost message steps
 with the held command). A held pure torque command fades per tick here

@@ -3,7 +3,7 @@
 Subcommands: ``table1`` (12 controllers x unperceived obstacle heights, Table I),
 ``terrains`` (the realistic courses), ``mismatch`` (controller model with mass/inertia
 and COM errors), ``push`` (lateral pushes), ``tracking`` (Fig. 5), ``merge`` (join the
-result folders of shards). Settings: ``config/experiments.yaml``; README "Experiments".
+result folders of shards). Settings: ``config/experiments.yaml``; docs/results.md "Experiments with servo: host".
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Message loss and delay on one link (issue #7 fault injection; pure core, no rclpy).
+"""Message loss and delay on one link (fault injection; pure core, no rclpy).
 
 Problem: show that the sim-controller loop degrades gracefully when messages are lost or
 late. A :class:`FaultInjector` sits on one direction of a link: each offered message is

@@ -1,4 +1,4 @@
-"""The reliability table of ``make reliability`` (issue #7): one row per fault or input class.
+"""The reliability table of ``make reliability``: one row per fault or input class.
 
 Reliability tests call :func:`record_row`; rows go to the JSON-lines file named by the
 environment variable ``LDOG_RELIABILITY_LOG`` (nothing is written when it is unset, so a

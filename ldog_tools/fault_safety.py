@@ -1,4 +1,4 @@
-"""The simulator's safe command when its controller is lost (issue #7; pure core, no rclpy).
+"""The simulator's safe command when its controller is lost (pure core, no rclpy).
 
 Problem: in lockstep the sim waits for the command answering tick k. When none comes within
 ``command_timeout`` (controller killed, message lost) holding the last command forever is

@@ -121,7 +121,7 @@ def _cell(sweep, controller: str, height: float) -> dict:
 def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
     """Paper Sec. V: with LG, PD cannot track well enough to walk, and ID makes low gains usable.
 
-    Measured here (docs/method.md, the on-board servo): LG-PD reaches the goal on flat ground in
+    Measured here (docs/results.md, the on-board servo): LG-PD reaches the goal on flat ground in
     0 of 5 Table I seeds and 2 of 8 evaluation seeds (the paper: it cannot take a single step; here
     it takes a few before it falls), LG-F/ID in every one. Seed 0 (the --quick sweep): LG-PD falls at
     every height, after 6-14 touch-downs, LG-F/ID reaches the goal at every height (also over the
@@ -146,7 +146,7 @@ def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
 
 
 def test_findings_mg_pd_walks_with_the_onboard_servo(cfg, tmp_path):
-    """Paper Sec. V: with MG, PD alone still fulfils the task pretty well. Measured (docs/method.md,
+    """Paper Sec. V: with MG, PD alone still fulfils the task pretty well. Measured (docs/results.md,
     flat ground, 8 evaluation seeds): with the on-board servo (HG K_P 48, MG 24) MG-PD reaches the
     goal in 8 of 8; with ``servo: host`` (the whole torque every 2 ms, HG K_P 16, MG 8) in 0 of 8,
     its stance bounces. Seed 0 of both, the same Table I trial."""

@@ -1,4 +1,4 @@
-"""Property-based fuzzing of the core entry points (issue #7).
+"""Property-based fuzzing of the core entry points.
 
 Parameter classes: any mapping of known keys to values of any type gives a valid config or a
 ``ConfigError`` (never a TypeError or a crash deep inside). The planner: any start, goal and

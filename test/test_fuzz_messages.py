@@ -1,4 +1,4 @@
-"""Property-based fuzzing of every message handler (issue #7): a clear MessageError or a sane value.
+"""Property-based fuzzing of every message handler: a clear MessageError or a sane value.
 
 For each handler the property is: any input either raises ``MessageError`` (the project's
 type, caught by the nodes) or converts to finite arrays of the contract's sizes. Where a

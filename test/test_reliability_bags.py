@@ -1,4 +1,4 @@
-"""Damaged bags (issue #7): a corrupted chunk is named, skipped, and everything else is read.
+"""Damaged bags: a corrupted chunk is named, skipped, and everything else is read.
 
 Reference: the messages written (known payloads); after flipping bytes inside one chunk
 (found through the file's own chunk index), the reader must return exactly the messages

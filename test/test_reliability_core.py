@@ -1,4 +1,4 @@
-"""The pure cores of issue #7: the sim's safe-stop torque, the fault injector, the report table."""
+"""The pure cores of the fault handling: the sim's safe-stop torque, the fault injector, the report table."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Faults on real node processes (issue #7): controller killed, sim killed, lossy/late link.
+"""Faults on real node processes: controller killed, sim killed, lossy/late link.
 
 Independent references: the sim's safe-stop torque is recomputed from the recorded joint
 velocities with the formula of ldog_tools/fault_safety.py (the applied torque of tick k is

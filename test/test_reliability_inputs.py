@@ -1,4 +1,4 @@
-"""Bad parameters and files given to the real entry points (issue #7): one clear line, exit 2, nothing written.
+"""Bad parameters and files given to the real entry points: one clear line, exit 2, nothing written.
 
 Each case starts the real program (concurrently, to stay quick) and checks the exit code,
 that the last line of stderr names the bad value and what is valid, that there is no

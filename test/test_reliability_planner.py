@@ -1,4 +1,4 @@
-"""Planner restarted mid-walk (issue #7): the controller keeps its last valid plan, a replan is picked up.
+"""Planner restarted mid-walk: the controller keeps its last valid plan, a replan is picked up.
 
 Real processes: sim (lockstep), controller, planner. The planner is SIGKILLed while the robot
 walks its plan; the controller must go on tracking that plan (its plan time keeps rising, its

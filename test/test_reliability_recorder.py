@@ -1,4 +1,4 @@
-"""Recorder faults on a real sim + controller loop (issue #7): SIGKILL, and a full disk.
+"""Recorder faults on a real sim + controller loop: SIGKILL, and a full disk.
 
 Three recorders watch one loop: a reference that is stopped cleanly, one killed with
 SIGKILL, and one whose file may not grow past ``FILE_LIMIT`` bytes (RLIMIT_FSIZE: the

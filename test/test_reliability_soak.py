@@ -1,4 +1,4 @@
-"""Soak (issue #7): minutes of simulated time, composed (sim + controller + recorder, one process).
+"""Soak: minutes of simulated time, composed (sim + controller + recorder, one process).
 
 The controller sways the body (2 cm, 2 s period) the whole time, so every joint keeps
 moving; the recorder takes every topic. Checked: no missed or rejected tick in lockstep

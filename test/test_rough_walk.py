@@ -5,7 +5,7 @@ its left feet before the first log, and must reach the goal without a fall. With
 it does; with the on-board servo (the default) it falls at 1.07 m today (a stance foot on a log,
 lightly loaded, slides off; docs/results.md): that case is a strict expected failure, so the test
 reports when it starts to pass. The same walk with eq. (4)'s own force split
-(``force_distribution: min_torque``) is the comparison the README quotes; it is not asserted here
+(``force_distribution: min_torque``) is the comparison docs/method.md quotes; it is not asserted here
 (it falls at about 0.5 m).
 """
 
