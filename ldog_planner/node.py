@@ -60,7 +60,7 @@ class PlannerNode(Node):
         t, qos, latched = contract.TOPICS, contract.sensor_qos(), contract.latched_qos()
         self.pub_plan = LatchedPublisher(self, WalkPlanMsg, t.plan)  # sent again to each new subscriber
         self.pub_markers = LatchedPublisher(self, MarkerArray, t.plan_markers)
-        self.create_subscription(HeightMap, t.height_map, self._on_map, latched)
+        self._map_sub = self.create_subscription(HeightMap, t.height_map, self._on_map, latched)
         self.create_subscription(RobotState, t.robot_state, self._on_state, qos)
         self.create_subscription(PoseStamped, t.goal, self._on_goal, qos)
         self.create_service(Trigger, "~/replan", self._on_replan)
@@ -75,9 +75,16 @@ class PlannerNode(Node):
         missing = [name for name, got in (("height map", self.height_map), ("robot state", self.state)) if got is None]
         if missing:
             self.get_logger().info(f"still no {' and no '.join(missing)}")
-        if self.height_map is None and self._map_request.service_is_ready():
-            self.get_logger().info(f"asked for the height map again ({contract.HEIGHT_MAP_REQUEST_SERVICE})")
-            self._map_request.call_async(Trigger.Request())
+        if self.height_map is None:
+            # a fresh reader: the sim's writer matches it anew, so the latched map is delivered to it again
+            # (transient local and the sim's re-send on match), whatever became of the old reader's copy
+            self.destroy_subscription(self._map_sub)
+            self._map_sub = self.create_subscription(HeightMap, contract.TOPICS.height_map, self._on_map,
+                                                     contract.latched_qos())
+            if self._map_request.service_is_ready():
+                self.get_logger().info(f"asked for the height map again ({contract.HEIGHT_MAP_REQUEST_SERVICE}), "
+                                       f"on a fresh subscription")
+                self._map_request.call_async(Trigger.Request())
 
     @staticmethod
     def _load_map(path: Path) -> CoreHeightMap:
