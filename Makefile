@@ -6,9 +6,13 @@ BUILD  := build/msg_defs
 # Each run gets its own DDS domain and stays on this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-MSG_SOURCES := msg_defs/CMakeLists.txt msg_defs/package.xml $(wildcard msg_defs/msg/*.msg)
+MSG_SOURCES := msg_defs/CMakeLists.txt msg_defs/package.xml msg_defs/pypi_include_fix.cmake $(wildcard msg_defs/msg/*.msg)
+TF2_SOURCE  := msg_defs/fallback/tf2_msgs
+TF2_BUILD   := build/tf2_msgs
+TF2_SOURCES := $(TF2_SOURCE)/CMakeLists.txt $(TF2_SOURCE)/package.xml msg_defs/pypi_include_fix.cmake \
+               $(wildcard $(TF2_SOURCE)/msg/*.msg)
 
-.PHONY: setup demo test test-fast bench lint clean reliability
+.PHONY: tf2-msgs-fallback setup demo test test-fast bench lint clean reliability
 
 setup: $(VENV)/.ldog-installed
 
@@ -18,17 +22,33 @@ $(VENV)/.deps-installed: requirements.lock
 	$(PY) -m pip install --quiet -r requirements.lock
 	touch $@
 
-$(VENV)/.msgs-installed: $(VENV)/.deps-installed $(MSG_SOURCES)
-	mkdir -p $(BUILD)
+# $(call build_interfaces,SOURCE_DIR,BUILD_DIR): build an interface package with CMake and install
+# it into the venv (the PyPI ROS wheels are its ament prefix).
+define build_interfaces
+	mkdir -p $(2)
 	AMENT_PREFIX_PATH=$(abspath $(VENV)) CMAKE_PREFIX_PATH=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH \
-	  cmake -S msg_defs -B $(BUILD) -DCMAKE_INSTALL_PREFIX=$(abspath $(VENV)) \
-	    -DPython3_EXECUTABLE=$(abspath $(PY)) -DBUILD_TESTING=OFF > $(BUILD).configure.log 2>&1 \
-	  || (cat $(BUILD).configure.log; exit 1)
-	PATH=$(abspath $(VENV))/bin:$$PATH cmake --build $(BUILD) -j2 > $(BUILD).build.log 2>&1 || (tail -50 $(BUILD).build.log; exit 1)
-	cmake --install $(BUILD) > $(BUILD).install.log 2>&1 || (cat $(BUILD).install.log; exit 1)
+	  cmake -S $(1) -B $(2) -DCMAKE_INSTALL_PREFIX=$(abspath $(VENV)) \
+	    -DPython3_EXECUTABLE=$(abspath $(PY)) -DBUILD_TESTING=OFF > $(2).configure.log 2>&1 \
+	  || (cat $(2).configure.log; exit 1)
+	PATH=$(abspath $(VENV))/bin:$$PATH cmake --build $(2) -j2 > $(2).build.log 2>&1 || (tail -50 $(2).build.log; exit 1)
+	cmake --install $(2) > $(2).install.log 2>&1 || (cat $(2).install.log; exit 1)
+endef
+
+$(VENV)/.msgs-installed: $(VENV)/.deps-installed $(MSG_SOURCES)
+	$(call build_interfaces,msg_defs,$(BUILD))
 	touch $@
 
-$(VENV)/.ldog-installed: $(VENV)/.msgs-installed setup.py setup.cfg package.xml
+# PyPI has no tf2_msgs wheel: build the stand-in (TFMessage only) when the venv has no tf2_msgs,
+# or again when the one installed is the stand-in and its sources changed.
+$(VENV)/.tf2-msgs-installed: $(VENV)/.deps-installed $(TF2_SOURCES)
+	if [ -f $(TF2_BUILD)/install_manifest.txt ] || ! $(PY) -c "import tf2_msgs" 2>/dev/null; then \
+	  $(MAKE) --no-print-directory tf2-msgs-fallback; fi
+	touch $@
+
+tf2-msgs-fallback:
+	$(call build_interfaces,$(TF2_SOURCE),$(TF2_BUILD))
+
+$(VENV)/.ldog-installed: $(VENV)/.msgs-installed $(VENV)/.tf2-msgs-installed setup.py setup.cfg package.xml
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $@
 

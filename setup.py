@@ -32,6 +32,7 @@ setup(
             "ldog_stand = ldog_tools.stand:main",
             "ldog_record = ldog_tools.record:main",
             "ldog_replay = ldog_tools.replay:main",
+            "ldog_foxglove = ldog_tools.foxglove_bridge:main",
             "ldog_fault_relay = ldog_tools.fault_relay:main",
             "ldog_walk = ldog_tools.walk:main",
             "ldog_report = ldog_tools.report:main",

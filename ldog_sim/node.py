@@ -4,6 +4,10 @@ Publishes per tick: ``/clock``, RobotState (first, it is what the controller wai
 for), JointState, FootForces, Imu, PoseStamped (motion capture), SimStatus, and on ticks
 the robot touches an unperceived obstacle ObstacleContacts (ground truth, for analysis); the
 perceived height map once (latched, and again to each new subscriber: ``msg_defs.latched``).
+For a viewer (``msg_defs.viz``, ``ldog_sim.scene``): ``/tf`` every ``tf_period`` (``world`` -> ``body``
+from the ground-truth base pose, ``body`` -> each moving URDF link from the true joint angles), and
+latched once: ``/tf_static`` (the fixed joints: the feet), ``/robot_description`` (the URDF text), the
+perceived terrain as a triangle-list marker and the unperceived obstacles (ground truth) as cubes.
 Subscribes to TorqueCommand: references, gains and feed-forward for the simulator's servo, or a
 pure torque (``msg_defs.convert.servo_command_from_msg``); SimStatus carries what the servo
 applied in the tick, split into feed-forward, PD and force terms.
@@ -32,6 +36,7 @@ from the current state.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -40,16 +45,21 @@ from ldog_msgs.msg import FootForces, HeightMap, ObstacleContacts, RobotState, S
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
 
 from ldog_sim.physics import LittleDogSim, SimState
+from ldog_sim.scene import LinkFrames, height_colors, terrain_triangles
 from ldog_sim.sim_config import RANGES, SimConfig
 from ldog_tools import fault_safety
 from ldog_tools.fault_safety import SafeStopParams
-from msg_defs import contract, convert
+from msg_defs import contract, convert, viz
 from msg_defs.errors import MessageError
 from msg_defs.latched import LatchedPublisher
 from msg_defs.node_params import declare_from_config
+from msg_defs.resources import urdf_path
 from msg_defs.runner import log_final, run_node
 from msg_defs.servo_command import ServoCommand
 
@@ -119,7 +129,9 @@ class SimNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, t.diagnostics, out)
         self.pub_map = LatchedPublisher(self, HeightMap, t.height_map)  # sent again to each new subscriber
         self.create_subscription(TorqueCommand, t.torque_command, self._on_command, qos)
-        self.pub_map.publish(convert.height_map_msg(self.sim.perceived_height_map()))
+        height_map = self.sim.perceived_height_map()
+        self.pub_map.publish(convert.height_map_msg(height_map))
+        self._publish_scene(height_map)
         self.create_service(Trigger, contract.HEIGHT_MAP_REQUEST_SERVICE, self._on_map_request)
         self.state: SimState = self.sim.reset()
         self._published_at = time.monotonic()
@@ -135,6 +147,32 @@ class SimNode(Node):
         self.get_logger().info(
             f"course={self.config.course} mode={self.config.mode} seed={self.config.seed} "
             f"control_period={self.config.control_period} obstacle_height={self.config.obstacle_height}")
+
+    def _publish_scene(self, height_map) -> None:
+        """The /tf publisher and the latched robot description, fixed frames, terrain and obstacles."""
+        t, zero = contract.TOPICS, convert.stamp(0.0)
+        self.link_frames = LinkFrames(self.sim.robot)
+        self._tf = viz.TfBuilder(self.link_frames.moving_links)
+        self._tf_tick = -1
+        """The tick of the last /tf message (tick 0 is published again while waiting: once is enough)."""
+        self.pub_tf = self.create_publisher(TFMessage, t.tf, contract.stream_publisher_qos())
+        vertices = terrain_triangles(height_map)
+        latched = ((TFMessage, t.tf_static, viz.static_tf(zero, self.link_frames.fixed_links)),
+                   (String, t.robot_description, String(data=Path(self.config.urdf or urdf_path()).read_text())),
+                   (MarkerArray, t.terrain_markers, viz.terrain_markers(zero, vertices, height_colors(vertices[:, 2]))),
+                   (MarkerArray, t.obstacle_markers, viz.obstacle_markers(zero, self.sim.course.obstacle_boxes)))
+        self._scene_publishers = []
+        for msg_type, topic, msg in latched:
+            pub = LatchedPublisher(self, msg_type, topic)  # sent again to each new subscriber
+            pub.publish(msg)
+            self._scene_publishers.append(pub)
+
+    def _publish_tf(self, s: SimState, stamp) -> None:
+        """``world`` -> ``body`` -> links at the true state, every ``tf_ticks`` ticks (each tick once)."""
+        if s.tick % self.config.tf_ticks or s.tick == self._tf_tick:
+            return
+        self._tf_tick = s.tick
+        self.pub_tf.publish(self._tf.fill(stamp, s.truth_q[:7], self.link_frames.body_to_links(s.truth_q[7:])))
 
     def _on_map_request(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self.pub_map.republish()
@@ -323,6 +361,7 @@ class SimNode(Node):
                                         normal_z=[float(z) for _, z in s.obstacle_contacts])
             contacts.header.stamp = stamp
             self.pub_contacts.publish(contacts)
+        self._publish_tf(s, stamp)
 
     def _publish_diagnostics(self) -> None:
         arr = DiagnosticArray()

@@ -55,10 +55,60 @@ def _obstacles(config: SimConfig) -> tuple:
     return (obstacle(config.obstacle_x, config.obstacle_y, config.obstacle_height),)
 
 
+def course_of(config: SimConfig) -> Course:
+    """The course ``config`` simulates, with its unperceived obstacle (the ground truth, as built)."""
+    return load_course(config.course, _obstacles(config))
+
+
 def _half_extents_and_centre(box: Box) -> tuple[list[float], list[float]]:
     """A PyBullet box shape's half extents and its centre in W for ``box``."""
     return ([box.sx / 2, box.sy / 2, (box.top - box.bottom) / 2],
             [box.x, box.y, (box.top + box.bottom) / 2])
+
+
+def floor_box(course: Course) -> Box:
+    """The ground under ``course``: a slab whose top is the course's floor, four times the course's extent."""
+    x_min, x_max, y_min, y_max = course.extent
+    return Box((x_min + x_max) / 2, (y_min + y_max) / 2, 4 * (x_max - x_min), 4 * (y_max - y_min),
+               course.floor, course.floor - 2 * FLOOR_HALF_THICKNESS)
+
+
+def add_primitive(client: int, prim, color) -> int:
+    """A static body for a course primitive (box, log or height field) in PyBullet client ``client``."""
+
+    def call(fn, *args, **kwargs):
+        return fn(*args, physicsClientId=client, **kwargs)
+
+    if isinstance(prim, Box):
+        half, pos = _half_extents_and_centre(prim)
+        col = call(pb.createCollisionShape, pb.GEOM_BOX, halfExtents=half)
+        vis = call(pb.createVisualShape, pb.GEOM_BOX, halfExtents=half, rgbaColor=color)
+        orn = [0, 0, 0, 1]
+    elif isinstance(prim, Log):
+        length = 2 * prim.y_half_span
+        col = call(pb.createCollisionShape, pb.GEOM_CYLINDER, radius=prim.radius, height=length)
+        vis = call(pb.createVisualShape, pb.GEOM_CYLINDER, radius=prim.radius, length=length,
+                   rgbaColor=color)
+        pos = [prim.x, 0.0, prim.z_axis]
+        orn = pb.getQuaternionFromEuler([np.pi / 2, 0.0, 0.0])
+    elif isinstance(prim, Field):
+        g: HeightMap = prim.grid
+        nx, ny = g.shape
+        data = g.heights.T.reshape(-1)  # index i + j * nx: x fastest
+        col = call(pb.createCollisionShape, pb.GEOM_HEIGHTFIELD,
+                   meshScale=[g.resolution, g.resolution, 1.0], heightfieldData=data.tolist(),
+                   numHeightfieldRows=nx, numHeightfieldColumns=ny)
+        vis = -1
+        # PyBullet centres a height field on its x-y extent and on the middle of its height range.
+        pos = [(g.x0 + g.x_max) / 2, (g.y0 + g.y_max) / 2, (float(data.min()) + float(data.max())) / 2]
+        orn = [0, 0, 0, 1]
+    else:  # pragma: no cover - the course loader only makes these three
+        raise TypeError(f"unknown primitive {prim!r}")
+    body = call(pb.createMultiBody, baseMass=0.0, baseCollisionShapeIndex=col,
+                baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=orn)
+    if isinstance(prim, Field):
+        call(pb.changeVisualShape, body, -1, rgbaColor=color)
+    return body
 
 
 @dataclass(frozen=True)
@@ -97,7 +147,7 @@ class LittleDogSim:
     def __init__(self, config: SimConfig | None = None, robot: RobotModel | None = None) -> None:
         self.config = config or SimConfig()
         self.robot = robot or load_robot(self.config.urdf or None)
-        self.course: Course = load_course(self.config.course, _obstacles(self.config))
+        self.course: Course = course_of(self.config)
         self.client = pb.connect(pb.GUI if self.config.gui else pb.DIRECT)
         self._rng = np.random.default_rng(self.config.seed)
         self._build_world()
@@ -129,11 +179,8 @@ class LittleDogSim:
         self._pb(pb.setPhysicsEngineParameter, deterministicOverlappingPairs=1)
         self.terrain_bodies: list[int] = []
         self.obstacle_bodies: list[int] = []
-        x_min, x_max, y_min, y_max = self.course.extent
-        floor = Box((x_min + x_max) / 2, (y_min + y_max) / 2, 4 * (x_max - x_min), 4 * (y_max - y_min),
-                    self.course.floor, self.course.floor - 2 * FLOOR_HALF_THICKNESS)
-        for prim in (floor, *self.course.primitives):
-            self.terrain_bodies.append(self._add_primitive(prim, TERRAIN_COLOR))
+        for prim in (floor_box(self.course), *self.course.primitives):
+            self.terrain_bodies.append(add_primitive(self.client, prim, TERRAIN_COLOR))
         for body in self.terrain_bodies:
             self._set_surface(body)
         self._obstacle_ids: frozenset[int] = frozenset()
@@ -159,7 +206,7 @@ class LittleDogSim:
 
     def _add_obstacles(self) -> None:
         for box in self.course.obstacle_boxes:
-            body = self._add_primitive(box, OBSTACLE_COLOR)
+            body = add_primitive(self.client, box, OBSTACLE_COLOR)
             self._set_surface(body)
             self.obstacle_bodies.append(body)
         self._obstacle_ids = frozenset(self.obstacle_bodies)
@@ -182,38 +229,6 @@ class LittleDogSim:
             raise SimulationError(f"obstacle height={height!r}: a sharing run must keep its obstacle (> 0 m)")
         self.config = replace(self.config, obstacle_height=float(height))
         self.course = self.course.with_obstacles(_obstacles(self.config))
-
-    def _add_primitive(self, prim, color) -> int:
-        if isinstance(prim, Box):
-            half, pos = _half_extents_and_centre(prim)
-            col = self._pb(pb.createCollisionShape, pb.GEOM_BOX, halfExtents=half)
-            vis = self._pb(pb.createVisualShape, pb.GEOM_BOX, halfExtents=half, rgbaColor=color)
-            orn = [0, 0, 0, 1]
-        elif isinstance(prim, Log):
-            length = 2 * prim.y_half_span
-            col = self._pb(pb.createCollisionShape, pb.GEOM_CYLINDER, radius=prim.radius, height=length)
-            vis = self._pb(pb.createVisualShape, pb.GEOM_CYLINDER, radius=prim.radius, length=length,
-                           rgbaColor=color)
-            pos = [prim.x, 0.0, prim.z_axis]
-            orn = pb.getQuaternionFromEuler([np.pi / 2, 0.0, 0.0])
-        elif isinstance(prim, Field):
-            g: HeightMap = prim.grid
-            nx, ny = g.shape
-            data = g.heights.T.reshape(-1)  # index i + j * nx: x fastest
-            col = self._pb(pb.createCollisionShape, pb.GEOM_HEIGHTFIELD,
-                           meshScale=[g.resolution, g.resolution, 1.0], heightfieldData=data.tolist(),
-                           numHeightfieldRows=nx, numHeightfieldColumns=ny)
-            vis = -1
-            # PyBullet centres a height field on its x-y extent and on the middle of its height range.
-            pos = [(g.x0 + g.x_max) / 2, (g.y0 + g.y_max) / 2, (float(data.min()) + float(data.max())) / 2]
-            orn = [0, 0, 0, 1]
-        else:  # pragma: no cover - the course loader only makes these three
-            raise TypeError(f"unknown primitive {prim!r}")
-        body = self._pb(pb.createMultiBody, baseMass=0.0, baseCollisionShapeIndex=col,
-                        baseVisualShapeIndex=vis, basePosition=pos, baseOrientation=orn)
-        if isinstance(prim, Field):
-            self._pb(pb.changeVisualShape, body, -1, rgbaColor=color)
-        return body
 
     def _load_robot(self) -> None:
         c = self.config

@@ -43,6 +43,7 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "command_timeout": (0.0, 60.0, True),
     "map_resolution": (0.0, 0.2, True),
     "duration": (0.0, 1e6, False),
+    "tf_period": (0.0, 1.0, True),
 }
 INTEGER_FIELDS = ("seed", "latency_ticks")
 
@@ -66,6 +67,8 @@ class SimConfig:
     then nothing the sim computes depends on the height, so runs that differ only in it share that
     prefix (``LittleDogSim.set_obstacle_height``). A ``duration`` of 0 runs
     until stopped; ``wait_for_controller`` holds tick 0 until the first command arrives.
+    ``tf_period`` (s, a whole multiple of ``control_period``) is how often the node publishes the
+    link transforms on /tf for a viewer (every host tick would cost loop speed for nothing a viewer shows).
     """
 
     course: str = "flat"
@@ -102,6 +105,7 @@ class SimConfig:
     map_resolution: float = 0.01
     duration: float = 0.0
     wait_for_controller: bool = True
+    tf_period: float = 0.02
 
     def __post_init__(self) -> None:
         from ldog_sim.terrain import course_names
@@ -125,6 +129,10 @@ class SimConfig:
                 or abs(per_tick - round(per_tick)) > PERIOD_RATIO_TOLERANCE * per_tick or round(per_tick) < 1):
             raise ConfigError(f"servo_period={self.servo_period} must be a whole multiple of physics_period="
                               f"{self.physics_period} and divide control_period={self.control_period}")
+        tf_ratio = self.tf_period / self.control_period
+        if abs(tf_ratio - round(tf_ratio)) > PERIOD_RATIO_TOLERANCE * tf_ratio or round(tf_ratio) < 1:
+            raise ConfigError(f"tf_period={self.tf_period} must be a whole multiple of control_period="
+                              f"{self.control_period} (e.g. {self.control_period * max(1, round(tf_ratio)):g})")
         for name in INTEGER_FIELDS:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
@@ -134,6 +142,11 @@ class SimConfig:
     def substeps(self) -> int:
         """Physics steps per control (host) tick."""
         return round(self.control_period / self.physics_period)
+
+    @property
+    def tf_ticks(self) -> int:
+        """Host ticks per /tf message."""
+        return round(self.tf_period / self.control_period)
 
     @property
     def servo_substeps(self) -> int:

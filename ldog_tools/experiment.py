@@ -4,6 +4,7 @@ Subcommands: ``table1`` (12 controllers x unperceived obstacle heights, Table I)
 ``terrains`` (the realistic courses), ``mismatch`` (controller model with mass/inertia
 and COM errors), ``push`` (lateral pushes), ``tracking`` (Fig. 5), ``merge`` (join the
 result folders of shards). Settings: ``config/experiments.yaml``; docs/results.md "Experiments with servo: host".
+``--video TRIAL_ID`` renders that trial's walk to ``OUT/videos/TRIAL_ID.mp4`` after the sweep.
 """
 
 from __future__ import annotations
@@ -26,12 +27,17 @@ from msg_defs.params import parse_key_values
 from msg_defs.servo_command import SERVO_SETTINGS
 
 DEFAULT_OUT = Path("runs") / "experiments"
+VIDEOS_DIR = "videos"
+ROS_BAG_RUNNERS = ("composed", "processes")
+"""Runners whose trials keep an MCAP bag (runs/<id>/bag) the video is rendered from."""
 EXIT_TRIAL_ERROR = 1
 EXIT_BAD_INPUT = 2
 QUICK_TRIALS = 1
 QUICK_AXIS = 2
 """``--quick`` outside table1: the first this-many entries of each swept axis (every this-many-th
 model-error level, so that the extremes and 0 stay), one trial."""
+VIDEO_IDS_SHOWN = 5
+"""An unknown ``--video`` id is answered with this many of the sweep's trial ids."""
 
 
 def _list(text: str, name: str, cast=str) -> tuple:
@@ -125,13 +131,56 @@ def _report(cmd: str, summary: RunSummary, out: Path, shard: Shard) -> int:
     return EXIT_TRIAL_ERROR if summary.failed else 0
 
 
+def _video_trial(trial_id: str, trials: list[Trial]) -> Trial:
+    """The trial named ``trial_id`` in ``trials``; ConfigError naming some valid ids otherwise."""
+    for trial in trials:
+        if trial.trial_id == trial_id:
+            return trial
+    shown = ", ".join(t.trial_id for t in trials[:VIDEO_IDS_SHOWN])
+    more = f" and {len(trials) - VIDEO_IDS_SHOWN} more" if len(trials) > VIDEO_IDS_SHOWN else ""
+    raise ConfigError(f"--video {trial_id!r} is not a trial of this sweep; its trials: {shown}{more}")
+
+
+def render_trial_video(trial: Trial, result: dict, cfg: ExperimentConfig, out: Path, options=None):
+    """``out/videos/<id>.mp4`` of a finished trial (a ``video.VideoResult``): from its MCAP bag when a ROS
+    runner kept one; an in-process trial's arrays (bags/<id>.npz) hold no plan and only the measured
+    state, so that trial is run again in process (deterministic: the same spec, the same walk)."""
+    from ldog_sim.sim_config import SimConfig
+    from ldog_tools import video
+    from ldog_tools.experiment_trials import trial_spec, walk_inprocess
+
+    options = options or video.VideoOptions()
+    dest = out / VIDEOS_DIR / f"{trial.trial_id}.mp4"
+    if result.get("runner") in ROS_BAG_RUNNERS and result.get("bag"):
+        from ldog_tools.report import load_run
+
+        bag = out / result["bag"]
+        return video.render_video(video.scene_from_run(load_run(bag), bag.parent), dest, options)
+    spec = trial_spec(trial, cfg)
+    rec = walk_inprocess(spec)
+    if rec.outcome != result.get("outcome") or len(rec.t) != result.get("ticks"):
+        print(f"ldog_experiment: warning: the re-run of {trial.trial_id} ended {rec.outcome} after {len(rec.t)} "
+              f"ticks, the stored result {result.get('outcome')} after {result.get('ticks')}", file=sys.stderr)
+    scene = video.scene_from_record(rec, SimConfig(**spec["sim"]), trial.controller, spec.get("servo"))
+    return video.render_video(scene, dest, options)
+
+
 def cmd_run(cmd: str, args: argparse.Namespace, cfg: ExperimentConfig) -> int:
     trials = build_trials(cmd, args, cfg)
     shard = Shard.parse(args.shard) if args.shard else Shard()
     jobs = check_count("--jobs", args.jobs, 1, 1024)
     runner = check_runner(args.runner, cmd)
+    wanted = _video_trial(args.video, shard.select(trials)) if args.video else None
     summary = run_trials(trials, cfg, args.out, jobs=jobs, bags=not args.no_bags, shard=shard, runner=runner)
-    return _report(cmd, summary, args.out, shard)
+    code = _report(cmd, summary, args.out, shard)
+    if wanted is not None:
+        result = next((r for r in summary.results if r["id"] == wanted.trial_id), None)
+        if result is None:
+            print(f"ldog_experiment: no video: trial {wanted.trial_id} has no result", file=sys.stderr)
+            return EXIT_TRIAL_ERROR
+        rendered = render_trial_video(wanted, result, cfg, args.out)
+        print(f"video: {rendered.path} ({rendered.frames} frames, {rendered.wall_time:.0f} s to render)")
+    return code
 
 
 def cmd_tracking(args: argparse.Namespace, cfg: ExperimentConfig) -> int:
@@ -195,6 +244,9 @@ def parser() -> argparse.ArgumentParser:
         s.add_argument("--servo", choices=SERVO_SETTINGS,
                        help="servo setting of every trial: onboard (100 Hz host, the sim's servo) or host "
                             "(torque every 2 ms); default experiments.yaml trial.servo")
+        s.add_argument("--video", metavar="TRIAL_ID",
+                       help=f"after the sweep, render this trial's walk to OUT/{VIDEOS_DIR}/TRIAL_ID.mp4 "
+                            "(ids as in OUT/trials/, e.g. table1_LG-FID_h3_s0)")
         s.add_argument("--runner", default="inprocess", choices=RUNNERS,
                        help="inprocess (no ROS, fastest), composed (ROS nodes in one process) or processes "
                             "(each node its own process, own ROS_DOMAIN_ID); the ROS runners record MCAP bags")

@@ -6,6 +6,7 @@ desired vs actual angle with its motor command split into feed-forward and feedb
 bag's SimStatus carries it), predicted vs measured vertical foot forces, base height and orientation.
 Numbers: distance, time, fall, foothold error at touch-down, minimum stability margin,
 missed ticks, messages recorded; the bring-up's ``result.json`` adds loop speed.
+Video: ``walk.mp4`` (``ldog_tools.video``), unless ``--no-video``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from msg_defs.errors import LdogError, MessageError
 KNEE_JOINT = "lf_knee"
 PLOT_DPI = 110
 BAG_DIR = "bag"
+EXIT_OK, EXIT_VIDEO_FAILED, EXIT_ERROR = 0, 1, 2
+"""``ldog_report``: all written; the report written but not its video; nothing written (bad run folder)."""
 
 
 @dataclass
@@ -52,6 +55,8 @@ class RunData:
     """(sim time, ((link, normal z), ...)) of each tick the robot touched an unperceived obstacle;
     None if the bag has no obstacle-contacts topic (recorded before it existed, or not recorded)."""
     counts: dict[str, int] = field(default_factory=dict)
+    controller: str = ""
+    """The controller variant its diagnostics name ("" if the bag has none)."""
     truncated: bool = False
     warnings: list[str] = field(default_factory=list)
 
@@ -68,7 +73,7 @@ def load_run(bag: Path) -> RunData:
     reader = BagReader(bag, require_metadata=False)
     types = reader.types
     state_rows, truth_rows, diag_rows, servo_rows = [], [], {}, []
-    fallen, missed, rejected, plan, plan_start = False, 0, 0, None, 0.0
+    fallen, missed, rejected, plan, plan_start, variant = False, 0, 0, None, 0.0, ""
     contacts: dict[float, tuple] = {}  # by sim time
     skipped: list[str] = []
     wanted = [contract.TOPICS.robot_state, contract.TOPICS.sim_status, contract.TOPICS.controller_diagnostics,
@@ -98,6 +103,7 @@ def load_run(bag: Path) -> RunData:
                 continue
             contacts[convert.seconds(msg.header.stamp)] = tuple(zip(msg.links, msg.normal_z, strict=True))
         elif m.topic == contract.TOPICS.controller_diagnostics:
+            variant = variant or msg.variant
             if len(msg.tau_feedforward) != len(contract.JOINT_NAMES):
                 continue  # a safety-state tick (damping only): no terms to plot
             diag_rows[msg.tick] = (np.array(msg.stance, dtype=bool),
@@ -131,7 +137,7 @@ def load_run(bag: Path) -> RunData:
         truth_t=np.array([r[0] for r in truth_rows]), fallen=fallen, missed=missed, rejected=rejected,
         diag=diag, servo=servo, plan=plan, plan_start=plan_start,
         obstacle_contacts=sorted(contacts.items()) if contract.TOPICS.obstacle_contacts in types else None,
-        counts={k: v.count for k, v in reader.topics.items()},
+        counts={k: v.count for k, v in reader.topics.items()}, controller=variant,
         truncated=reader.truncated, warnings=[*reader.warnings, *skipped])
 
 
@@ -141,6 +147,9 @@ class Report:
     summary_lines: list[str]
     plots: list[Path]
     numbers: dict
+    video: object | None = None
+    """The ``video.VideoResult`` of ``walk.mp4``; None if no video was asked for or it failed."""
+    video_error: str = ""
 
 
 def _rpy(quat: np.ndarray) -> np.ndarray:
@@ -269,8 +278,9 @@ def _fmt(v) -> str:
     return f"{v:.3f}" if isinstance(v, float) else str(v)
 
 
-def write_report(run_dir: Path) -> Report:
-    """Plots and summary.md of ``run_dir`` (with ``bag/``, optionally ``result.json``)."""
+def write_report(run_dir: Path, video=None) -> Report:
+    """Plots and summary.md of ``run_dir`` (with ``bag/``, optionally ``result.json``); with ``video``
+    (``video.VideoOptions``) also ``walk.mp4``, whose failure is reported, not raised."""
     run_dir = Path(run_dir)
     bag = run_dir / BAG_DIR if (run_dir / BAG_DIR).is_dir() else run_dir
     run = load_run(bag)
@@ -283,27 +293,54 @@ def write_report(run_dir: Path) -> Report:
         rs = res.get("record_stats", {})
         numbers["messages_dropped"] = rs.get("dropped", "n/a")
     plots = _plots(run, feet, com, run_dir)
+    rendered, video_error = None, ""
+    if video is not None:
+        from ldog_tools.video import render_run
+
+        try:
+            rendered = render_run(run_dir, video, run=run)
+        except (LdogError, OSError) as exc:  # ffmpeg's failures arrive as OSError
+            video_error = f"{type(exc).__name__}: {exc}"
     lines = [f"{k:28s} {_fmt(v)}" for k, v in numbers.items()]
     md = ["# ldog walk summary", "", f"Bag: `{bag}`", "", "| quantity | value |", "|---|---|"]
     md += [f"| {k} | {_fmt(v)} |" for k, v in numbers.items()]
+    if rendered is not None:
+        md += ["", f"Video: [{rendered.path.name}]({rendered.path.name}) ({rendered.frames} frames)"]
+        md += [f"- {w}" for w in rendered.warnings]
+    elif video_error:
+        md += ["", f"Video failed: {video_error}"]
     md += ["", *[f"![{p.stem}]({p.name})" for p in plots]]
     if run.warnings:
         md += ["", "Bag warnings:", *[f"- {w}" for w in run.warnings]]
     path = run_dir / "summary.md"
     path.write_text("\n".join(md) + "\n")
     (run_dir / "summary.json").write_text(json.dumps(numbers, indent=2))
-    return Report(path, lines, plots, numbers)
+    return Report(path, lines, plots, numbers, rendered, video_error)
+
+
+def video_lines(report: Report) -> list[str]:
+    """What the command-line tools print about the report's video."""
+    v = report.video
+    if v is not None:
+        return [f"video              {v.path} ({v.frames} frames, {v.wall_time:.0f} s to render, "
+                f"{v.seconds_per_sim_second:.2f} s per sim second)", *[f"video note         {w}" for w in v.warnings]]
+    return [f"video failed       {report.video_error}"] if report.video_error else []
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="ldog_report", description="Plots and summary of a recorded walk.")
+    from ldog_tools.video import VIDEO_FILE, add_video_arguments, options_from_args
+
+    ap = argparse.ArgumentParser(prog="ldog_report", description="Plots, summary and video of a recorded walk.")
     ap.add_argument("run_dir", type=Path)
+    ap.add_argument("--no-video", action="store_true", help=f"do not render {VIDEO_FILE}")
+    add_video_arguments(ap)
     a = ap.parse_args(argv)
     try:
-        report = write_report(a.run_dir)
+        video = None if a.no_video else options_from_args(a)
+        report = write_report(a.run_dir, video)
     except LdogError as exc:
         print(f"ldog_report: error: {exc}", file=sys.stderr)
-        return 2
-    print("\n".join(report.summary_lines))
+        return EXIT_ERROR
+    print("\n".join([*report.summary_lines, *video_lines(report)]))
     print(f"wrote {report.summary_path} and {len(report.plots)} plots")
-    return 0
+    return EXIT_VIDEO_FAILED if report.video_error else EXIT_OK

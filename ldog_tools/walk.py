@@ -75,12 +75,16 @@ class WalkOptions:
     domain_id: int | None = None
     record: bool = True
     report: bool = True
+    video: bool = True
+    """With the report (``ldog_walk``'s end), also render ``walk.mp4`` (``ldog_tools.video``)."""
     sim_overrides: dict = field(default_factory=dict)
     """Further ``ldog_sim`` parameters (config/sim.yaml keys), e.g. {"joint_damping": 0.02}."""
     planner_overrides: dict = field(default_factory=dict)
     """Planner parameters (config/planner.yaml keys of PlannerParams), e.g. {"clearance": 0.08}."""
     servo: str | None = None
     """The controller's servo setting (``host``/``onboard``); None: config/controller.yaml's ``servo``."""
+    foxglove_port: int | None = None
+    """Serve the live walk to Foxglove (``ldog_foxglove``) on this WebSocket port; None: no live view."""
 
     def __post_init__(self) -> None:
         from ldog_control.control_law import VARIANT_NAMES
@@ -100,6 +104,10 @@ class WalkOptions:
                               f"{self.servo}'s {self.servo}_{PERIOD_KEY}={self.control_period} s "
                               f"(config/controller.yaml); choose the setting with --servo")
         check_range("obstacle_height", self.obstacle_height, 0.0, 0.10)
+        if self.foxglove_port is not None:
+            from ldog_tools.foxglove_bridge import MAX_PORT
+
+            check_range("foxglove_port", self.foxglove_port, 0, MAX_PORT)
         check_range("duration", self.duration, 0.0, 3600.0, low_open=True)
         if self.domain_id is not None and not 0 <= self.domain_id <= 101:
             raise ConfigError(f"domain_id={self.domain_id} is out of range [0, 101]")
@@ -217,6 +225,12 @@ def _record_argv(bag: Path) -> list[str]:
     return argv
 
 
+def _foxglove_argv(port: int) -> list[str]:
+    from ldog_tools.foxglove_bridge import NODE_NAME
+
+    return [NODE_NAME, "--port", str(port)]
+
+
 def expected_topics() -> dict[str, str]:
     """Every contract topic for the recorder to subscribe to before its publisher starts."""
     from ldog_tools.record import LATCHED_SUFFIX
@@ -245,6 +259,12 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
         if opts.record:
             procs.append(NodeProcess("record", _record_argv(opts.out / BAG_DIR), domain, logs))
             graph.wait(lambda: graph.subscribed("ldog_record", contract.TOPIC_TYPES), "the recorder", procs)
+        if opts.foxglove_port is not None:
+            from ldog_tools import foxglove_bridge
+
+            procs.append(NodeProcess("foxglove", _foxglove_argv(opts.foxglove_port), domain, logs))
+            graph.wait(lambda: graph.subscribed(foxglove_bridge.NODE_NAME, foxglove_bridge.VIEW_TOPICS),
+                       "the Foxglove bridge", procs)
         procs.append(NodeProcess("sim", ["ldog_sim", *ros_args(opts.sim_params())], domain, logs))
         graph.wait(lambda: monitor.progress.start_x is not None, "the simulator's first state", procs)
         procs.append(NodeProcess("planner", ["ldog_planner", *ros_args(opts.planner_params())], domain, logs))
@@ -256,7 +276,7 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
         outcome = "interrupted"
     except LdogError as exc:
         error = str(exc)
-    for p in reversed(procs):  # controller, planner, sim, then the recorder last
+    for p in reversed(procs):  # controller, planner, sim, the Foxglove bridge, then the recorder last
         p.stop()
     result = _result(monitor, outcome, wall, False, domain, error)
     executor.shutdown()
@@ -295,6 +315,12 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
                                                         expect=expected_topics()))
             nodes.append(rec_node)
             executor.add_node(rec_node)
+        if opts.foxglove_port is not None:
+            from ldog_tools.foxglove_bridge import FoxgloveBridge
+
+            bridge = FoxgloveBridge(port=opts.foxglove_port, context=ctx)
+            nodes.append(bridge)
+            executor.add_node(bridge)
         for make, params in ((SimNode, opts.sim_params()), (PlannerNode, opts.planner_params())):
             node = make(context=ctx, parameter_overrides=overrides(params))
             nodes.append(node)
@@ -335,6 +361,15 @@ def _check_out_dir(out: Path) -> None:
         raise ConfigError(f"--out {out} is not writable: {exc}") from exc
 
 
+def obstacle_boxes(opts: WalkOptions) -> list[dict]:
+    """Ground truth of the unperceived obstacles the sim builds for ``opts`` (``terrain.Box`` fields, m, W):
+    the bag has none of it (the planner must not see it), the video draws it from ``result.json``."""
+    from ldog_sim.physics import course_of
+    from ldog_sim.sim_config import SimConfig
+
+    return [asdict(box) for box in course_of(SimConfig.from_params(opts.sim_params())).obstacle_boxes]
+
+
 def walk(opts: WalkOptions) -> WalkResult:
     """Run one walk and write ``result.json`` (and the report) into ``opts.out``."""
     from ldog_tools.processes import private_domain_id
@@ -348,11 +383,14 @@ def walk(opts: WalkOptions) -> WalkResult:
         result.record_stats = json.loads(stats_file.read_text())
     record = asdict(result)
     record["options"] = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(opts).items()}
+    record["obstacle_boxes"] = obstacle_boxes(opts)
     (opts.out / "result.json").write_text(json.dumps(record, indent=2))
     return result
 
 
 def parse_args(argv: list[str] | None) -> WalkOptions:
+    from ldog_tools import foxglove_bridge
+
     ap = argparse.ArgumentParser(prog="ldog_walk", description=__doc__.split("\n\n")[0])
     ap.add_argument("--course", default="flat")
     ap.add_argument("--goal", nargs="+", type=float, metavar=("X", "Y"), help="goal (m, course frame)")
@@ -373,6 +411,11 @@ def parse_args(argv: list[str] | None) -> WalkOptions:
     ap.add_argument("--domain-id", type=int)
     ap.add_argument("--no-record", action="store_true")
     ap.add_argument("--no-report", action="store_true")
+    ap.add_argument("--no-video", action="store_true", help="report without the video walk.mp4 (minutes of rendering)")
+    ap.add_argument("--foxglove", type=int, nargs="?", const=foxglove_bridge.DEFAULT_PORT, default=None,
+                    metavar="PORT", help=f"watch the walk live in Foxglove: serve it on "
+                                         f"ws://{foxglove_bridge.DEFAULT_HOST}:PORT (default "
+                                         f"{foxglove_bridge.DEFAULT_PORT}; ldog_foxglove)")
     ap.add_argument("--sim-param", action="append", default=[], metavar="KEY=VALUE",
                     help="a further ldog_sim parameter (config/sim.yaml), e.g. joint_damping=0.02; repeatable")
     a = ap.parse_args(argv)
@@ -385,8 +428,9 @@ def parse_args(argv: list[str] | None) -> WalkOptions:
                        goal_y=0.0 if a.goal is None or len(a.goal) < 2 else a.goal[1], controller=a.controller,
                        obstacle_height=a.obstacle_height, obstacle_x=a.obstacle_x, obstacle_y=a.obstacle_y,
                        seed=a.seed, mode=a.mode, gui=a.gui, composed=a.composed, duration=a.duration,
-                       domain_id=a.domain_id, record=not a.no_record, report=not a.no_report,
-                       sim_overrides=parse_key_values(a.sim_param, "--sim-param"), servo=a.servo, **kwargs)
+                       domain_id=a.domain_id, record=not a.no_record, report=not a.no_report, video=not a.no_video,
+                       sim_overrides=parse_key_values(a.sim_param, "--sim-param"), servo=a.servo,
+                       foxglove_port=a.foxglove, **kwargs)
 
 
 def summary_lines(result: WalkResult) -> list[str]:
@@ -414,11 +458,12 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     print("\n".join(summary_lines(result)))
     if opts.report and opts.record and (opts.out / BAG_DIR).is_dir():
-        from ldog_tools.report import write_report
+        from ldog_tools.report import video_lines, write_report
+        from ldog_tools.video import VideoOptions
 
         try:
-            report = write_report(opts.out)
-            print("\n".join(report.summary_lines))
+            report = write_report(opts.out, VideoOptions() if opts.video else None)
+            print("\n".join([*report.summary_lines, *video_lines(report)]))
             print(f"report             {report.summary_path}")
         except LdogError as exc:
             print(f"ldog_walk: report failed: {exc}", file=sys.stderr)

@@ -6,7 +6,8 @@ That order is used everywhere: joint vectors, feet, stance flags, forces.
 ``test/test_model.py`` asserts that it matches the model built from the URDF.
 
 Frame naming (used in every module): ``W`` world (REP-103: x forward, y left, z up),
-``B`` the body (base) frame, ``F`` a foot frame. ``p_W_foot`` is a foot position in W;
+``B`` the body (base) frame, ``F`` a foot frame. On ``/tf`` the frames are named ``WORLD_FRAME``,
+``BASE_LINK`` and the URDF's link names. ``p_W_foot`` is a foot position in W;
 ``X_WB`` the pose of B in W; ``v_B`` a velocity expressed in B. SI units throughout.
 """
 
@@ -55,6 +56,11 @@ class Topics:
     goal: str = "/ldog/goal"
     height_map: str = "/ldog/height_map"
     diagnostics: str = "/diagnostics"
+    tf: str = "/tf"
+    tf_static: str = "/tf_static"
+    robot_description: str = "/robot_description"
+    terrain_markers: str = "/ldog/terrain_markers"
+    obstacle_markers: str = "/ldog/obstacle_markers"
 
 
 TOPICS = Topics()
@@ -127,7 +133,14 @@ TOPIC_TYPES: dict[str, str] = {
     TOPICS.goal: "geometry_msgs/msg/PoseStamped",
     TOPICS.height_map: "ldog_msgs/msg/HeightMap",
     TOPICS.diagnostics: "diagnostic_msgs/msg/DiagnosticArray",
+    TOPICS.tf: "tf2_msgs/msg/TFMessage",
+    TOPICS.tf_static: "tf2_msgs/msg/TFMessage",
+    TOPICS.robot_description: "std_msgs/msg/String",
+    TOPICS.terrain_markers: "visualization_msgs/msg/MarkerArray",
+    TOPICS.obstacle_markers: "visualization_msgs/msg/MarkerArray",
 }
 """Every topic of the stack and its type (a recorder can subscribe before publishers exist)."""
 
-LATCHED_TOPICS: tuple[str, ...] = (TOPICS.plan, TOPICS.plan_markers, TOPICS.height_map)
+LATCHED_TOPICS: tuple[str, ...] = (TOPICS.plan, TOPICS.plan_markers, TOPICS.height_map, TOPICS.tf_static,
+                                   TOPICS.robot_description, TOPICS.terrain_markers, TOPICS.obstacle_markers)
+"""Topics published reliable + transient-local (``latched_qos``): a late subscriber gets the last message."""

@@ -43,6 +43,19 @@ def test_colcon_lists_both_packages():
     assert names == ["ldog", "ldog_msgs"]
 
 
+def test_the_tf2_msgs_stand_in_is_not_a_workspace_package():
+    """A colcon workspace with ROS 2 must build against the real tf2_msgs, never the venv's stand-in."""
+    stand_in = ROOT / "msg_defs" / "fallback" / "tf2_msgs"
+    for args in (["--base-paths", str(ROOT)], ["--base-paths", str(stand_in.parent)], ["--paths", str(stand_in)]):
+        out = _colcon(["list", *args], ROOT.parent)
+        assert out.returncode == 0, out.stderr
+        names = [line.split()[0] for line in out.stdout.splitlines() if line.strip()]
+        assert "tf2_msgs" not in names, args
+    from tf2_msgs.msg import TFMessage  # the venv has one (the stand-in where PyPI has none)
+
+    assert TFMessage.get_fields_and_field_types() == {"transforms": "sequence<geometry_msgs/TransformStamped>"}
+
+
 @pytest.mark.slow
 def test_colcon_builds_a_workspace_with_ros2_run_layout(tmp_path):
     src = tmp_path / "src" / "ldog"
