@@ -73,6 +73,23 @@ ldog_controller:
     # smallest joint torques) or min_tangential (the same motion, internal forces chosen for
     # the least horizontal foot forces, so raised or inclined feet do not slip; docs/method.md).
     force_distribution: min_tangential
+    # A stance foot's held touch-down height follows the foot down when it is measured lower (it
+    # slid off the edge it first touched; ldog_control/foot_targets.py). false: held where it touched.
+    follow_foot_down: true
+    # Late touch-down (ldog_control/touchdown.py, docs/method.md): a planned stance foot still
+    # unloaded touchdown_grace_time (s) after its planned touch-down is left out of the contact
+    # set and searches down at touchdown_search_speed (m/s, at most touchdown_max_depth m below
+    # its foothold) while the plan's clock slows to a halt over touchdown_ramp_time (s); after
+    # touchdown_max_wait (s) the plan goes on without it. false: the plan's timing as planned.
+    touchdown_wait: true
+    touchdown_grace_time: 0.02
+    touchdown_search_speed: 0.05
+    touchdown_max_depth: 0.08
+    touchdown_max_wait: 1.5
+    touchdown_ramp_time: 0.2
+    # Stumble reflex (ldog_control/foot_targets.py): a swing foot struck from the front is
+    # lifted higher, carried forward and lowered again while the plan waits.
+    stumble_reflex: false
     # Seconds over which a new plan's body heading is entered from the yaw the robot stands
     # in (quintic, ldog_control/heading_blend.py); 0 = the plan's heading at once.
     heading_blend_time: 0.5

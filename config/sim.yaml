@@ -22,6 +22,9 @@ ldog_sim:
     obstacle_reveal_distance: 0.0 # m; > 0: the obstacle enters the world when a robot link first comes this
                               # close to its footprint up to 10 cm (SimConfig; 0 = there from the start)
     foot_friction: 0.8
+    contact_model: rigid      # rigid (Bullet's default) | compliant (spring-damper feet, below)
+    contact_stiffness: 26000.0 # N/m, compliant only: Hertz stiffness of a 1 cm rubber sphere at a quarter of the weight
+    contact_damping: 58.0     # N s/m, compliant only: restitution 0.5 against a quarter of the robot's mass
     joint_damping: 0.0        # N m s / rad
     joint_friction: 0.0       # N m
     contact_threshold: 0.5    # N, normal force above which a foot is in contact

@@ -40,6 +40,7 @@ import numpy as np
 
 from ldog_control.inverse_dynamics import DIM_FOOT, FORCE_DISTRIBUTIONS, ID_METHODS, NUM_FEET, FloatingBaseID
 from ldog_control.robot_model import RobotModel
+from ldog_control.touchdown import TouchdownParams
 from msg_defs import contract
 from msg_defs.errors import ConfigError, check_choice, check_range
 from msg_defs.servo_command import SERVO_SETTINGS, ServoCommand
@@ -74,6 +75,10 @@ DEFAULT_FORCE_DISTRIBUTION = "min_tangential"
 MAX_TILT = math.pi
 PARAM_KP_PREFIX = "kp_"
 PARAM_KD_PREFIX = "kd_"
+DEFAULT_TOUCHDOWN = TouchdownParams()
+TOUCHDOWN_KEYS = ("touchdown_wait", "touchdown_grace_time", "touchdown_search_speed", "touchdown_max_depth",
+                  "touchdown_max_wait", "touchdown_ramp_time", "stumble_reflex", "follow_foot_down")
+"""ControllerConfig keys of the late touch-down wait and the stumble reflex (``touchdown``, ``foot_targets``)."""
 DEFAULT_SERVO = "onboard"
 DEFAULT_CONTROL_PERIOD = 0.01
 """s: the host controller's tick (paper Sec. III.A: 100 Hz)."""
@@ -179,8 +184,20 @@ class ControllerConfig:
     heading_blend_time: float = DEFAULT_HEADING_BLEND_TIME
     servo: str = DEFAULT_SERVO
     control_period: float = DEFAULT_CONTROL_PERIOD
+    touchdown_wait: bool = True
+    touchdown_grace_time: float = DEFAULT_TOUCHDOWN.grace_time
+    touchdown_search_speed: float = DEFAULT_TOUCHDOWN.search_speed
+    touchdown_max_depth: float = DEFAULT_TOUCHDOWN.max_depth
+    touchdown_max_wait: float = DEFAULT_TOUCHDOWN.max_wait
+    touchdown_ramp_time: float = DEFAULT_TOUCHDOWN.ramp_time
+    stumble_reflex: bool = False
+    follow_foot_down: bool = True
 
     def __post_init__(self) -> None:
+        for name in ("touchdown_wait", "stumble_reflex", "follow_foot_down"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name}={getattr(self, name)!r} must be true or false")
+        _ = self.touchdown  # validates the touch-down parameters
         check_choice("servo", self.servo, SERVO_SETTINGS)
         object.__setattr__(self, "control_period", check_range("control_period", self.control_period, 0.0,
                                                                MAX_CONTROL_PERIOD, low_open=True))
@@ -214,7 +231,7 @@ class ControllerConfig:
         blocks = tuple(f"{servo}_{key}" for servo in SERVO_SETTINGS for key in BLOCK_KEYS)
         return ("variant", *(PARAM_KP_PREFIX + j for j in joints), *(PARAM_KD_PREFIX + j for j in joints),
                 "kf", "effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit", "id_method",
-                "force_distribution", "heading_blend_time", "servo", "control_period", *blocks)
+                "force_distribution", "heading_blend_time", "servo", "control_period", *TOUCHDOWN_KEYS, *blocks)
 
     @staticmethod
     def override_names() -> tuple[str, ...]:
@@ -248,10 +265,16 @@ class ControllerConfig:
         kd = tuple(block(PARAM_KD_PREFIX + j, d) for j, d in zip(joints, defaults.kd_hg, strict=True))
         scalars = {name: params.get(name, getattr(defaults, name))
                    for name in ("effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit",
-                                "id_method", "force_distribution", "heading_blend_time")}
+                                "id_method", "force_distribution", "heading_blend_time", *TOUCHDOWN_KEYS)}
         return ControllerConfig(variant=Variant.parse(variant), kp_hg=kp, kd_hg=kd, kf=block("kf", defaults.kf),
                                 servo=servo, control_period=block("control_period", defaults.control_period),
                                 **scalars)
+
+    @property
+    def touchdown(self) -> TouchdownParams:
+        """The late touch-down wait's parameters (``ldog_control.touchdown``)."""
+        return TouchdownParams(self.touchdown_wait, self.touchdown_grace_time, self.touchdown_search_speed,
+                               self.touchdown_max_depth, self.touchdown_max_wait, self.touchdown_ramp_time)
 
     @property
     def hg_gains(self) -> Gains:

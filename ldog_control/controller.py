@@ -23,6 +23,7 @@ from ldog_control.foot_targets import FootTargets
 from ldog_control.heading_blend import HeadingBlend, yaw_of, yaw_quaternion
 from ldog_control.robot_model import RobotModel, foot_positions
 from ldog_control.task_space import TaskTarget
+from ldog_control.touchdown import TouchdownWait
 from msg_defs.errors import LdogError
 from msg_defs.servo_command import ServoCommand
 
@@ -82,8 +83,11 @@ class WholeBodyController:
         self._q_guess: np.ndarray | None = None
         """Last tick's desired joints: warm start of the IK (1-2 Newton steps instead of ~5)."""
         self._last_desired: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.feet = FootTargets(len(robot.foot_frames))
+        self.feet = FootTargets(len(robot.foot_frames), stumble=config.stumble_reflex,
+                                follow_down=config.follow_foot_down)
         self.heading = HeadingBlend(config.heading_blend_time)
+        self.touchdown = TouchdownWait(config.touchdown, len(robot.foot_frames))
+        self._clock_started = False
         self._bad_targets = 0
         self.max_bad_target_ticks = max(1, round(MAX_BAD_TARGET_TIME / config.control_period))
         self.bad_target_ticks = 0
@@ -92,6 +96,7 @@ class WholeBodyController:
     def set_plan(self, plan, plan_start: float) -> None:
         self.plan, self.plan_start = plan, plan_start
         self.heading.reset()
+        self._clock_started = False
 
     def set_safety(self, state: str, reason: str) -> None:
         self.safety_state, self.safety_reason = state, reason
@@ -107,9 +112,26 @@ class WholeBodyController:
         command = self.damping_command(t, v)
         return TickOutput(self.damping(v), None, None, None, None, state, reason, plan_time, command)
 
-    def target(self, t: float, q: np.ndarray) -> TaskTarget:
+    def plan_time(self, t: float) -> float:
+        """The plan's clock at sim time t: t - plan_start, less the time spent waiting for late
+        touch-downs (``touchdown``); 0 without a plan."""
+        if self.plan is None:
+            return 0.0
+        if not self.touchdown.params.enabled:
+            return t - self.plan_start
+        if not self._clock_started:
+            self.touchdown.reset(t - self.plan_start, t)
+            self._clock_started = True
+            return self.touchdown.plan_time
+        if t - self.plan_start < 0.0 and self.touchdown.rate == 1.0:  # before the start: no waiting yet
+            self.touchdown.reset(t - self.plan_start, t)
+            return self.touchdown.plan_time
+        return self.touchdown.advance(t)
+
+    def target(self, t: float, q: np.ndarray, plan_time: float | None = None) -> TaskTarget:
         if self.plan is not None:
-            return self.heading.apply(self.plan.sample(t - self.plan_start), t, q[3:7])
+            s = t - self.plan_start if plan_time is None else plan_time
+            return self.heading.apply(self.plan.sample(s), t, q[3:7])
         if self.hold is None:  # stand as found: position and yaw, body level
             self.hold = TaskTarget.standing(q[:3], foot_positions(self.robot, self.data, q), t,
                                             yaw_quaternion(yaw_of(q[3:7])))
@@ -120,17 +142,30 @@ class WholeBodyController:
         step = self.plan.swing_at(i, t) if self.plan is not None else None
         return (step.t_liftoff, step.t_touchdown) if step is not None else (t - 1.0, t)
 
-    def adapt_feet(self, target: TaskTarget, t: float, q: np.ndarray, foot_forces: np.ndarray) -> TaskTarget:
+    def adapt_feet(self, target: TaskTarget, t: float, q: np.ndarray, foot_forces: np.ndarray,
+                   plan_time: float | None = None) -> TaskTarget:
         """The target with stance feet anchored where they are and swings starting where the foot is
         (``ldog_control.foot_targets``); ``anchor_stance=False`` keeps the plan's feet."""
         if not self.anchor_stance:
             return target
-        plan_time = t - self.plan_start if self.plan is not None else t
+        if plan_time is None:
+            plan_time = t - self.plan_start if self.plan is not None else t
         return self.feet.adapt(target, foot_positions(self.robot, self.data, q), foot_forces, plan_time,
-                               self.swing_window)
+                               self.swing_window, t)
+
+    def wait_for_touchdowns(self, target: TaskTarget, t: float, plan_time: float) -> tuple[TaskTarget, np.ndarray]:
+        """(target, contact set) with late feet searching for the ground (``touchdown``)."""
+        wait = self.touchdown
+        if self.plan is None or not wait.params.enabled or not self.anchor_stance or plan_time < 0.0:
+            return target, target.stance
+        for i, on in enumerate(target.stance.tolist()):
+            wait.update(t, i, on, self.feet.awaiting_touchdown(i), plan_time - self.feet.planned_touchdown(i),
+                        False)
+        wait.hold = any(self.feet.stumbling(i, t) for i in range(len(wait.late)))
+        return wait.apply(target, t)
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, foot_forces: np.ndarray) -> TickOutput:
-        plan_time = t - self.plan_start if self.plan is not None else 0.0
+        plan_time = self.plan_time(t)
         if not (np.isfinite(q).all() and np.isfinite(v).all() and np.isfinite(foot_forces).all()):
             # one bad sample (the node refuses these before they get here): damp this tick with
             # the finite part of v and go on; it does not latch, the next good state is tracked
@@ -141,7 +176,9 @@ class WholeBodyController:
             self.set_safety("tilt", f"body tilt {tilt:.2f} rad exceeds tilt_limit {self.config.tilt_limit} rad")
         if self.safety_state != SAFETY_OK:
             return self._safe(t, v, self.safety_state, self.safety_reason, plan_time)
-        target = self.adapt_feet(self.target(t, q), t, q, foot_forces)
+        target = self.adapt_feet(self.target(t, q, plan_time), t, q, foot_forces,
+                                 plan_time if self.plan is not None else None)
+        target, contact_set = self.wait_for_touchdowns(target, t, plan_time)
         try:
             q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess)
             self._bad_targets = 0
@@ -154,6 +191,6 @@ class WholeBodyController:
             q_d, v_d, a_d = self._last_desired[0], np.zeros_like(v), np.zeros_like(v)
         self._last_desired = (q_d, v_d, a_d)
         self._q_guess = q_d[7:]
-        terms = self.law.compute(q, v, q_d, v_d, a_d, target.stance, foot_forces)
+        terms = self.law.compute(q, v, q_d, v_d, a_d, contact_set, foot_forces)
         return TickOutput(terms.tau_total, terms, target, q_d, v_d, SAFETY_OK, "", plan_time,
                           self.law.command(t, q_d, v_d, terms))

@@ -31,6 +31,13 @@ keep that consistent with a robot whose feet do not land exactly on the plan:
   the box and slid off its edge.) A foot pressed against a box's side (mostly horizontal
   force) or hit while not descending follows its plan as before; ``early_touchdown=False``
   restores the old behaviour.
+- **Stumble reflex** [choice]: a swing foot pushed back against its direction of travel, more
+  horizontally than vertically (``STUMBLE_FORCE``), has struck the side of something the map does
+  not show. It is lifted ``STUMBLE_LIFT`` higher while held ``STUMBLE_RETRACT`` back, carried forward
+  at that height, and lowered onto the plan's path again, each phase a quintic of
+  ``STUMBLE_PHASE_TIME``; the plan's clock waits meanwhile (``ldog_control.touchdown``). A second
+  strike lifts it again, up to ``STUMBLE_MAX_LIFT``. (Without it a 7 cm box, above the 6 cm swing,
+  stops the front foot at its side in every Table I seed.)
 - **Lift-off blending**: a swing starts where the foot really is. The offset between the
   actual lift-off point and the planned one fades out over the swing with a quintic
   (zero velocity and acceleration at both ends), so the foot still touches down on the
@@ -50,6 +57,19 @@ from ldog_control.task_space import TaskTarget
 
 ANCHOR_MIN_FORCE = 1.0
 """A stance foot counts as on the ground for anchoring when its measured force exceeds this (N)."""
+STUMBLE_FORCE = 1.0
+"""N: a swing foot pushed back along its direction of travel by more than this has struck something."""
+STUMBLE_MIN_SPEED = 0.05
+"""m/s: the stumble test needs the swing to be travelling (its planned horizontal speed above this)."""
+STUMBLE_LIFT = 0.03
+"""m a stumbling foot is lifted per strike."""
+STUMBLE_MAX_LIFT = 0.06
+"""m: the most a swing is lifted above its plan by repeated strikes."""
+STUMBLE_RETRACT = 0.01
+"""m a stumbling foot is held back from where it struck, while it rises."""
+STUMBLE_PHASE_TIME = 0.15
+"""s (sim time) of each of the reflex's three phases: rise, forward, down."""
+STUMBLE_PHASES = 3
 ANCHOR_MAX_SPEED = 0.02
 """A loaded stance foot re-anchors only while it moves slower than this (m/s)."""
 SPEED_WINDOW_TICKS = 10
@@ -82,8 +102,11 @@ class FootTargets:
     cost would be most of the time.
     """
 
-    def __init__(self, num_feet: int, early_touchdown: bool = True) -> None:
+    def __init__(self, num_feet: int, early_touchdown: bool = True, stumble: bool = False,
+                 follow_down: bool = True) -> None:
         self.early_touchdown = early_touchdown
+        self.stumble = stumble
+        self.follow_down = follow_down
         self.anchors = [[0.0, 0.0, 0.0] for _ in range(num_feet)]
         self.anchored = [False] * num_feet
         self._was_stance = [True] * num_feet
@@ -91,17 +114,25 @@ class FootTargets:
         self._swing_window = [(0.0, 0.0)] * num_feet
         self._touch_z: list[float | None] = [None] * num_feet
         """Height of each stance foot at its first loaded tick (None: not touched down yet)."""
+        self._swung = [False] * num_feet
+        self._lift = [0.0] * num_feet
+        """Stumble lift of each swing foot (m), the sim time of its strike and the point it backs off to."""
+        self._lift_t0 = [0.0] * num_feet
+        self._lift_xy = [[0.0, 0.0] for _ in range(num_feet)]
+        """Whether the foot has swung since it was last loaded (its stance then waits for a touch-down)."""
         self._history: deque[tuple[float, list]] = deque(maxlen=SPEED_WINDOW_TICKS)
 
     def adapt(self, target: TaskTarget, p_W_feet: np.ndarray, foot_forces: np.ndarray, t: float,
-              swing_window) -> TaskTarget:
+              swing_window, t_sim: float | None = None) -> TaskTarget:
         """``target`` with anchored stance feet and blended swing starts.
 
-        ``p_W_feet`` are the measured foot positions, ``t`` the plan time, and
-        ``swing_window(i, t)`` gives (t_liftoff, t_touchdown) of foot i's swing at t.
+        ``p_W_feet`` are the measured foot positions, ``t`` the plan time, ``t_sim`` the sim time
+        (default ``t``; the two differ once the plan has waited), and ``swing_window(i, t)`` gives
+        (t_liftoff, t_touchdown) of foot i's swing at t.
         """
         measured = np.asarray(p_W_feet, dtype=float).tolist()
-        speed = self._speeds(measured, t)
+        t_sim = t if t_sim is None else t_sim
+        speed = self._speeds(measured, t_sim)
         stance = target.stance.tolist()
         feet = target.p_W_feet.tolist()
         v_feet = a_feet = None
@@ -112,6 +143,8 @@ class FootTargets:
                 self._swing_window[i] = swing_window(i, t)
                 self.anchored[i] = False  # a swing ends the foot's anchor
                 self._touch_z[i] = None
+                self._swung[i] = True
+                self._lift[i] = 0.0
             self._was_stance[i] = on
             if not on:
                 t0, t1 = self._swing_window[i]
@@ -124,15 +157,30 @@ class FootTargets:
                         feet[i][j] += w * off[j]
                         v_feet[i, j] += dw * off[j]
                         a_feet[i, j] += ddw * off[j]
+                if self.stumble:
+                    if self._struck(i, target.v_W_feet[i], f, t_sim):
+                        self._lift[i] = min(STUMBLE_MAX_LIFT, self._lift[i] + STUMBLE_LIFT)
+                        back = STUMBLE_RETRACT / math.hypot(target.v_W_feet[i, 0], target.v_W_feet[i, 1])
+                        self._lift_t0[i] = t_sim
+                        self._lift_xy[i] = [p[0] - back * target.v_W_feet[i, 0], p[1] - back * target.v_W_feet[i, 1]]
+                    if self.stumbling(i, t_sim):
+                        if v_feet is None:
+                            v_feet, a_feet = target.v_W_feet.copy(), target.a_W_feet.copy()
+                        self._reflex(i, t_sim, feet, v_feet, a_feet)
                 if self.early_touchdown:
-                    if self._touch_z[i] is None and target.v_W_feet[i, 2] < 0.0 and _supports(f):
+                    vz = target.v_W_feet[i, 2] if v_feet is None else v_feet[i, 2]
+                    if self._touch_z[i] is None and vz < 0.0 and _supports(f):
                         self._touch_z[i] = p[2]  # an early touch-down on its way down
+                    if self.follow_down and self._touch_z[i] is not None and p[2] < self._touch_z[i]:
+                        self._touch_z[i] = p[2]  # the foot is below where it touched: the surface is lower
                     if self._touch_z[i] is not None and feet[i][2] < self._touch_z[i]:
                         if v_feet is None:
                             v_feet, a_feet = target.v_W_feet.copy(), target.a_W_feet.copy()
                         feet[i][2] = self._touch_z[i]  # stop the descent where the foot is standing
                         v_feet[i, 2] = a_feet[i, 2] = 0.0
                 continue
+            if self.follow_down and self._touch_z[i] is not None and p[2] < self._touch_z[i]:
+                self._touch_z[i] = p[2]
             if math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) > ANCHOR_MIN_FORCE:  # loaded
                 if self._touch_z[i] is None:
                     self._touch_z[i] = p[2]
@@ -147,6 +195,55 @@ class FootTargets:
                                   target.omega_W, target.alpha_W, np.array(feet),
                                   target.v_W_feet if v_feet is None else v_feet,
                                   target.a_W_feet if a_feet is None else a_feet, target.stance)
+
+    def _struck(self, i: int, v_plan, f: list[float], t_sim: float) -> bool:
+        """Foot i, swinging at planned velocity ``v_plan``, is pushed back by force ``f`` (mostly horizontal)."""
+        vx, vy = float(v_plan[0]), float(v_plan[1])
+        v = math.hypot(vx, vy)
+        if v < STUMBLE_MIN_SPEED or self._lift[i] >= STUMBLE_MAX_LIFT or self._touch_z[i] is not None:
+            return False
+        if self.stumbling(i, t_sim) and t_sim - self._lift_t0[i] < STUMBLE_PHASE_TIME:
+            return False  # still rising from the last strike
+        horizontal2 = f[0] * f[0] + f[1] * f[1]
+        return (f[0] * vx + f[1] * vy) / v < -STUMBLE_FORCE and f[2] * f[2] < horizontal2
+
+    def stumbling(self, i: int, t_sim: float) -> bool:
+        """Foot i is in its stumble reflex (the plan waits meanwhile)."""
+        return self._lift[i] > 0.0 and t_sim - self._lift_t0[i] < STUMBLE_PHASES * STUMBLE_PHASE_TIME
+
+    def _reflex(self, i: int, t_sim: float, feet: list, v_feet: np.ndarray, a_feet: np.ndarray) -> None:
+        """Foot i's target in its reflex: rise held back, forward at the height, down onto the plan."""
+        T = STUMBLE_PHASE_TIME
+        tau = t_sim - self._lift_t0[i]
+        lift = self._lift[i]
+        if tau < T:  # rise, held back: + L (1 - w)
+            w, dw, ddw = quintic_fade(tau / T, T)
+            z, vz, az = lift * (1.0 - w), -lift * dw, -lift * ddw
+            hw, hdw, hddw = 1.0, 0.0, 0.0
+        elif tau < 2 * T:  # forward at the lifted height, back onto the plan's horizontal path
+            z, vz, az = lift, 0.0, 0.0
+            hw, hdw, hddw = quintic_fade((tau - T) / T, T)
+        else:  # down onto the plan's path
+            w, dw, ddw = quintic_fade((tau - 2 * T) / T, T)
+            z, vz, az = lift * w, lift * dw, lift * ddw
+            hw = hdw = hddw = 0.0
+        feet[i][2] += z
+        v_feet[i, 2] += vz
+        a_feet[i, 2] += az
+        if hw:
+            for j in range(2):
+                off = self._lift_xy[i][j] - feet[i][j]
+                feet[i][j] += hw * off
+                v_feet[i, j] = (1.0 - hw) * v_feet[i, j] + hdw * off
+                a_feet[i, j] = (1.0 - hw) * a_feet[i, j] + hddw * off
+
+    def awaiting_touchdown(self, i: int) -> bool:
+        """Foot i has swung and has not been loaded since (early touch-downs count as loaded)."""
+        return self._swung[i] and self._touch_z[i] is None
+
+    def planned_touchdown(self, i: int) -> float:
+        """Plan time of foot i's last planned touch-down (the end of its last swing window)."""
+        return self._swing_window[i][1]
 
     def _speeds(self, p_W_feet: list, t: float) -> list[float]:
         """Foot speeds over the last ``SPEED_WINDOW_TICKS`` ticks (infinite until there are two)."""

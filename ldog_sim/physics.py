@@ -252,6 +252,9 @@ class LittleDogSim:
                      jointDamping=c.joint_damping)
         for link in self.foot_links:
             self._pb(pb.changeDynamics, self.body, link, lateralFriction=c.foot_friction, restitution=0.0)
+            if c.contact_model == "compliant":
+                self._pb(pb.changeDynamics, self.body, link, contactStiffness=c.contact_stiffness,
+                         contactDamping=c.contact_damping)
         # Torque control: the default velocity motors must be switched off (force 0);
         # joint friction is modelled as such a motor holding zero velocity.
         self._pb(pb.setJointMotorControlArray, self.body, self.joint_ids, pb.VELOCITY_CONTROL,

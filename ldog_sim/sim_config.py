@@ -8,6 +8,7 @@ from dataclasses import dataclass, fields
 from msg_defs.errors import ConfigError, check_choice, check_range
 
 MODES = ("lockstep", "realtime")
+CONTACT_MODELS = ("rigid", "compliant")
 MAX_LATENCY_TICKS = 50
 PERIOD_RATIO_TOLERANCE = 1e-9
 MAX_SEED = 2**31 - 1
@@ -27,6 +28,8 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "start_y": (-10.0, 10.0, False),
     "start_yaw": (-math.pi, math.pi, False),
     "foot_friction": (0.0, 5.0, False),
+    "contact_stiffness": (0.0, 1e7, True),
+    "contact_damping": (0.0, 1e5, False),
     "joint_damping": (0.0, 1.0, False),
     "joint_friction": (0.0, 1.0, False),
     "contact_threshold": (0.0, 100.0, False),
@@ -61,7 +64,9 @@ class SimConfig:
     The robot has fallen when its body origin is less than ``fall_height`` (m) above the terrain,
     tilts more than ``fall_tilt`` (rad), or its COM moves faster than ``fall_speed`` (m/s, 0 = no
     such check): thrown by the contact solver, not walking. An ``obstacle_height`` of 0 means no
-    unperceived obstacle. With ``obstacle_reveal_distance`` > 0 (m)
+    unperceived obstacle. ``contact_model`` "rigid" is Bullet's default foot contact; "compliant" makes
+    each foot's contacts a spring-damper of ``contact_stiffness`` (N/m) and ``contact_damping`` (N s/m)
+    (``ldog_sim.physics``: a rubber foot on wood). With ``obstacle_reveal_distance`` > 0 (m)
     the obstacle enters the physics world only when a robot link first comes that close to its
     reveal volume (its footprint up to ``terrain.MAX_OBSTACLE_HEIGHT``, whatever its height): until
     then nothing the sim computes depends on the height, so runs that differ only in it share that
@@ -88,6 +93,9 @@ class SimConfig:
     obstacle_y: float = 0.06
     obstacle_reveal_distance: float = 0.0
     foot_friction: float = 0.8
+    contact_model: str = "rigid"
+    contact_stiffness: float = 2.6e4
+    contact_damping: float = 58.0
     joint_damping: float = 0.0
     joint_friction: float = 0.0
     contact_threshold: float = 0.5
@@ -112,6 +120,7 @@ class SimConfig:
 
         check_choice("course", self.course, course_names())
         check_choice("mode", self.mode, MODES)
+        check_choice("contact_model", self.contact_model, CONTACT_MODELS)
         for name, (low, high, low_open) in RANGES.items():
             value = getattr(self, name)
             if isinstance(value, int) and not isinstance(value, bool) and name in INTEGER_FIELDS:

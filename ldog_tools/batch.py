@@ -23,6 +23,7 @@ from ldog_planner.node_keys import default_start_delay, planner_params_with
 from ldog_planner.plan import PlannerParams, WalkPlan, make_plan
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
+from ldog_tools.fall_trace import fall_trace
 from ldog_tools.metrics import feedforward_share, kinematics, plan_tracking_numbers
 from ldog_tools.obstacle_contacts import obstacle_numbers
 from msg_defs import contract
@@ -61,6 +62,12 @@ class WalkRecord:
     """(t, ((link, normal z), ...)) of each tick the robot touched an unperceived obstacle (ground truth)."""
     obstacle_revealed_tick: int | None = None
     """``LittleDogSim.obstacle_revealed_tick`` at the end of the walk."""
+    plan_t: np.ndarray | None = None
+    """The controller's plan time at each tick (it stands still while the controller waits for a late
+    touch-down, ``ldog_control.touchdown``); None: ``t - plan_start``."""
+
+    def plan_times(self) -> np.ndarray:
+        return self.t - self.plan_start if self.plan_t is None else self.plan_t
 
 
 def default_planner_params() -> PlannerParams:
@@ -133,14 +140,16 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
         ctrl.set_plan(plan, s.t + delay)
         limit = time_limit if time_limit is not None else plan_time_limit(plan, delay)
         rows = []
+        plan_times: list[float] = []
         contacts = []
         outcome = "time_limit"
-        while s.t < limit:
+        while s.t < limit + (ctrl.touchdown.paused_time if time_limit is None else 0.0):  # waits extend the plan
             out = ctrl.step(s.t, s.q, s.v, s.foot_forces)
             ff = out.terms.tau_feedforward if out.terms is not None else np.zeros(12)
             fp = out.terms.contact_forces_predicted if out.terms is not None else np.zeros((4, 3))
             qd = out.q_d[7:] if out.q_d is not None else np.full(12, np.nan)
             row = (s.t, s.truth_q, s.truth_v, out.tau, ff, s.foot_forces, fp, qd)
+            plan_times.append(out.plan_time)
             if push is not None and push[0] <= s.t < push[0] + push[2]:
                 for _ in range(sim_config.substeps):
                     sim.apply_push(push[1])
@@ -161,22 +170,31 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
                 break
         cols = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0,))] * 8
         rec = WalkRecord(outcome, plan, delay, *cols, obstacle_contacts=contacts,
-                         obstacle_revealed_tick=sim.obstacle_revealed_tick)
-        rec.numbers = walk_numbers(rec, robot)
+                         obstacle_revealed_tick=sim.obstacle_revealed_tick, plan_t=np.array(plan_times))
+        rec.numbers = walk_numbers(rec, robot, sim_config.contact_threshold)
         return rec
     finally:
         sim.close()
 
 
-def walk_numbers(rec: WalkRecord, robot: RobotModel) -> dict:
-    """Distance, foothold error at touch-down, minimum margin, feed-forward share."""
+def walk_numbers(rec: WalkRecord, robot: RobotModel, contact_threshold: float | None = None) -> dict:
+    """Distance, foothold error at touch-down, minimum margin, feed-forward share; for a fall its
+    trace (``fall_trace``: feet with |F| above ``contact_threshold``, default the sim's, count as loaded)."""
     out = {"outcome": rec.outcome, "distance_m": float(rec.q[-1, 0] - rec.q[0, 0]) if len(rec.q) else 0.0,
            "sim_time_s": float(rec.t[-1]) if len(rec.t) else 0.0}
     if rec.plan is None or not len(rec.q):
         return out
     feet, com = kinematics(robot, rec.q)
-    out.update(plan_tracking_numbers(rec.plan, rec.t - rec.plan_start, feet, com))
+    plan_t = rec.plan_times()
+    out.update(plan_tracking_numbers(rec.plan, plan_t, feet, com))
     out["feedforward_share"] = feedforward_share(rec.tau_ff, rec.tau - rec.tau_ff)
-    out.update(obstacle_numbers(rec.obstacle_contacts, rec.plan, rec.plan_start, rec.outcome == "fell",
+    k_contact = int(min(np.searchsorted(rec.t, rec.obstacle_contacts[0][0]), len(rec.t) - 1)) \
+        if rec.obstacle_contacts else 0
+    plan_start = float(rec.t[k_contact] - plan_t[k_contact])  # the plan's start as seen at the first contact
+    out.update(obstacle_numbers(rec.obstacle_contacts, rec.plan, plan_start, rec.outcome == "fell",
                                 out["sim_time_s"]))
+    if rec.outcome == "fell":
+        threshold = SimConfig().contact_threshold if contact_threshold is None else contact_threshold
+        out["fall_trace"] = fall_trace(rec.t, rec.plan_times(), rec.plan, feet, com, rec.forces,
+                                       rec.obstacle_contacts, threshold)
     return out

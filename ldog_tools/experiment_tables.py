@@ -25,7 +25,7 @@ TABLE1_COLUMNS = ("controller", "height_cm", "trials", "passes", "foothold_error
 TRIAL_COLUMNS = ("id", "experiment", "controller", "course", "height_cm", "model_error", "com_offset_x",
                  "push_impulse", "seed", "outcome", "passed", "distance_m", "sim_time_s", "speed_mm_s",
                  "foothold_error_mm_mean", "foothold_error_mm_max", "feedforward_share", "obstacle_first_contact",
-                 "obstacle_first_contact_s", "fall_after_contact_s", "failure_mode", "ticks", "wall_s")
+                 "obstacle_first_contact_s", "fall_after_contact_s", "failure_mode", "fall_trace", "ticks", "wall_s")
 MM_PER_M = 1000.0
 UNKNOWN_FAILURE_MODE = "unknown (no contact record)"
 """A fall whose trial has no obstacle-contact record (a bag recorded without ``/ldog/obstacle_contacts``)."""
@@ -54,6 +54,7 @@ def trial_row(result: dict) -> dict:
     speed = MM_PER_M * n.get("distance_m", 0.0) / walk_time if walk_time > 0 else None
     row = {"id": result["id"], **t, "outcome": result["outcome"], "passed": result["passed"], "speed_mm_s": speed,
            "ticks": result["ticks"], "wall_s": result["wall_s"]}
+    row["fall_trace"] = (n.get("fall_trace") or {}).get("text")
     return {k: row[k] if k in row else n.get(k) for k in TRIAL_COLUMNS}  # the rest from the trial's numbers
 
 
@@ -131,8 +132,20 @@ def table1(rows: list[dict], out: Path) -> list[dict]:
         lambda h: f"{h:g} cm")
     md += "\n" + failure_modes_md(rows, cols)
     (out / "table1.md").write_text(md)
+    write_falls_md(rows, out, "table1")
     _heat_map(out / "table1.png", heights, cols, cell)
     return records
+
+
+def write_falls_md(rows: list[dict], out: Path, name: str) -> None:
+    """``name_falls.md``: each fallen trial with its trace (``ldog_tools.fall_trace``)."""
+    falls = sorted((r for r in rows if r["outcome"] == "fell"), key=lambda r: r["id"])
+    lines = [f"**Falls ({len(falls)} of {len(rows)} trials): first obstacle contact, first plan/sensor mismatch, "
+             "the declared fall; stance in leg order lf lh rf rh, margin of the COM to the sensed support "
+             "polygon**", ""]
+    lines += [f"- `{r['id']}` ({_fmt(r['distance_m'], 2)} m): {r['fall_trace'] or 'no trace recorded'}"
+              for r in falls]
+    (out / f"{name}_falls.md").write_text("\n".join(lines) + "\n")
 
 
 def _failure_mode(row: dict) -> str:
@@ -206,6 +219,7 @@ def _walk_cell(rec: dict) -> str:
 
 
 def terrains(rows: list[dict], out: Path) -> list[dict]:
+    write_falls_md(rows, out, "terrains")
     return _summary_grid(rows, out, "terrains", ("course",),
                          "Realistic terrains: passes/trials, distance, speed, mean foothold error", _walk_cell,
                          lambda k: k[0])

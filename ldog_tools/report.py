@@ -51,6 +51,8 @@ class RunData:
     empty if the bag's SimStatus has none (recorded before the servo split was published)."""
     plan: object | None = None
     plan_start: float = 0.0
+    plan_t: np.ndarray | None = None
+    """The controller's plan time at each tick (diagnostics; ``t - plan_start`` where there are none)."""
     obstacle_contacts: list | None = None
     """(sim time, ((link, normal z), ...)) of each tick the robot touched an unperceived obstacle;
     None if the bag has no obstacle-contacts topic (recorded before it existed, or not recorded)."""
@@ -73,6 +75,7 @@ def load_run(bag: Path) -> RunData:
     reader = BagReader(bag, require_metadata=False)
     types = reader.types
     state_rows, truth_rows, diag_rows, servo_rows = [], [], {}, []
+    plan_times: dict[int, float] = {}  # the controller's plan clock by tick (it waits for late touch-downs)
     fallen, missed, rejected, plan, plan_start, variant = False, 0, 0, None, 0.0, ""
     contacts: dict[float, tuple] = {}  # by sim time
     skipped: list[str] = []
@@ -104,6 +107,7 @@ def load_run(bag: Path) -> RunData:
             contacts[convert.seconds(msg.header.stamp)] = tuple(zip(msg.links, msg.normal_z, strict=True))
         elif m.topic == contract.TOPICS.controller_diagnostics:
             variant = variant or msg.variant
+            plan_times[msg.tick] = msg.plan_time
             if len(msg.tau_feedforward) != len(contract.JOINT_NAMES):
                 continue  # a safety-state tick (damping only): no terms to plot
             diag_rows[msg.tick] = (np.array(msg.stance, dtype=bool),
@@ -124,13 +128,17 @@ def load_run(bag: Path) -> RunData:
         names = ("stance", "forces_predicted", *DIAG_FIELDS)
         for i, name in enumerate(names):
             diag[name] = np.array([diag_rows[k][i] for k in common])
+    t = np.array([r[1] for r in rows])
+    plan_t = np.array([plan_times.get(int(k), np.nan) for k in ticks])
+    missing = np.isnan(plan_t)  # ticks without diagnostics: the plan's own clock
+    plan_t[missing] = t[missing] - plan_start
     servo = {}
     if servo_rows:
         servo["t"] = np.array([r[0] for r in servo_rows])
         for i, name in enumerate(SERVO_SPLIT, start=1):
             servo[name] = np.array([r[i] for r in servo_rows])
     return RunData(
-        tick=ticks, t=np.array([r[1] for r in rows]), q=np.array([r[2] for r in rows]),
+        tick=ticks, t=t, plan_t=plan_t, q=np.array([r[2] for r in rows]),
         v=np.array([r[3] for r in rows]), forces=np.array([r[4] for r in rows]),
         truth_pos=np.array([r[1] for r in truth_rows]).reshape(-1, 3),
         truth_quat=np.array([r[2] for r in truth_rows]).reshape(-1, 4),
@@ -162,6 +170,8 @@ def _rpy(quat: np.ndarray) -> np.ndarray:
 
 def compute_numbers(run: RunData) -> dict:
     from ldog_control.robot_model import load_robot
+    from ldog_sim.sim_config import SimConfig
+    from ldog_tools.fall_trace import fall_trace
     from ldog_tools.metrics import feedforward_share, kinematics, plan_tracking_numbers
     from ldog_tools.obstacle_contacts import obstacle_numbers
 
@@ -173,10 +183,14 @@ def compute_numbers(run: RunData) -> dict:
         "fell": bool(run.fallen), "missed_ticks": int(run.missed), "rejected_commands": int(run.rejected),
         "messages": int(sum(run.counts.values())), "bag_truncated": run.truncated,
     }
+    plan_t = run.t - run.plan_start if run.plan_t is None else run.plan_t
     if run.plan is not None:
-        out.update(plan_tracking_numbers(run.plan, run.t - run.plan_start, feet, com))
+        out.update(plan_tracking_numbers(run.plan, plan_t, feet, com))
     if len(run.t) and run.obstacle_contacts is not None:
         out.update(obstacle_numbers(run.obstacle_contacts, run.plan, run.plan_start, run.fallen, float(run.t[-1])))
+    if run.fallen and len(run.t):
+        out["fall_trace"] = fall_trace(run.t, plan_t, run.plan, feet, com, run.forces, run.obstacle_contacts or [],
+                                       SimConfig().contact_threshold)
     if "tau_feedforward" in run.diag:
         d = run.diag
         out["feedforward_share"] = feedforward_share(d["tau_feedforward"],
@@ -301,9 +315,10 @@ def write_report(run_dir: Path, video=None) -> Report:
             rendered = render_run(run_dir, video, run=run)
         except (LdogError, OSError) as exc:  # ffmpeg's failures arrive as OSError
             video_error = f"{type(exc).__name__}: {exc}"
-    lines = [f"{k:28s} {_fmt(v)}" for k, v in numbers.items()]
+    shown = {k: (v["text"] if k == "fall_trace" else v) for k, v in numbers.items()}  # the trace as its line
+    lines = [f"{k:28s} {_fmt(v)}" for k, v in shown.items()]
     md = ["# ldog walk summary", "", f"Bag: `{bag}`", "", "| quantity | value |", "|---|---|"]
-    md += [f"| {k} | {_fmt(v)} |" for k, v in numbers.items()]
+    md += [f"| {k} | {_fmt(v)} |" for k, v in shown.items()]
     if rendered is not None:
         md += ["", f"Video: [{rendered.path.name}]({rendered.path.name}) ({rendered.frames} frames)"]
         md += [f"- {w}" for w in rendered.warnings]

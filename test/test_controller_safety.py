@@ -40,7 +40,7 @@ def test_brief_untrackable_targets_hold_the_last_posture_then_stop(robot):
     q, v, f = _state(robot)
     good = ctrl.step(0.0, q, v, f)
     far = TaskTarget.standing(q[:3], foot_positions(robot, robot.data(), q) + [0.5, 0.0, 0.0])
-    ctrl.target = lambda t, q: far  # a target no leg can reach
+    ctrl.target = lambda t, q, plan_time=None: far  # a target no leg can reach
     for k in range(ctrl.max_bad_target_ticks):
         out = ctrl.step(0.002 * (k + 1), q, v, f)
         assert out.safety_state == "ok"

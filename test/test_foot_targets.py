@@ -107,8 +107,9 @@ def test_a_swing_starts_at_the_real_foot_and_lands_on_the_plan():
 
 def test_a_foot_landing_high_keeps_its_touch_down_height_even_while_moving():
     """A foot that lands on an unperceived box (2 cm above its planned foothold, still sinking)
-    keeps the height of its first loaded tick instead of being driven down to the plan, and
-    aims at the planned foothold horizontally until it is still."""
+    keeps the height where it stands instead of being driven down to the plan (its first loaded
+    tick's, and lower only as far as the foot itself is measured lower), and aims at the planned
+    foothold horizontally until it is still."""
     ft = FootTargets(4)
     feet = PLANNED.copy()
     feet[3, 2] += 0.02
@@ -125,7 +126,8 @@ def test_a_foot_landing_high_keeps_its_touch_down_height_even_while_moving():
     sliding = touch.copy()
     sliding[3] += [5.0 * ANCHOR_MAX_SPEED * DT, 0.0, -0.001]
     out = ft.adapt(_target(4 * DT, [1, 1, 1, 1]), sliding, _forces(), 4 * DT, None)
-    np.testing.assert_allclose(out.p_W_feet[3], [*PLANNED[3, :2], touch[3, 2]])
+    np.testing.assert_allclose(out.p_W_feet[3], [*PLANNED[3, :2], sliding[3, 2]])  # followed 1 mm down
+    assert sliding[3, 2] > PLANNED[3, 2] + 0.015  # still on the box, not sent to the plan's height
     for k in range(5, 5 + 12):  # comes to rest: anchored where it stands
         out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), sliding, _forces(), k * DT, None)
     np.testing.assert_allclose(out.p_W_feet[3], sliding[3])
@@ -182,3 +184,33 @@ def test_a_swing_foot_follows_the_plan_unless_it_stands_on_something(force, vz):
 def test_early_touch_down_can_be_switched_off():
     out, box_top = _swing_until_contact(FootTargets(4, early_touchdown=False), [0.0, 0.0, LOADED])
     assert out.p_W_feet[0, 2] == pytest.approx(box_top - 0.008)
+
+
+def test_stumble_reflex_lifts_a_struck_swing_foot_backs_it_off_and_returns_it_to_the_plan():
+    """``stumble=True``: lf swings forward at 0.2 m/s at 5 cm; pushed back (2 N, horizontal) it rises
+    STUMBLE_LIFT while held STUMBLE_RETRACT behind where it was struck, then comes back onto its
+    planned path; the reflex lasts three phases (the plan waits meanwhile, ``stumbling``)."""
+    from ldog_control.foot_targets import STUMBLE_LIFT, STUMBLE_PHASE_TIME, STUMBLE_RETRACT
+
+    ft = FootTargets(4, stumble=True)
+    swing = [0, 1, 1, 1]
+    v = np.zeros((4, 3))
+    v[0, 0] = 0.2
+    path = PLANNED.copy()
+    path[0, 2] = 0.05
+    ft.adapt(_target(1.0, [1, 1, 1, 1]), PLANNED, _forces(), 1.0, lambda i, t: SWING)
+    ft.adapt(_target(1.0 + DT, swing, path, v), path, _forces((False, True, True, True)), 1.0 + DT,
+             lambda i, t: SWING)
+    struck = _forces((False, True, True, True))
+    struck[0] = [-2.0, 0.0, 0.3]
+    t0 = 1.1
+    out = ft.adapt(_target(t0, swing, path, v), path, struck, t0, lambda i, t: SWING)
+    assert ft.stumbling(0, t0) and out.p_W_feet[0, 0] == pytest.approx(path[0, 0] - STUMBLE_RETRACT)
+    free = _forces((False, True, True, True))
+    top = ft.adapt(_target(t0, swing, path, v), path, free, t0, lambda i, t: SWING, t0 + STUMBLE_PHASE_TIME)
+    assert top.p_W_feet[0, 2] == pytest.approx(path[0, 2] + STUMBLE_LIFT)
+    end = t0 + 3 * STUMBLE_PHASE_TIME
+    back = ft.adapt(_target(t0, swing, path, v), path, free, t0, lambda i, t: SWING, end)
+    np.testing.assert_allclose(back.p_W_feet[0], path[0], atol=1e-12)
+    assert not ft.stumbling(0, end)
+    assert not FootTargets(4).stumbling(0, t0)  # off by default (config/controller.yaml)

@@ -143,11 +143,19 @@ MAIN_BEFORE_THE_SERVO = {"outcome": "fell", "ticks": 2579, "distance_m": 0.09718
 (``ldog_experiment table1 --heights 0 --controllers HG-PD --seeds 105``)."""
 
 
-def test_servo_host_walks_a_table1_trial_as_main_did_before_the_servo(tmp_path):
+ROBUSTNESS_OFF = {"follow_foot_down": False, "touchdown_wait": False, "stumble_reflex": False}
+"""The controller features added after that commit, switched off (config/controller.yaml)."""
+
+
+def test_servo_host_walks_a_table1_trial_as_main_did_before_the_servo(tmp_path, monkeypatch):
     from dataclasses import replace
 
+    from ldog_tools import batch
     from ldog_tools.experiment_config import ExperimentConfig
     from ldog_tools.experiment_trials import Trial, run_trial
+
+    defaults = batch.default_controller_params
+    monkeypatch.setattr(batch, "default_controller_params", lambda: defaults() | ROBUSTNESS_OFF)
 
     cfg = ExperimentConfig.load()
     cfg = replace(cfg, trial=replace(cfg.trial, servo="host"))

@@ -181,3 +181,22 @@ def test_a_thrown_robot_counts_as_fallen(speed, thrown):
         s = sim.reset()
         sim.set_state(s.truth_q, v)
         assert not sim.step(np.zeros(12)).fallen
+
+
+def test_compliant_feet_sink_by_their_load_over_the_stiffness():
+    """``contact_model: compliant``: standing still, each foot sinks below where the rigid contact
+    holds it by its measured normal force over ``contact_stiffness`` (Hooke's law), within 5 %."""
+    from ldog_control.robot_model import foot_positions
+
+    feet_z, loads = {}, None
+    for model in ("rigid", "compliant"):
+        with LittleDogSim(_torque_loop(contact_model=model)) as sim:
+            last = _hold(sim, 2.0)[-100:]
+            data = sim.robot.data()
+            feet_z[model] = np.mean([foot_positions(sim.robot, data, s.truth_q)[:, 2] for s in last], axis=0)
+            if model == "compliant":
+                loads = np.mean([s.foot_forces[:, 2] for s in last], axis=0)
+                k = sim.config.contact_stiffness
+    sink = feet_z["rigid"] - feet_z["compliant"]
+    print("sink (mm)", 1000 * sink, "load/k (mm)", 1000 * loads / k)
+    np.testing.assert_allclose(sink, loads / k, rtol=0.05)
