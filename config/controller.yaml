@@ -81,7 +81,7 @@ ldog_controller:
     # set and searches down at touchdown_search_speed (m/s, at most touchdown_max_depth m below
     # its foothold) while the plan's clock slows to a halt over touchdown_ramp_time (s); after
     # touchdown_max_wait (s) the plan goes on without it. false: the plan's timing as planned.
-    touchdown_wait: true
+    touchdown_wait: false
     touchdown_grace_time: 0.02
     touchdown_search_speed: 0.05
     touchdown_max_depth: 0.08

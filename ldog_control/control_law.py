@@ -184,7 +184,7 @@ class ControllerConfig:
     heading_blend_time: float = DEFAULT_HEADING_BLEND_TIME
     servo: str = DEFAULT_SERVO
     control_period: float = DEFAULT_CONTROL_PERIOD
-    touchdown_wait: bool = True
+    touchdown_wait: bool = False
     touchdown_grace_time: float = DEFAULT_TOUCHDOWN.grace_time
     touchdown_search_speed: float = DEFAULT_TOUCHDOWN.search_speed
     touchdown_max_depth: float = DEFAULT_TOUCHDOWN.max_depth

@@ -41,7 +41,7 @@ class TouchdownParams:
     """``enabled``: wait for late touch-downs at all; times in s, ``search_speed`` m/s, ``max_depth`` m.
     Defaults here; the controller's in ``config/controller.yaml`` (``touchdown_*``)."""
 
-    enabled: bool = True
+    enabled: bool = False
     grace_time: float = 0.02
     search_speed: float = 0.05
     max_depth: float = 0.08

@@ -110,7 +110,8 @@ def test_a_step_down_from_an_unperceived_box_waits_for_the_foot():
 
     spec = trial_spec(Trial("table1", "LG-F/ID", 0, height_cm=5.0), ExperimentConfig.load())
     rec = run_walk(SimConfig(**spec["sim"]), "LG-F/ID", goal=tuple(spec["goal"]),
-                   planner_params=planner_params_with(spec["planner"]), time_limit=7.0)
+                   planner_params=planner_params_with(spec["planner"]), time_limit=7.0,
+                   controller_overrides={"touchdown_wait": True})  # off by default (config/controller.yaml)
     lost = (rec.t - rec.plan_start) - rec.plan_t
     assert np.all(np.diff(lost) >= -1e-9)  # the plan never runs ahead of sim time
     assert lost[-1] > 0.05, lost[-1]
