@@ -119,12 +119,9 @@ class WholeBodyController:
             return 0.0
         if not self.touchdown.params.enabled:
             return t - self.plan_start
-        if not self._clock_started:
+        if not self._clock_started or t < self.plan_start:  # before the start nothing waits: the clock is t
             self.touchdown.reset(t - self.plan_start, t)
             self._clock_started = True
-            return self.touchdown.plan_time
-        if t - self.plan_start < 0.0 and self.touchdown.rate == 1.0:  # before the start: no waiting yet
-            self.touchdown.reset(t - self.plan_start, t)
             return self.touchdown.plan_time
         return self.touchdown.advance(t)
 
@@ -159,8 +156,7 @@ class WholeBodyController:
         if self.plan is None or not wait.params.enabled or not self.anchor_stance or plan_time < 0.0:
             return target, target.stance
         for i, on in enumerate(target.stance.tolist()):
-            wait.update(t, i, on, self.feet.awaiting_touchdown(i), plan_time - self.feet.planned_touchdown(i),
-                        False)
+            wait.update(t, i, on, self.feet.awaiting_touchdown(i), plan_time - self.feet.planned_touchdown(i))
         wait.hold = any(self.feet.stumbling(i, t) for i in range(len(wait.late)))
         return wait.apply(target, t)
 
@@ -177,7 +173,7 @@ class WholeBodyController:
         if self.safety_state != SAFETY_OK:
             return self._safe(t, v, self.safety_state, self.safety_reason, plan_time)
         target = self.adapt_feet(self.target(t, q, plan_time), t, q, foot_forces,
-                                 plan_time if self.plan is not None else None)
+                                 plan_time if self.plan is not None else t)
         target, contact_set = self.wait_for_touchdowns(target, t, plan_time)
         try:
             q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess)

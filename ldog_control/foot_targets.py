@@ -115,11 +115,11 @@ class FootTargets:
         self._touch_z: list[float | None] = [None] * num_feet
         """Height of each stance foot at its first loaded tick (None: not touched down yet)."""
         self._swung = [False] * num_feet
+        """Whether the foot has swung since it was last loaded (its stance then waits for a touch-down)."""
         self._lift = [0.0] * num_feet
         """Stumble lift of each swing foot (m), the sim time of its strike and the point it backs off to."""
         self._lift_t0 = [0.0] * num_feet
         self._lift_xy = [[0.0, 0.0] for _ in range(num_feet)]
-        """Whether the foot has swung since it was last loaded (its stance then waits for a touch-down)."""
         self._history: deque[tuple[float, list]] = deque(maxlen=SPEED_WINDOW_TICKS)
 
     def adapt(self, target: TaskTarget, p_W_feet: np.ndarray, foot_forces: np.ndarray, t: float,
@@ -146,6 +146,8 @@ class FootTargets:
                 self._swung[i] = True
                 self._lift[i] = 0.0
             self._was_stance[i] = on
+            if self.follow_down and self._touch_z[i] is not None and p[2] < self._touch_z[i]:
+                self._touch_z[i] = p[2]  # the foot is below where it touched: the surface is lower
             if not on:
                 t0, t1 = self._swing_window[i]
                 w, dw, ddw = quintic_fade((t - t0) / (t1 - t0), t1 - t0)
@@ -171,16 +173,12 @@ class FootTargets:
                     vz = target.v_W_feet[i, 2] if v_feet is None else v_feet[i, 2]
                     if self._touch_z[i] is None and vz < 0.0 and _supports(f):
                         self._touch_z[i] = p[2]  # an early touch-down on its way down
-                    if self.follow_down and self._touch_z[i] is not None and p[2] < self._touch_z[i]:
-                        self._touch_z[i] = p[2]  # the foot is below where it touched: the surface is lower
                     if self._touch_z[i] is not None and feet[i][2] < self._touch_z[i]:
                         if v_feet is None:
                             v_feet, a_feet = target.v_W_feet.copy(), target.a_W_feet.copy()
                         feet[i][2] = self._touch_z[i]  # stop the descent where the foot is standing
                         v_feet[i, 2] = a_feet[i, 2] = 0.0
                 continue
-            if self.follow_down and self._touch_z[i] is not None and p[2] < self._touch_z[i]:
-                self._touch_z[i] = p[2]
             if math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]) > ANCHOR_MIN_FORCE:  # loaded
                 if self._touch_z[i] is None:
                     self._touch_z[i] = p[2]

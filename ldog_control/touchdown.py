@@ -110,12 +110,11 @@ class TouchdownWait:
         self._last_t = t
         return self.plan_time
 
-    def update(self, t: float, i: int, planned_stance: bool, waiting_for_load: bool, since_touchdown: float,
-               loaded: bool) -> None:
+    def update(self, t: float, i: int, planned_stance: bool, waiting_for_load: bool, since_touchdown: float) -> None:
         """Foot i's lateness at sim time ``t``: ``waiting_for_load`` (a planned stance after a swing not
         yet loaded), ``since_touchdown`` plan time since its planned touch-down."""
         p = self.params
-        if not planned_stance or loaded or not waiting_for_load:
+        if not planned_stance or not waiting_for_load:
             self.late[i] = False
             self._given_up[i] = False
             return

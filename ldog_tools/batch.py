@@ -188,13 +188,10 @@ def walk_numbers(rec: WalkRecord, robot: RobotModel, contact_threshold: float | 
     plan_t = rec.plan_times()
     out.update(plan_tracking_numbers(rec.plan, plan_t, feet, com))
     out["feedforward_share"] = feedforward_share(rec.tau_ff, rec.tau - rec.tau_ff)
-    k_contact = int(min(np.searchsorted(rec.t, rec.obstacle_contacts[0][0]), len(rec.t) - 1)) \
-        if rec.obstacle_contacts else 0
-    plan_start = float(rec.t[k_contact] - plan_t[k_contact])  # the plan's start as seen at the first contact
-    out.update(obstacle_numbers(rec.obstacle_contacts, rec.plan, plan_start, rec.outcome == "fell",
+    out.update(obstacle_numbers(rec.obstacle_contacts, rec.plan, rec.t, plan_t, rec.outcome == "fell",
                                 out["sim_time_s"]))
     if rec.outcome == "fell":
         threshold = SimConfig().contact_threshold if contact_threshold is None else contact_threshold
-        out["fall_trace"] = fall_trace(rec.t, rec.plan_times(), rec.plan, feet, com, rec.forces,
+        out["fall_trace"] = fall_trace(rec.t, plan_t, rec.plan, feet, com, rec.forces,
                                        rec.obstacle_contacts, threshold)
     return out

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ldog_tools.obstacle_contacts import first_contact
+from ldog_tools.obstacle_contacts import first_contact, tick_at
 from msg_defs import contract
 
 MISMATCH_TIME = 0.05
@@ -119,8 +119,8 @@ def fall_trace(t: np.ndarray, plan_t: np.ndarray, plan, feet: np.ndarray, com: n
     out: dict = {"declared_t": float(t[-1]), "at_fall": _state_at(n - 1, plan_stance, loaded, feet, com),
                  "first_contact": None, "at_first_contact": None}
     if contacts:
-        k_contact = int(min(np.searchsorted(t, contacts[0][0]), n - 1))
-        first = first_contact(contacts, plan, float(contacts[0][0] - plan_t[k_contact]))
+        k_contact = tick_at(t, contacts[0][0])
+        first = first_contact(contacts, plan, t, plan_t)
         out["first_contact"] = {"t": first.t, "what": f"{first.leg or 'trunk'} {first.label}"}
         out["at_first_contact"] = _state_at(k_contact, plan_stance, loaded, feet, com)
         k0 = k_contact

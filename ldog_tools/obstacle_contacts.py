@@ -4,12 +4,15 @@ paper reports only pass/fail, to explain the failures).
 
 Input: the simulator's ground-truth contacts with obstacles (``SimState.obstacle_contacts``,
 or ``/ldog/obstacle_contacts`` in a bag; per tick: (robot link, z of the obstacle's surface normal)) and the plan, whose
-``stance_at`` gives each leg's planned phase. No ROS, no PyBullet.
+``stance_at`` gives each leg's planned phase at the controller's plan time (recorded per tick: it
+stands still while the controller waits for a late touch-down). No ROS, no PyBullet.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import numpy as np
 
 from msg_defs import contract
 
@@ -55,25 +58,37 @@ def face_of(normal_z: float) -> str:
     return "side" if abs(normal_z) <= FACE_NORMAL_TOLERANCE else "edge"
 
 
-def first_contact(contacts: list[tuple[float, tuple[tuple[str, float], ...]]], plan, plan_start: float
-                  ) -> FirstContact | None:
-    """The first tick's first contact (``contacts``: (t, ((link, normal z), ...)) in time order)."""
+def tick_at(t: np.ndarray, t_query: float) -> int:
+    """Index of the first tick of ``t`` at or after ``t_query`` (the last one if none)."""
+    return int(min(np.searchsorted(t, t_query), len(t) - 1))
+
+
+def plan_time_at(t: np.ndarray, plan_t: np.ndarray, t_query: float) -> float:
+    """The plan time at sim time ``t_query``, from the per-tick sim times ``t`` and plan times ``plan_t``."""
+    k = tick_at(t, t_query)
+    return float(plan_t[k] + (t_query - t[k]))
+
+
+def first_contact(contacts: list[tuple[float, tuple[tuple[str, float], ...]]], plan, t: np.ndarray,
+                  plan_t: np.ndarray) -> FirstContact | None:
+    """The first tick's first contact (``contacts``: (t, ((link, normal z), ...)) in time order);
+    the leg's phase from the plan at the plan time (``t``, ``plan_t`` per tick, ``plan_time_at``)."""
     if not contacts:
         return None
-    t, touching = contacts[0]
+    t_contact, touching = contacts[0]
     link, normal_z = touching[0]
     leg, part = link_part(link)
     face = face_of(normal_z)
     phase = ""
     if leg:
-        stance = plan.stance_at(t - plan_start) if plan is not None else None
+        stance = plan.stance_at(plan_time_at(t, plan_t, t_contact)) if plan is not None else None
         phase = "stance" if stance is None or stance[contract.LEGS.index(leg)] else "swing"
-    return FirstContact(float(t), leg, part, face, phase)
+    return FirstContact(float(t_contact), leg, part, face, phase)
 
 
-def obstacle_numbers(contacts: list, plan, plan_start: float, fell: bool, t_end: float) -> dict:
+def obstacle_numbers(contacts: list, plan, t: np.ndarray, plan_t: np.ndarray, fell: bool, t_end: float) -> dict:
     """The trial's obstacle figures (JSON-able): first contact, ticks in contact, the failure mode of a fall."""
-    first = first_contact(contacts, plan, plan_start)
+    first = first_contact(contacts, plan, t, plan_t)
     out: dict = {"obstacle_contact_ticks": len(contacts),
                  "obstacle_first_contact": None if first is None else f"{first.leg or TRUNK} {first.label}",
                  "obstacle_first_contact_s": None if first is None else first.t,

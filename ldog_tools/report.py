@@ -187,7 +187,7 @@ def compute_numbers(run: RunData) -> dict:
     if run.plan is not None:
         out.update(plan_tracking_numbers(run.plan, plan_t, feet, com))
     if len(run.t) and run.obstacle_contacts is not None:
-        out.update(obstacle_numbers(run.obstacle_contacts, run.plan, run.plan_start, run.fallen, float(run.t[-1])))
+        out.update(obstacle_numbers(run.obstacle_contacts, run.plan, run.t, plan_t, run.fallen, float(run.t[-1])))
     if run.fallen and len(run.t):
         out["fall_trace"] = fall_trace(run.t, plan_t, run.plan, feet, com, run.forces, run.obstacle_contacts or [],
                                        SimConfig().contact_threshold)

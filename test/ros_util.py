@@ -18,7 +18,7 @@ __all__ = ["GRACE_SECONDS", "VENV_BIN", "flushed", "flushed_count", "fresh_domai
 
 
 def fresh_domain_id() -> int:
-    """A ROS_DOMAIN_ID not used by another test of this session (or, likely, process)."""
+    """A ROS_DOMAIN_ID not used by another test of this pytest run (or, likely, process)."""
     return 1 + (os.getpid() * 7 + next(_domain_counter)) % (MAX_DOMAIN_ID - 1)
 
 

@@ -71,9 +71,9 @@ def test_no_obstacle_no_contacts_and_a_fall_is_classified():
     _, rec = _trial("LG-F/ID", 0.0)
     assert rec.obstacle_contacts == [] and rec.numbers["obstacle_contact_ticks"] == 0
     assert rec.numbers["failure_mode"] is None  # walking on
-    fell = obstacle_numbers([], rec.plan, rec.plan_start, True, 2.0)
+    fell = obstacle_numbers([], rec.plan, rec.t, rec.plan_times(), True, 2.0)
     assert fell["failure_mode"] == NO_CONTACT and fell["fall_after_contact_s"] is None
-    touched = obstacle_numbers([(1.5, (("lf_lower_leg", 0.0),))], rec.plan, rec.plan_start, True, 2.0)
+    touched = obstacle_numbers([(1.5, (("lf_lower_leg", 0.0),))], rec.plan, rec.t, rec.plan_times(), True, 2.0)
     assert touched["failure_mode"].startswith("shank on its side in ")
     assert touched["fall_after_contact_s"] == pytest.approx(0.5)
 

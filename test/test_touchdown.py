@@ -34,7 +34,7 @@ def _run(late_from: float, late_to: float, t_end: float = 1.0):
     for t in ts:
         s = wait.advance(t)
         awaiting = s >= 0.3 and t < late_to
-        wait.update(t, 0, True, awaiting, s - 0.3, False)
+        wait.update(t, 0, True, awaiting, s - 0.3)
         target, stance = wait.apply(_target(s), t)
         rows.append((s, wait.rate, target, stance.copy(), list(wait.late)))
     return ts, rows, wait
