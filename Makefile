@@ -79,7 +79,7 @@ reliability: setup
 	mkdir -p build && rm -f $(RELIABILITY_LOG)
 	LDOG_RELIABILITY_LOG=$(abspath $(RELIABILITY_LOG)) LDOG_SOAK_SECONDS=$(SOAK_SECONDS) \
 	  $(PY) -m pytest -q -m reliability test; status=$$?; \
-	  $(PY) -m ldog_tools.fault_report $(RELIABILITY_LOG); exit $$status
+	  $(PY) -m ldog_tools.faults.fault_report $(RELIABILITY_LOG); exit $$status
 
 bench: setup
 	$(PY) bench/run_all.py

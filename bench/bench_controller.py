@@ -20,9 +20,9 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
+from ldog_common.robot_model import load_robot
 from ldog_control.control_law import ControlLaw, ControllerConfig
 from ldog_control.inverse_dynamics import FloatingBaseID, reference_qr, stance_rows
-from ldog_control.robot_model import load_robot
 
 DEFAULT_TICKS = 20000
 WARMUP = 500

@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from ldog_tools.processes import NodeProcess, private_domain_id, ros_env
+from ldog_tools.bringup.processes import NodeProcess, private_domain_id, ros_env
 
 HERE = Path(__file__).parent
 REPEATS = 3
@@ -58,12 +58,12 @@ def inprocess(servo: str) -> float:
     """Sim seconds per wall second of the sim and controller cores in one loop (no ROS, no planner)."""
     from dataclasses import replace
 
+    from ldog_common.robot_model import load_robot
     from ldog_control.control_law import ControllerConfig
     from ldog_control.controller import WholeBodyController
-    from ldog_control.robot_model import load_robot
     from ldog_sim.physics import LittleDogSim
     from ldog_sim.sim_config import SimConfig
-    from ldog_tools.batch import default_controller_params
+    from ldog_tools.bringup.batch import default_controller_params
 
     config = ControllerConfig.from_params(default_controller_params() | {"servo": servo})
     robot = load_robot()

@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
 
-    from ldog_tools.record import Recorder, RecordOptions
+    from ldog_tools.recording.record import Recorder, RecordOptions
     from msg_defs.contract import JOINT_NAMES, sensor_qos
 
     args = sys.argv[1:] if argv is None else argv

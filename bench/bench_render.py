@@ -1,4 +1,4 @@
-"""Cost of the walk video (ldog_tools/video.py): seconds of rendering per second of sim time.
+"""Cost of the walk video (ldog_tools/analysis/video.py): seconds of rendering per second of sim time.
 
 The scene is an in-process walk (``batch.run_walk``, WALK_TIME s of sim time on the ``logs`` course
 with its unperceived box: terrain, obstacle, footholds and robot all in view). Per case, the median
@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.batch import run_walk
-from ldog_tools.video import SceneRenderer, VideoOptions, render_video, scene_from_record
+from ldog_tools.analysis.video import SceneRenderer, VideoOptions, render_video, scene_from_record
+from ldog_tools.bringup.batch import run_walk
 
 WALK_TIME = 6.0
 """s of sim time of the benchmark walk."""

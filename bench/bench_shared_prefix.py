@@ -1,6 +1,6 @@
 """Table I trials of one controller and seed at several heights: one shared walk to the reveal, or each alone.
 
-``ldog_tools.shared_prefix.run_trial_group`` walks the approach once and forks at the tick the
+``ldog_tools.experiments.shared_prefix.run_trial_group`` walks the approach once and forks at the tick the
 box enters the world; the trials alone (``run_trial``) walk it once each. Both give the same
 numbers (``test_shared_prefix``); this prints the CPU time of both, measured side by side in
 one run, alternating (the order swaps each round), with their ratio, and the control ticks
@@ -16,9 +16,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ldog_tools.experiment_config import ExperimentConfig
-from ldog_tools.experiment_trials import Trial, run_trial
-from ldog_tools.shared_prefix import run_trial_group
+from ldog_tools.experiments.experiment_config import ExperimentConfig
+from ldog_tools.experiments.experiment_trials import Trial, run_trial
+from ldog_tools.experiments.shared_prefix import run_trial_group
 
 CONTROLLER = "HG-PD"
 """Falls over every box within ~7 s: a short benchmark."""

@@ -1,7 +1,7 @@
 """Per-tick cost of an in-process Table I trial, stage by stage (no asserts; numbers vary with load).
 
 One trial (LG-F/ID, 1 cm obstacle, seed 0: it walks to the goal) is stepped the way
-``ldog_tools.batch.run_walk`` steps it, timing each stage of every tick: the plan sample,
+``ldog_tools.bringup.batch.run_walk`` steps it, timing each stage of every tick: the plan sample,
 the foot-target correction, the whole-body desired state (IK and rates), the control law
 (eq. 6 with the ID of eqs. 3-7) and the simulator step, of which PyBullet's own
 ``stepSimulation`` calls are the floor no Python change can remove. Prints medians (µs)
@@ -17,16 +17,16 @@ import time
 import numpy as np
 import pybullet as pb
 
+from ldog_common.robot_model import load_robot
 from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
 from ldog_control.desired_state import whole_body_desired
-from ldog_control.robot_model import load_robot
 from ldog_planner.node_keys import default_start_delay
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.batch import default_controller_params, initial_plan
-from ldog_tools.experiment_config import ExperimentConfig
-from ldog_tools.experiment_trials import Trial, trial_spec
+from ldog_tools.bringup.batch import default_controller_params, initial_plan
+from ldog_tools.experiments.experiment_config import ExperimentConfig
+from ldog_tools.experiments.experiment_trials import Trial, trial_spec
 
 DEFAULT_TICKS = 4000
 VARIANT = "LG-F/ID"

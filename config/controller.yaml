@@ -39,7 +39,7 @@ ldog_controller:
     onboard_kd_knee: 0.0523
     onboard_kf: 0.5
     # host: the gains tuned for a PD sampled every 2 ms across processes, with in-process walks
-    # (ldog_tools/batch.run_walk, flat, 0.4 m goal, 12 s, planner m_s 0.04) of HG-PD:
+    # (ldog_tools.bringup.batch.run_walk, flat, 0.4 m goal, 12 s, planner m_s 0.04) of HG-PD:
     #   kp/kd  8/0.03: 37 mm mean foothold error, does not get far;  12/0.03: 7.5 mm;
     #   16/0.03: 6.3 mm, min margin 22 mm (chosen);  16/0.02: 10 mm;  20/0.03: 22 mm;
     #   24/0.03: 21 mm;  16/0.04, 24/0.05, 40/0.05: unstable (falls / large errors).

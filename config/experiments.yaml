@@ -1,4 +1,4 @@
-# Defaults of `ldog_experiment` (ldog_tools/experiment_config.py validates every key).
+# Defaults of `ldog_experiment` (ldog_tools/experiments/experiment_config.py validates every key).
 # SI units (m, s, N s) unless a key says cm. Paper Sec. V; see docs/results.md "Experiments with servo: host".
 ldog_experiment:
   trial:
@@ -22,7 +22,7 @@ ldog_experiment:
     # 100 Hz host and the sim's on-board servo) or host (the whole torque every 2 ms); `--servo`.
     # It is part of each trial's spec: a result folder resumed with the other setting re-runs.
     servo: onboard
-    # time limit: the plan's end plus ldog_tools.batch.PLAN_END_MARGIN
+    # time limit: the plan's end plus ldog_tools.bringup.batch.PLAN_END_MARGIN
   variation:
     # Per-trial variation, drawn from the trial's seed (the same seed gives the same draws
     # to every controller and height: paired comparisons). Uniform half-ranges:

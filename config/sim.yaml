@@ -45,7 +45,7 @@ ldog_sim:
     wait_for_controller: true # hold tick 0 until the first command arrives
     tf_period: 0.02           # s, /tf (link poses for a viewer) every this long: 50 Hz; a whole multiple
                               # of control_period
-    # --- the ldog_sim node's safe stop (ldog_tools/fault_safety.py; not SimConfig) ---
+    # --- the ldog_sim node's safe stop (ldog_sim/safe_stop.py; not SimConfig) ---
     # After command_timeout without a command the last command fades out over safe_ramp_time
     # into joint damping -safe_damping_kd * qdot, clamped to +-safe_torque_limit.
     safe_damping_kd: 0.05     # N m s/rad (the controller's damping_kd)

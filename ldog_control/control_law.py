@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ldog_common.robot_model import RobotModel
 from ldog_control.inverse_dynamics import DIM_FOOT, FORCE_DISTRIBUTIONS, ID_METHODS, NUM_FEET, FloatingBaseID
-from ldog_control.robot_model import RobotModel
 from ldog_control.touchdown import TouchdownParams
 from msg_defs import contract
 from msg_defs.errors import ConfigError, check_choice, check_range

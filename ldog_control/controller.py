@@ -2,7 +2,7 @@
 
 ``WholeBodyController.step`` takes a measured state and returns the command with all its
 terms. The ``ldog_controller`` node only converts messages around it; the in-process
-walk runner (``ldog_tools/batch.py``) calls it directly, so both run the same code.
+walk runner (``ldog_tools/bringup/batch.py``) calls it directly, so both run the same code.
 
 Targets: with a plan, ``plan.sample(t - plan_start)``; without one, the stance the robot
 stood in at its first tick, optionally swaying sideways. Safety: a body tilted past
@@ -16,13 +16,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ldog_common.fastmath import rotation_rows, tilt_angle, unit_quaternion
+from ldog_common.robot_model import RobotModel, foot_positions
+from ldog_common.rotations import yaw_of, yaw_quaternion
+from ldog_common.task_space import TaskTarget
 from ldog_control.control_law import CommandTerms, ControlLaw, ControllerConfig, damping_command
 from ldog_control.desired_state import whole_body_desired
-from ldog_control.fastmath import rotation_rows, tilt_angle, unit_quaternion
 from ldog_control.foot_targets import FootTargets
-from ldog_control.heading_blend import HeadingBlend, yaw_of, yaw_quaternion
-from ldog_control.robot_model import RobotModel, foot_positions
-from ldog_control.task_space import TaskTarget
+from ldog_control.heading_blend import HeadingBlend
 from ldog_control.touchdown import TouchdownWait
 from msg_defs.errors import LdogError
 from msg_defs.servo_command import ServoCommand

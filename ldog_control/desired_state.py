@@ -24,10 +24,10 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
-from ldog_control.fastmath import cross3, rotation_rows, transpose_times, unit_quaternion
+from ldog_common.fastmath import cross3, rotation_rows, transpose_times, unit_quaternion
+from ldog_common.robot_model import RobotModel
+from ldog_common.task_space import TaskTarget
 from ldog_control.leg_ik import LegIK
-from ldog_control.robot_model import RobotModel
-from ldog_control.task_space import TaskTarget
 from msg_defs import contract
 from msg_defs.errors import MessageError
 

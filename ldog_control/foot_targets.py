@@ -53,7 +53,7 @@ from collections import deque
 
 import numpy as np
 
-from ldog_control.task_space import TaskTarget
+from ldog_common.task_space import TaskTarget
 
 ANCHOR_MIN_FORCE = 1.0
 """A stance foot counts as on the ground for anchoring when its measured force exceeds this (N)."""

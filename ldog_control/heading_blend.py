@@ -24,34 +24,9 @@ import math
 
 import numpy as np
 
+from ldog_common.rotations import quat_multiply, wrap_angle, yaw_of, yaw_quaternion
+from ldog_common.task_space import TaskTarget
 from ldog_control.foot_targets import quintic_fade
-from ldog_control.task_space import TaskTarget
-
-
-def yaw_of(quat_xyzw) -> float:
-    """ZYX yaw (rad) of the rotation ``quat_xyzw`` (x, y, z, w)."""
-    x, y, z, w = (float(c) for c in quat_xyzw)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def wrap_angle(a: float) -> float:
-    """``a`` wrapped to [-π, π)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def yaw_quaternion(yaw: float) -> np.ndarray:
-    """(x, y, z, w) of a rotation by ``yaw`` about world z."""
-    return np.array([0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)])
-
-
-def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a ⊗ b of (x, y, z, w) quaternions."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw,
-                     aw * bw - ax * bx - ay * by - az * bz])
 
 
 def turned(target: TaskTarget, delta: float, d_delta: float, dd_delta: float) -> TaskTarget:
@@ -63,7 +38,7 @@ def turned(target: TaskTarget, delta: float, d_delta: float, dd_delta: float) ->
     alpha = rz(target.alpha_W) + np.array([-d_delta * omega[1], d_delta * omega[0], dd_delta])
     omega[2] += d_delta
     return TaskTarget.trusted(target.t, target.p_W_body, target.v_W_body, target.a_W_body,
-                              _quat_multiply(yaw_quaternion(delta), target.quat_WB), omega, alpha,
+                              quat_multiply(yaw_quaternion(delta), target.quat_WB), omega, alpha,
                               target.p_W_feet, target.v_W_feet, target.a_W_feet, target.stance)
 
 

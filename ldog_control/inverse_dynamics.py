@@ -72,7 +72,7 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
-from ldog_control.robot_model import RobotModel
+from ldog_common.robot_model import FootJacobians, RobotModel
 from msg_defs import contract
 
 NUM_FEET = len(contract.LEGS)
@@ -138,37 +138,6 @@ class _StancePlan:
     rhs: np.ndarray = field(repr=False)
     lu: object = field(repr=False)
     qr_work: np.ndarray = field(repr=False)
-
-
-class FootJacobians:
-    """The four feet's 3-row translational Jacobians stacked (12, 18), LOCAL_WORLD_ALIGNED.
-
-    Row block i belongs to foot i (contract order); in its joint columns only leg i's are
-    non-zero, so ``J[:, 6:]`` is block diagonal with the legs' 3×3 J_f. Computed with one
-    ``computeJointJacobians`` and pinocchio's stacked constraint Jacobian of 3D point
-    contacts at the foot frames (cheaper than four ``getFrameJacobian`` calls).
-    """
-
-    def __init__(self, robot: RobotModel, data: pin.Data) -> None:
-        model = robot.model
-        self._model, self._data = model, data
-        self._cmodels = pin.StdVec_RigidConstraintModel()
-        self._cdatas = pin.StdVec_RigidConstraintData()
-        for fid in robot.foot_frames:
-            frame = model.frames[fid]
-            cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_3D, model, frame.parentJoint,
-                                          frame.placement, pin.LOCAL_WORLD_ALIGNED)
-            self._cmodels.append(cm)
-            self._cdatas.append(cm.createData())
-        self._pairs = tuple(zip(self._cmodels, self._cdatas, strict=True))
-
-    def __call__(self, q: np.ndarray) -> np.ndarray:
-        """J at q (runs the kinematics on the shared Data)."""
-        model, data = self._model, self._data
-        pin.computeJointJacobians(model, data, q)
-        for cm, cd in self._pairs:
-            cm.calc(model, data, cd)  # foot placements, which the stacked Jacobian reads
-        return pin.getConstraintsJacobian(model, data, self._cmodels, self._cdatas)
 
 
 def stance_rows(stance: np.ndarray) -> np.ndarray:

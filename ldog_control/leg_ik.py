@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ldog_control.robot_model import RobotModel
+from ldog_common.robot_model import RobotModel
+from ldog_common.rotations import wrap_angle
 from msg_defs import contract
 from msg_defs.errors import ModelError
 
@@ -32,7 +33,10 @@ REACH_EPS = 1e-12
 
 
 @dataclass(frozen=True)
-class LegGeometry:
+class LegChain:
+    """One leg's kinematic chain for the closed-form IK: roll joint at ``r_roll`` in B, pitch offset
+    ``w``, thigh ``L1``, knee-to-foot (``b_x``, ``b_z``) and the joint limits (module docstring)."""
+
     r_roll: tuple[float, float, float]
     w: float
     L1: float
@@ -48,7 +52,7 @@ class LegGeometry:
         return b2, math.sqrt(b2), math.atan2(-self.b_z, self.b_x)
 
 
-def leg_geometries(robot: RobotModel) -> tuple[LegGeometry, ...]:
+def leg_chains(robot: RobotModel) -> tuple[LegChain, ...]:
     """Each leg's geometry from the model; ModelError if the chain is not roll-pitch-pitch."""
     model = robot.model
     out = []
@@ -63,18 +67,14 @@ def leg_geometries(robot: RobotModel) -> tuple[LegGeometry, ...]:
         if abs(pitch[0]) + abs(pitch[2]) + abs(knee[0]) + abs(knee[1]) + abs(foot[1]) > 1e-12:
             raise ModelError(f"leg {leg} has offsets the closed-form IK does not model")
         s = robot.leg_q_slices[i]
-        out.append(LegGeometry(tuple(model.jointPlacements[ids[0]].translation.tolist()), float(pitch[1]),
+        out.append(LegChain(tuple(model.jointPlacements[ids[0]].translation.tolist()), float(pitch[1]),
                                float(-knee[2]), float(foot[0]), float(foot[2]),
                                tuple(robot.lower_limit[s.start - 7:s.stop - 7].tolist()),
                                tuple(robot.upper_limit[s.start - 7:s.stop - 7].tolist())))
     return tuple(out)
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def solve_leg(g: LegGeometry, p_B, guess) -> tuple[float, float, float] | None:
+def solve_leg(g: LegChain, p_B, guess) -> tuple[float, float, float] | None:
     """Joint angles of one leg placing its foot at ``p_B`` (in B), nearest ``guess``.
 
     Plain floats throughout: on 3-vectors numpy's per-call cost would be most of the time.
@@ -90,7 +90,7 @@ def solve_leg(g: LegGeometry, p_B, guess) -> tuple[float, float, float] | None:
     (lo1, lo2, lo3), (hi1, hi2, hi3) = g.lower, g.upper
     g1, g2, g3 = guess[0], guess[1], guess[2]
     best, best_cost = None, math.inf
-    for t1 in (_wrap(phi + d1), _wrap(phi - d1)):
+    for t1 in (wrap_angle(phi + d1), wrap_angle(phi - d1)):
         if not lo1 <= t1 <= hi1:
             continue
         c1, s1 = math.cos(t1), math.sin(t1)
@@ -101,7 +101,7 @@ def solve_leg(g: LegGeometry, p_B, guess) -> tuple[float, float, float] | None:
         if abs(r) > 1.0 + REACH_EPS:
             continue
         asn = math.asin(max(-1.0, min(1.0, r)))
-        for t3 in (_wrap(asn - gamma), _wrap(math.pi - asn - gamma)):
+        for t3 in (wrap_angle(asn - gamma), wrap_angle(math.pi - asn - gamma)):
             if not lo3 <= t3 <= hi3:
                 continue
             c3, s3 = math.cos(t3), math.sin(t3)
@@ -121,7 +121,7 @@ class LegIK:
 
     def __init__(self, robot: RobotModel) -> None:
         self.robot = robot
-        self.legs = leg_geometries(robot)
+        self.legs = leg_chains(robot)
 
     def solve(self, p_B_feet: np.ndarray | list, q_guess: np.ndarray | None = None) -> tuple[np.ndarray | None, int]:
         """(joint angles (12,), -1) or (None, index of the first leg without a solution)."""

@@ -27,16 +27,17 @@ from ldog_msgs.msg import ControllerDiagnostics, RobotState, TorqueCommand
 from ldog_msgs.msg import WalkPlan as WalkPlanMsg
 from rclpy.node import Node
 
+from ldog_common.plan_msg import plan_from_msg
+from ldog_common.robot_model import load_robot
 from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import TickOutput, WholeBodyController
 from ldog_control.node_keys import NODE_KEYS
-from ldog_control.robot_model import load_robot
-from ldog_planner.plan_msg import plan_from_msg
 from msg_defs import contract, convert
 from msg_defs.errors import MessageError, check_range
 from msg_defs.node_params import declare_from_config
 from msg_defs.runner import log_final, run_node
 
+DESCRIPTION = "The host controller: plan sampling, floating-base inverse dynamics, servo commands."
 NODE_NAME = "ldog_controller"
 SAFETY_CHECK_PERIOD = 0.05
 LOG_THROTTLE = 1.0
@@ -204,5 +205,5 @@ class ControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(NODE_NAME, ControllerNode, args)
+    return run_node(NODE_NAME, ControllerNode, args, DESCRIPTION, "controller")
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ldog_control.task_space import TaskTarget
+from ldog_common.task_space import TaskTarget
 from msg_defs.errors import ConfigError, check_range
 
 MAX_GRACE = 0.5

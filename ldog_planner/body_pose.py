@@ -30,8 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ldog_planner.kinematics import LegGeometry, rotation_zyx, yaw_matrix
-from ldog_planner.splines import PiecewisePolynomial, hermite_quintic, stack
+from ldog_common.rotations import rotation_zyx, yaw_matrix
+from ldog_common.splines import PiecewisePolynomial, hermite_quintic, stack
+from ldog_planner.kinematics import LegGeometry
 from msg_defs.errors import PlanningError, check_range
 from msg_defs.params import FromParams
 

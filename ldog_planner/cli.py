@@ -70,7 +70,7 @@ def _load_map(args) -> HeightMap:
     from msg_defs.errors import check_choice
 
     check_choice("--course", args.course, COURSES)
-    from ldog_sim.terrain import course_height_map
+    from ldog_common.terrain import course_height_map
 
     return course_height_map(args.course, MAP_RESOLUTION)
 

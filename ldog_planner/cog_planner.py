@@ -76,9 +76,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ldog_common.rotations import yaw_matrix
+from ldog_common.splines import PiecewisePolynomial, hermite_quintic, knot_derivatives
 from ldog_planner.footholds import FootholdPlan
-from ldog_planner.kinematics import LegGeometry, yaw_matrix
-from ldog_planner.splines import PiecewisePolynomial, hermite_quintic, knot_derivatives
+from ldog_planner.kinematics import LegGeometry
 from msg_defs import contract
 from msg_defs.errors import PlanningError, check_choice, check_range
 from msg_defs.params import FromParams

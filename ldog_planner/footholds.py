@@ -49,8 +49,9 @@ from itertools import pairwise
 
 import numpy as np
 
+from ldog_common.rotations import rotation_zyx, yaw_matrix
 from ldog_planner.body_pose import BodyParams, attitude_of, feet_plane, plane_height_of
-from ldog_planner.kinematics import LegGeometry, rotation_zyx, yaw_matrix
+from ldog_planner.kinematics import LegGeometry
 from msg_defs import contract
 from msg_defs.errors import ConfigError, PlanningError, check_range
 from msg_defs.height_map import HeightMap

@@ -16,11 +16,11 @@ search use it); joint limits are checked against the whole-body IK in the course
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ldog_common.rotations import rotation_zyx
 from msg_defs import contract
 from msg_defs.errors import ConfigError
 
@@ -87,52 +87,12 @@ class LegGeometry:
         return np.maximum(0.0, np.maximum(d - max_fraction * self.leg_length, min_fraction * self.leg_length - d))
 
 
-def rotation_zyx(yaw, pitch, roll) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll), vectorised over broadcast angle arrays: (..., 3, 3).
-
-    Three plain floats (the per-tick path of ``WalkPlan.sample``) take scalar math, which is
-    several times cheaper than the broadcast and gives the same numbers.
-    """
-    if isinstance(yaw, float | int) and isinstance(pitch, float | int) and isinstance(roll, float | int):
-        return np.array(rotation_zyx_rows(yaw, pitch, roll))
-    y, p, r = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (yaw, pitch, roll)))
-    cy, sy, cp, sp, cr, sr = np.cos(y), np.sin(y), np.cos(p), np.sin(p), np.cos(r), np.sin(r)
-    R = np.empty(y.shape + (3, 3))
-    R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
-    R[..., 1, 0], R[..., 1, 1], R[..., 1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
-    R[..., 2, 0], R[..., 2, 1], R[..., 2, 2] = -sp, cp * sr, cp * cr
-    return R
-
-
-def rotation_zyx_rows(yaw: float, pitch: float, roll: float) -> tuple[tuple[float, float, float], ...]:
-    """The rows of ``rotation_zyx`` for scalar angles, as floats."""
-    cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
-    cr, sr = math.cos(roll), math.sin(roll)
-    return ((cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
-            (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
-            (-sp, cp * sr, cp * cr))
-
-
-def quaternion_zyx(yaw: float, pitch: float, roll: float) -> np.ndarray:
-    """Unit quaternion (x, y, z, w) of ``rotation_zyx(yaw, pitch, roll)`` (scalar angles)."""
-    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
-    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
-    return np.array([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy,
-                     cr * cp * cy + sr * sp * sy])
-
-
-def yaw_matrix(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 @functools.cache
 def leg_geometry() -> LegGeometry:
     """Geometry of the nominal posture from the URDF model (computed once)."""
     import pinocchio as pin
 
-    from ldog_control.robot_model import load_robot
+    from ldog_common.robot_model import load_robot
 
     robot = load_robot()
     model, data = robot.model, robot.data()

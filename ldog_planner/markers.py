@@ -6,7 +6,7 @@ import numpy as np
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ldog_planner.plan import WalkPlan
+from ldog_common.walk_plan import WalkPlan
 from msg_defs import contract, convert
 
 NAMESPACE = "ldog_plan"

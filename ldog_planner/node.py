@@ -21,11 +21,12 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from ldog_control.robot_model import foot_positions, load_robot
+from ldog_common.plan_msg import plan_to_msg
+from ldog_common.robot_model import foot_positions, load_robot
+from ldog_common.walk_plan import WalkPlan
 from ldog_planner.markers import plan_markers
 from ldog_planner.node_keys import NODE_KEYS
-from ldog_planner.plan import PLANNERS, PlannerParams, WalkPlan, make_plan
-from ldog_planner.plan_msg import plan_to_msg
+from ldog_planner.plan import PLANNERS, PlannerParams, make_plan
 from msg_defs import contract, convert
 from msg_defs.errors import ConfigError, MessageError, PlanningError, check_choice, check_range
 from msg_defs.height_map import HeightMap as CoreHeightMap
@@ -33,6 +34,7 @@ from msg_defs.latched import LatchedPublisher
 from msg_defs.node_params import declare_from_config
 from msg_defs.runner import run_node
 
+DESCRIPTION = "The walk planner: footholds, COG path and swings from the height map; publishes the plan."
 NODE_NAME = "ldog_planner"
 MAX_START_DELAY = 60.0
 WAITING_LOG_PERIOD = 5.0
@@ -150,4 +152,4 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(NODE_NAME, PlannerNode, args)
+    return run_node(NODE_NAME, PlannerNode, args, DESCRIPTION, "planner")

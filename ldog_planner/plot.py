@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ldog_planner.plan import WalkPlan
+from ldog_common.walk_plan import WalkPlan
 from msg_defs import contract
 from msg_defs.height_map import HeightMap
 

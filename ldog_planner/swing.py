@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ldog_planner.splines import PiecewisePolynomial, hermite_quintic
+from ldog_common.splines import PiecewisePolynomial, hermite_quintic
 from msg_defs.errors import check_range
 from msg_defs.height_map import HeightMap
 from msg_defs.params import FromParams

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ldog_control.fastmath import rotation_rows, times, transpose_times, unit_quaternion
+from ldog_common.fastmath import rotation_rows, times, transpose_times, unit_quaternion
 
 
 def quat_to_matrix(quat_xyzw) -> np.ndarray:

@@ -21,7 +21,7 @@ Safe stop: when no command comes within ``command_timeout`` (wall clock) the
 tick is stepped with a safe command: the last command fading into torque-limited joint
 damping (no spike; the fade clock runs while no command comes, so one lost message steps
 with the held command). A held pure torque command fades per tick here
-(``ldog_tools/fault_safety.py``); any other is handed to the servo with ``fade``, which fades
+(``ldog_sim/safe_stop.py``); any other is handed to the servo with ``fade``, which fades
 it every servo period (its PD and force loops keep running at the measured state) until a
 new command is applied. Every such tick is a missed command (``SimStatus.missed_commands``).
 After ``FREE_RUN_AFTER_MISSES`` in a row the controller counts as gone and the sim keeps
@@ -51,10 +51,10 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from ldog_sim.physics import LittleDogSim, SimState
+from ldog_sim.safe_stop import KEYS as SAFE_STOP_KEYS
+from ldog_sim.safe_stop import SafeStopParams, safe_torques
 from ldog_sim.scene import LinkFrames, height_colors, terrain_triangles
 from ldog_sim.sim_config import RANGES, SimConfig
-from ldog_tools import fault_safety
-from ldog_tools.fault_safety import SafeStopParams
 from msg_defs import contract, convert, viz
 from msg_defs.errors import MessageError
 from msg_defs.latched import LatchedPublisher
@@ -63,6 +63,7 @@ from msg_defs.resources import urdf_path
 from msg_defs.runner import log_final, run_node
 from msg_defs.servo_command import ServoCommand
 
+DESCRIPTION = "The simulated LittleDog: PyBullet physics, the on-board servo, sensors and the safe stop."
 NODE_NAME = "ldog_sim"
 WAITING_REPUBLISH_PERIOD = 0.1
 """While waiting for the first command, tick 0 is published again this often (s)."""
@@ -85,7 +86,7 @@ class SimNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         values = declare_from_config(self, "sim", RANGES)
-        self.safe_params = SafeStopParams.from_params({k: values.pop(k) for k in fault_safety.KEYS})
+        self.safe_params = SafeStopParams.from_params({k: values.pop(k) for k in SAFE_STOP_KEYS})
         self.config = SimConfig.from_params(values)
         self.sim = LittleDogSim(self.config)
         self.done = False
@@ -277,7 +278,7 @@ class SimNode(Node):
         """Set up one safe-stop tick: the faded held torque, or the held servo command (faded by the servo)."""
         if self._fade is None:
             elapsed = (self.state.tick - self._safe_since_tick) * self.config.control_period
-            self._command = fault_safety.safe_torques(self._tau_held, self.state.v[6:], elapsed, self.safe_params)
+            self._command = safe_torques(self._tau_held, self.state.v[6:], elapsed, self.safe_params)
 
     def _safe_tick(self) -> None:
         """One tick of the safe stop without a command (lockstep mode)."""
@@ -391,4 +392,4 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(NODE_NAME, SimNode, args)
+    return run_node(NODE_NAME, SimNode, args, DESCRIPTION, "sim")

@@ -21,13 +21,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pybullet as pb
 
-from ldog_control.fastmath import tilt_angle
-from ldog_control.heading_blend import yaw_quaternion
-from ldog_control.robot_model import RobotModel, load_robot
+from ldog_common.fastmath import tilt_angle
+from ldog_common.robot_model import RobotModel, load_robot
+from ldog_common.rotations import yaw_quaternion
+from ldog_common.terrain import Box, Course, Field, Log, load_course, obstacle
 from ldog_sim.conversions import BulletBaseState, bullet_to_pin_with_rotation, pin_to_bullet
 from ldog_sim.servo import OnboardServo
 from ldog_sim.sim_config import SimConfig
-from ldog_sim.terrain import Box, Course, Field, Log, load_course, obstacle
 from msg_defs import contract
 from msg_defs.errors import SimulationError
 from msg_defs.height_map import HeightMap

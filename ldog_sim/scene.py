@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ldog_control.robot_model import RobotModel
+from ldog_common.robot_model import RobotModel
 from msg_defs import contract
 from msg_defs.height_map import HeightMap
 

@@ -29,7 +29,7 @@ latency model, which describe the host's view through the robot's sensing chain)
 
 Safe stop (``fade``): with (t_lost, ramp_time, damping_kd, torque_limit) the servo fades its
 command into torque-limited damping, u = w u_servo + (1 − w) clip(−k_d q̇, ±τ_max),
-w = max(0, 1 − (t − t_lost) / ramp_time); ``ldog_tools.fault_safety`` fades a held torque command
+w = max(0, 1 − (t − t_lost) / ramp_time); ``ldog_sim.safe_stop`` fades a held torque command
 per tick with the same two functions.
 
 Pure core: no rclpy. Units SI; joint and foot order per ``msg_defs.contract``.
@@ -39,8 +39,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ldog_control.inverse_dynamics import FootJacobians
-from ldog_control.robot_model import RobotModel
+from ldog_common.robot_model import FootJacobians, RobotModel
 from msg_defs import contract
 from msg_defs.servo_command import ServoCommand
 

@@ -116,7 +116,7 @@ class SimConfig:
     tf_period: float = 0.02
 
     def __post_init__(self) -> None:
-        from ldog_sim.terrain import course_names
+        from ldog_common.terrain import course_names
 
         check_choice("course", self.course, course_names())
         check_choice("mode", self.mode, MODES)

@@ -1,1 +1,2 @@
-"""Tools of the ldog stack: bag recording and replay, scripted runs, reports."""
+"""Tools of the ldog stack, one subpackage per concern (each imports only the ones before it):
+``recording`` and ``faults``, then ``analysis``, then ``bringup``, then ``experiments``."""

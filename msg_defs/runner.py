@@ -19,6 +19,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from msg_defs.errors import LdogError
+from msg_defs.resources import node_parameters
 
 SPIN_TIMEOUT = 0.1
 """Longest wait (s) between checks of the stop condition."""
@@ -52,8 +53,41 @@ def spin_until(nodes: Sequence[Node], done: Callable[[], bool], executor: Events
             executor.remove_node(node)
 
 
-def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Entry-point body: init, build the node (config errors -> exit 2), spin, shut down."""
+HELP_FLAGS = ("-h", "--help")
+
+
+def wants_help(args: Sequence[str] | None) -> bool:
+    """True when ``-h``/``--help`` stands among a program's own arguments (before ``--ros-args``)."""
+    argv = list(sys.argv[1:] if args is None else args)
+    own = argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv
+    return any(a in HELP_FLAGS for a in own)
+
+
+def node_usage(program: str, description: str, config_file: str) -> str:
+    """Usage of a node's entry point: how to set parameters, and each one's default."""
+    params = node_parameters(config_file, program)
+    width = max(len(name) for name in params)
+    lines = [f"usage: {program} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] [-r FROM:=TO ...]]",
+             "", description, "",
+             f"parameters (defaults from config/{config_file}.yaml, section '{program}: ros__parameters:'):"]
+    lines += [f"  {name:<{width}}  {value!r}" for name, value in params.items()]
+    return "\n".join(lines)
+
+
+def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None = None,
+             description: str = "", config_file: str | None = None) -> int:
+    """Entry-point body: init, build the node (config errors -> exit 2), spin, shut down.
+
+    ``-h``/``--help`` prints the usage (with the parameters of ``config/<config_file>.yaml``)
+    and returns 0 without starting ROS."""
+    if wants_help(args):
+        try:
+            print(node_usage(program, description, config_file) if config_file else
+                  f"usage: {program} [-h] [--ros-args ...]\n\n{description}")
+        except LdogError as exc:
+            print(f"{program}: error: {exc}", file=sys.stderr)
+            return EXIT_CONFIG
+        return EXIT_OK
     try:
         rclpy.init(args=args)
     except RCLError as exc:  # e.g. a malformed --params-file: one line, not a traceback

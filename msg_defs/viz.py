@@ -88,7 +88,7 @@ def terrain_markers(stamp: Time, vertices: np.ndarray, colors: np.ndarray) -> Ma
 
 
 def obstacle_markers(stamp: Time, boxes) -> MarkerArray:
-    """The unperceived obstacles (``ldog_sim.terrain.Box``, ground truth) as cubes; with none, a DELETEALL
+    """The unperceived obstacles (``ldog_common.terrain.Box``, ground truth) as cubes; with none, a DELETEALL
     of the namespace (so the latched topic always has a message and a viewer clears an old one)."""
     markers = []
     for mid, box in enumerate(boxes):

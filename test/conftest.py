@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ldog_control.robot_model import load_robot
+from ldog_common.robot_model import load_robot
 
 
 @pytest.fixture(scope="session")

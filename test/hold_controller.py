@@ -15,7 +15,7 @@ import numpy as np
 from ldog_msgs.msg import RobotState, TorqueCommand
 from rclpy.node import Node
 
-from ldog_control.robot_model import load_robot
+from ldog_common.robot_model import load_robot
 from msg_defs import contract, convert
 from msg_defs.runner import run_node
 from msg_defs.servo_command import ServoCommand

@@ -8,8 +8,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ldog_tools.bag import BagError, BagReader
-from ldog_tools.processes import GRACE_SECONDS, MAX_DOMAIN_ID, VENV_BIN, NodeProcess, ros_env
+from ldog_tools.bringup.processes import GRACE_SECONDS, MAX_DOMAIN_ID, VENV_BIN, NodeProcess, ros_env
+from ldog_tools.recording.bag import BagError, BagReader
 
 _domain_counter = itertools.count()
 LOG_TAIL_CHARS = 3000

@@ -1,4 +1,4 @@
-"""ldog_tools.bag without a ROS graph: definitions, writer, metadata.yaml, tolerant reader."""
+"""ldog_tools.recording.bag without a ROS graph: definitions, writer, metadata.yaml, tolerant reader."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from mcap.writer import Writer
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import serialize_message
 
-from ldog_tools import bag
-from ldog_tools.bag import BagError, BagReader, BagWriter, message_definition_text
+from ldog_tools.recording import bag
+from ldog_tools.recording.bag import BagError, BagReader, BagWriter, message_definition_text
 from msg_defs.contract import JOINT_NAMES, TOPICS, latched_qos, sensor_qos
 
 T0 = 1_700_000_000_000_000_000

@@ -12,10 +12,10 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
 from ldog_control.control_law import VARIANT_NAMES
-from ldog_tools.bag import BagMessage, BagReader, BagWriter, message_class
-from ldog_tools.check_controller import CheckResult, check_controller
-from ldog_tools.replay import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, main
-from ldog_tools.walk import BAG_DIR, WalkOptions, walk
+from ldog_tools.bringup.walk import BAG_DIR, WalkOptions, walk
+from ldog_tools.recording.bag import BagMessage, BagReader, BagWriter, message_class
+from ldog_tools.recording.check_controller import CheckResult, check_controller
+from ldog_tools.recording.replay import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, main
 from msg_defs import contract, convert
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -12,7 +12,7 @@ import pytest
 import ros_util
 from ldog_msgs.msg import ControllerDiagnostics, SimStatus
 
-from ldog_tools.walk import controller_config
+from ldog_tools.bringup.walk import controller_config
 from msg_defs import contract
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

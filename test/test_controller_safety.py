@@ -7,10 +7,10 @@ import pytest
 import ros_util
 from ldog_msgs.msg import ControllerDiagnostics, RobotState, TorqueCommand
 
+from ldog_common.robot_model import foot_positions
+from ldog_common.task_space import TaskTarget
 from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
-from ldog_control.robot_model import foot_positions
-from ldog_control.task_space import TaskTarget
 from msg_defs import contract, convert
 
 TIMEOUT = 60.0

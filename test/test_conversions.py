@@ -7,7 +7,7 @@ import pinocchio as pin
 import pybullet as pb
 import pytest
 
-from ldog_control.robot_model import build_pin_model, make_robot_model
+from ldog_common.robot_model import build_pin_model, make_robot_model
 from ldog_sim.conversions import (
     BulletBaseState,
     bullet_to_pin,

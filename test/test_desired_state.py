@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from ldog_common.task_space import TaskTarget
 from ldog_control.desired_state import UnreachableTargetError, whole_body_desired
-from ldog_control.task_space import TaskTarget
 from msg_defs.errors import MessageError
 
 IK_MATCH_TOL = 1e-6

@@ -19,12 +19,12 @@ import pinocchio as pin
 import pytest
 
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.experiment import main
-from ldog_tools.experiment_config import CM, ExperimentConfig
-from ldog_tools.experiment_tables import TABLE1_COLUMNS
-from ldog_tools.experiment_trials import Trial, trial_spec
-from ldog_tools.metrics import feedforward_share
-from ldog_tools.model_error import perturbed_robot
+from ldog_tools.analysis.metrics import feedforward_share
+from ldog_tools.experiments.experiment import main
+from ldog_tools.experiments.experiment_config import CM, ExperimentConfig
+from ldog_tools.experiments.experiment_tables import TABLE1_COLUMNS
+from ldog_tools.experiments.experiment_trials import Trial, trial_spec
+from ldog_tools.experiments.model_error import perturbed_robot
 from msg_defs.errors import ConfigError
 from msg_defs.resources import config_path
 
@@ -38,8 +38,8 @@ AFTER_FALL_TIME = 0.5
 
 
 def _run(*args: str) -> str:
-    done = subprocess.run([sys.executable, "-m", "ldog_tools.experiment", *args], capture_output=True, text=True,
-                          timeout=SWEEP_TIMEOUT, check=False)
+    done = subprocess.run([sys.executable, "-m", "ldog_tools.experiments.experiment", *args], capture_output=True,
+                          text=True, timeout=SWEEP_TIMEOUT, check=False)
     assert done.returncode == 0, done.stderr[-2000:]
     return done.stdout
 
@@ -159,7 +159,7 @@ def test_findings_mg_pd_walks_with_the_onboard_servo(cfg, tmp_path):
     flat ground, 8 evaluation seeds): with the on-board servo (HG K_P 48, MG 24) MG-PD reaches the
     goal in 8 of 8; with ``servo: host`` (the whole torque every 2 ms, HG K_P 16, MG 8) in 0 of 8,
     its stance bounces. Seed 0 of both, the same Table I trial."""
-    from ldog_tools.experiment_trials import run_trial
+    from ldog_tools.experiments.experiment_trials import run_trial
 
     trial = Trial("table1", "MG-PD", 0, height_cm=0.0)
     runs = {servo: run_trial(trial, replace(cfg, trial=replace(cfg.trial, servo=servo)), tmp_path / servo, bags=False)
@@ -208,7 +208,7 @@ def test_variation_is_paired_and_in_range(cfg):
         assert 0.0 < abs(s["sim"]["start_yaw"]) <= v.start_yaw_jitter
         assert s["goal"][0] == pytest.approx(g.obstacle_x + g.body_length + g.goal_margin)
     # the front feet start `approach` (within the jitters) before the obstacle's near edge
-    from ldog_tools.experiment_trials import front_foot_offset
+    from ldog_tools.experiments.experiment_trials import front_foot_offset
 
     gap = a["sim"]["obstacle_x"] - 0.025 - (a["sim"]["start_x"] + front_foot_offset())
     assert abs(gap - g.approach) <= v.obstacle_x_jitter + v.start_x_jitter + 1e-12
@@ -228,8 +228,8 @@ def test_sim_params_reach_every_trial_and_only_what_they_name(cfg):
 def test_table1_swing_clearance_reaches_both_runners_and_only_table1(cfg):
     """Table I walks swing over the box (table1.swing_clearance); other experiments keep the
     planner's default. The in-process runner and the ROS planner node get the same value."""
-    from ldog_tools.batch import default_planner_params, planner_params_with
-    from ldog_tools.walk import WalkOptions
+    from ldog_tools.bringup.batch import default_planner_params, planner_params_with
+    from ldog_tools.bringup.walk import WalkOptions
 
     clearance = cfg.table1.swing_clearance
     assert clearance != default_planner_params().swing.clearance  # else this test proves nothing

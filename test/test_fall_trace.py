@@ -1,12 +1,12 @@
-"""The fall trace (``ldog_tools.fall_trace``) against geometry computed another way and synthetic walks."""
+"""The fall trace (``ldog_tools.analysis.fall_trace``) against geometry computed another way and synthetic walks."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from ldog_tools.fall_trace import MISMATCH_TIME, convex_hull_2d, fall_trace, first_mismatch, support_margin
-from ldog_tools.metrics import signed_distances_to_triangles
+from ldog_tools.analysis.fall_trace import MISMATCH_TIME, convex_hull_2d, fall_trace, first_mismatch, support_margin
+from ldog_tools.analysis.metrics import signed_distances_to_triangles
 
 SQUARE = np.array([[1.0, 1.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])  # unit square, vertices out of order
 

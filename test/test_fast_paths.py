@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ldog_control.fastmath import cross3, rotation_rows, transpose_times, unit_quaternion
-from ldog_control.task_space import TRUSTED_FIELDS, TaskTarget
-from ldog_planner.kinematics import rotation_zyx
+from ldog_common.fastmath import cross3, rotation_rows, transpose_times, unit_quaternion
+from ldog_common.rotations import rotation_zyx
+from ldog_common.task_space import TRUSTED_FIELDS, TaskTarget
+from ldog_common.terrain import course_height_map
 from ldog_planner.plan import make_plan
-from ldog_sim.terrain import course_height_map
-from ldog_tools.batch import default_planner_params
+from ldog_tools.bringup.batch import default_planner_params
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +49,8 @@ def test_float_rotation_helpers_equal_numpy_and_pinocchio(rng):
 def test_leg_jacobian_lu_solves_and_gives_each_legs_determinant(rng):
     import pinocchio as pin
 
+    from ldog_common.robot_model import load_robot
     from ldog_control.desired_state import leg_jacobian_lu
-    from ldog_control.robot_model import load_robot
 
     robot = load_robot()
     data = robot.data()
@@ -67,9 +67,9 @@ def test_leg_jacobian_lu_solves_and_gives_each_legs_determinant(rng):
         b = rng.normal(size=12)
         np.testing.assert_allclose(J @ lu.solve(b), b, atol=1e-9)
     # a stretched leg (foot on the line through the hip pitch and knee axes): det J_f vanishes
-    from ldog_control.leg_ik import leg_geometries
+    from ldog_control.leg_ik import leg_chains
 
-    g = leg_geometries(robot)[0]
+    g = leg_chains(robot)[0]
     q = robot.q_nominal.copy()
     q[robot.leg_q_slices[0].start + 2] = np.arctan2(-g.b_x, g.b_z)  # R_y(θ3) (b_x, b_z) has no x part
     pin.computeJointJacobians(robot.model, data, q)
@@ -108,10 +108,10 @@ def test_plan_samples_would_pass_validation(steps_plan):
 
 
 def test_initial_plan_cache_returns_the_plan_make_plan_makes():
-    from ldog_control.robot_model import foot_positions, load_robot
+    from ldog_common.robot_model import foot_positions, load_robot
     from ldog_sim.physics import LittleDogSim
     from ldog_sim.sim_config import SimConfig
-    from ldog_tools.batch import initial_plan
+    from ldog_tools.bringup.batch import initial_plan
 
     robot = load_robot()
     with LittleDogSim(SimConfig(start_x=0.013), robot) as sim:
@@ -143,7 +143,7 @@ def test_one_noise_draw_per_tick_equals_one_normal_draw_per_channel():
 
 
 def test_times_and_tilt_angle_equal_numpy(rng):
-    from ldog_control.fastmath import tilt_angle, times
+    from ldog_common.fastmath import tilt_angle, times
 
     for _ in range(50):
         quat = rng.normal(size=4)

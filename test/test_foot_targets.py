@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ldog_common.task_space import TaskTarget
 from ldog_control.foot_targets import ANCHOR_MAX_SPEED, ANCHOR_MIN_FORCE, FootTargets, quintic_fade
-from ldog_control.task_space import TaskTarget
 
 DT = 0.002
 LOADED = 5.0 * ANCHOR_MIN_FORCE

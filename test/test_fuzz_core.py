@@ -20,7 +20,7 @@ from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
 from ldog_planner.plan import PlannerParams, make_plan
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.fault_report import CaseTally, record_row
+from ldog_tools.faults.fault_report import CaseTally, record_row
 from msg_defs import contract, resources
 from msg_defs.errors import ConfigError, LdogError
 from msg_defs.height_map import HeightMap
@@ -81,7 +81,7 @@ def test_controller_config_from_params(data):
 @FUZZ
 @given(data=st.data())
 def test_sim_config_from_params(data):
-    from ldog_tools.fault_safety import KEYS
+    from ldog_sim.safe_stop import KEYS
 
     defaults = {k: v for k, v in _defaults("sim", "ldog_sim").items() if k not in KEYS}
     params = _fuzz_params(defaults, data)

@@ -18,11 +18,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from ldog_msgs.msg import HeightMap as HeightMapMsg
 
+from ldog_common.plan_msg import plan_from_msg, plan_to_msg
 from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
 from ldog_planner.plan import make_plan
-from ldog_planner.plan_msg import plan_from_msg, plan_to_msg
-from ldog_tools.fault_report import CaseTally
+from ldog_tools.faults.fault_report import CaseTally
 from msg_defs import contract, convert
 from msg_defs.errors import MessageError
 from msg_defs.height_map import HeightMap

@@ -6,8 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ldog_control.heading_blend import HeadingBlend, turned, wrap_angle, yaw_of, yaw_quaternion
-from ldog_control.task_space import TaskTarget
+from ldog_common.rotations import wrap_angle, yaw_of, yaw_quaternion
+from ldog_common.task_space import TaskTarget
+from ldog_control.heading_blend import HeadingBlend, turned
 
 BLEND = 0.5
 HEADING = 0.3
@@ -100,7 +101,7 @@ def test_a_yawed_robot_enters_the_plan_heading_without_a_step(blend_time):
     from ldog_control.controller import WholeBodyController
     from ldog_sim.physics import LittleDogSim
     from ldog_sim.sim_config import SimConfig
-    from ldog_tools.batch import default_controller_params, initial_plan
+    from ldog_tools.bringup.batch import default_controller_params, initial_plan
 
     start_yaw, seconds = 0.05, 0.8  # the blend and then some, before the first lift-off
     with LittleDogSim(SimConfig(start_yaw=start_yaw)) as sim:

@@ -254,9 +254,9 @@ def test_min_tangential_is_the_constrained_least_squares_optimum(robot, rng):
 def test_min_tangential_unloads_a_raised_inclined_foot(robot):
     """A front foot 5 cm up and forward (a step) while standing: eq. (4) pushes it sideways
     along the leg; min_tangential keeps the weight and cuts the largest |λ_t|/λ_n."""
+    from ldog_common.robot_model import foot_positions
+    from ldog_common.task_space import TaskTarget
     from ldog_control.desired_state import whole_body_desired
-    from ldog_control.robot_model import foot_positions
-    from ldog_control.task_space import TaskTarget
 
     data = robot.data()
     feet = foot_positions(robot, data, robot.q_nominal).copy()

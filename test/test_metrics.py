@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ldog_common.terrain import course_height_map
 from ldog_planner.plan import make_plan
-from ldog_sim.terrain import course_height_map
-from ldog_tools.batch import default_planner_params
-from ldog_tools.metrics import signed_distances_to_triangles, stability_margins
+from ldog_tools.analysis.metrics import signed_distances_to_triangles, stability_margins
+from ldog_tools.bringup.batch import default_planner_params
 
 EDGE_SAMPLES = 20001
 

@@ -10,7 +10,7 @@ import pinocchio as pin
 import pybullet as pb
 import pytest
 
-from ldog_control.robot_model import build_pin_model
+from ldog_common.robot_model import build_pin_model
 from msg_defs import contract
 from msg_defs.errors import ModelError
 from msg_defs.resources import urdf_path

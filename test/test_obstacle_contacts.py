@@ -1,4 +1,4 @@
-"""Obstacle contacts of a Table I trial (``ldog_tools.obstacle_contacts``) against geometry.
+"""Obstacle contacts of a Table I trial (``ldog_tools.analysis.obstacle_contacts``) against geometry.
 
 The simulator reports which robot link touched an unperceived obstacle and the obstacle's
 surface normal there; the foot sphere's centre, from pinocchio's kinematics of the true
@@ -10,13 +10,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ldog_control.robot_model import foot_positions, load_robot
+from ldog_common.robot_model import foot_positions, load_robot
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.batch import run_walk
-from ldog_tools.experiment_config import ExperimentConfig
-from ldog_tools.experiment_trials import Trial, trial_spec
-from ldog_tools.obstacle_contacts import NO_CONTACT, face_of, link_part, obstacle_numbers
+from ldog_tools.analysis.obstacle_contacts import NO_CONTACT, face_of, link_part, obstacle_numbers
+from ldog_tools.bringup.batch import run_walk
+from ldog_tools.experiments.experiment_config import ExperimentConfig
+from ldog_tools.experiments.experiment_trials import Trial, trial_spec
 from msg_defs import contract
 
 PENETRATION_TOLERANCE = 0.0005
@@ -88,8 +88,8 @@ def test_report_reads_contacts_from_a_bag_and_skips_a_malformed_one(tmp_path):
     from ldog_msgs.msg import ObstacleContacts, RobotState
     from rclpy.serialization import serialize_message
 
-    from ldog_tools.bag import BagWriter
-    from ldog_tools.report import load_run
+    from ldog_tools.analysis.report import load_run
+    from ldog_tools.recording.bag import BagWriter
     from msg_defs.contract import TOPIC_TYPES, TOPICS, sensor_qos
     from msg_defs.convert import stamp
 

@@ -5,8 +5,9 @@ import json
 import numpy as np
 import pytest
 
+from ldog_common.walk_plan import WalkPlan
 from ldog_planner.cli import main
-from ldog_planner.plan import WalkPlan, make_plan
+from ldog_planner.plan import make_plan
 from msg_defs import contract
 from msg_defs.height_map import HeightMap
 

@@ -10,11 +10,12 @@ the perceived terrain by the clearance; body orientation consistent with its rat
 import numpy as np
 import pytest
 
+from ldog_common.terrain import course_height_map, load_course
+from ldog_common.walk_plan import WalkPlan
 from ldog_control.desired_state import whole_body_desired
 from ldog_planner.cog_planner import CogParams
 from ldog_planner.node_keys import planner_section
-from ldog_planner.plan import PlannerParams, WalkPlan, make_plan
-from ldog_sim.terrain import course_height_map, load_course
+from ldog_planner.plan import PlannerParams, make_plan
 from msg_defs import contract
 from msg_defs.errors import PlanningError
 from msg_defs.height_map import HeightMap

@@ -10,8 +10,8 @@ from ldog_msgs.msg import HeightMap, WalkPlan
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from ldog_common.plan_msg import plan_from_msg
 from ldog_planner.node import WAITING_LOG_PERIOD
-from ldog_planner.plan_msg import plan_from_msg
 from msg_defs import contract, convert
 from msg_defs.height_map import HeightMap as CoreHeightMap
 
@@ -104,9 +104,9 @@ def test_plan_is_sent_again_to_each_new_subscriber_and_the_controller_keeps_it(t
 @pytest.mark.parametrize("course", ["flat", "steps"])
 def test_plan_message_round_trip_is_exact(course):
     """Every sample of the plan rebuilt from the wire equals the original (splines travel as coefficients)."""
+    from ldog_common.plan_msg import plan_to_msg
+    from ldog_common.terrain import course_height_map, load_course
     from ldog_planner.plan import make_plan
-    from ldog_planner.plan_msg import plan_to_msg
-    from ldog_sim.terrain import course_height_map, load_course
 
     goal = (load_course(course).goal_x, 0.0)
     plan = make_plan(course_height_map(course), (0.0, 0.0, 0.0), goal)

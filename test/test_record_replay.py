@@ -17,7 +17,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import deserialize_message, serialize_message
 
-from ldog_tools.bag import BagReader, BagWriter, message_class
+from ldog_tools.recording.bag import BagReader, BagWriter, message_class
 from msg_defs.contract import TOPICS, latched_qos, sensor_qos
 from msg_defs.errors import ConfigError
 
@@ -351,7 +351,7 @@ def test_recorder_composed_in_one_process(tmp_path: Path, monkeypatch: pytest.Mo
     from rclpy.experimental import EventsExecutor
     from std_msgs.msg import String
 
-    from ldog_tools.record import Recorder, RecordOptions
+    from ldog_tools.recording.record import Recorder, RecordOptions
 
     n = 50
     context = _own_context(monkeypatch)
@@ -382,8 +382,8 @@ def test_recorder_composed_in_one_process(tmp_path: Path, monkeypatch: pytest.Mo
 def test_player_window_topics_and_rate(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import rclpy
 
-    from ldog_tools.record import StopFlag
-    from ldog_tools.replay import Player, ReplayOptions
+    from ldog_tools.recording.record import StopFlag
+    from ldog_tools.recording.replay import Player, ReplayOptions
 
     per_topic, period_ns = 40, int(1e9 / RATE_HZ)  # 0.2 s of bag
     _make_bag(tmp_path / "bag", per_topic, period_ns)

@@ -14,8 +14,8 @@ from mcap.reader import make_reader
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import String
 
-from ldog_tools.bag import BagReader, BagWriter
-from ldog_tools.fault_report import record_row
+from ldog_tools.faults.fault_report import record_row
+from ldog_tools.recording.bag import BagReader, BagWriter
 
 pytestmark = pytest.mark.reliability
 N = 400

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ldog_tools import fault_report
-from ldog_tools.fault_inject import FaultInjector, FaultSpec
-from ldog_tools.fault_safety import SafeStopParams, ramp_weight, safe_torques
+from ldog_sim.safe_stop import SafeStopParams, ramp_weight, safe_torques
+from ldog_tools.faults import fault_report
+from ldog_tools.faults.fault_inject import FaultInjector, FaultSpec
 from msg_defs.errors import ConfigError, MessageError
 
 pytestmark = pytest.mark.reliability

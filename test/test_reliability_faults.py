@@ -1,7 +1,7 @@
 """Faults on real node processes: controller killed, sim killed, lossy/late link.
 
 Independent references: the sim's safe-stop torque is recomputed from the recorded joint
-velocities with the formula of ldog_tools/fault_safety.py (the applied torque of tick k is
+velocities with the formula of ldog_sim/safe_stop.py (the applied torque of tick k is
 in the state of tick k+1); tick continuity is read back from the recorder's bag; the relay's
 own counts bound the misses the sim and controller report.
 """
@@ -23,10 +23,10 @@ from ldog_msgs.msg import ControllerDiagnostics, RobotState, SimStatus
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-from ldog_tools.bag import BagReader, message_class
-from ldog_tools.fault_relay import controller_remaps
-from ldog_tools.fault_report import record_row
-from ldog_tools.fault_safety import SafeStopParams, ramp_weight
+from ldog_sim.safe_stop import SafeStopParams, ramp_weight
+from ldog_tools.faults.fault_relay import controller_remaps
+from ldog_tools.faults.fault_report import record_row
+from ldog_tools.recording.bag import BagReader, message_class
 from msg_defs import contract
 
 pytestmark = [pytest.mark.ros, pytest.mark.reliability]
@@ -35,7 +35,7 @@ HOST_PERIOD = 0.002
 """s: the ``servo: host`` tick (config/controller.yaml host_control_period)."""
 SERVO_SETUPS = {
     # sim args, controller args, hold_controller args: host sends pure torques every 2 ms (the sim fades
-    # the held torque per tick, checked against fault_safety's formula); onboard sends servo commands at
+    # the held torque per tick, checked against ldog_sim.safe_stop's formula); onboard sends servo commands at
     # 100 Hz (the servo fades the held command every physics step, checked by its bounds)
     "host": (["-p", f"control_period:={HOST_PERIOD}"], ["--ros-args", "-p", "servo:=host"], ["--torque"]),
     "onboard": ([], [], []),

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import ros_util
 
-from ldog_tools.fault_report import record_row
+from ldog_tools.faults.fault_report import record_row
 
 pytestmark = [pytest.mark.ros, pytest.mark.reliability]
 EXIT_CONFIG = 2

@@ -14,7 +14,7 @@ import pytest
 import ros_util
 from test_reliability_faults import EFFORT_LIMIT, LoopProbe
 
-from ldog_tools.fault_report import record_row
+from ldog_tools.faults.fault_report import record_row
 
 pytestmark = [pytest.mark.ros, pytest.mark.reliability]
 TIMEOUT = 120.0

@@ -30,8 +30,8 @@ from ldog_msgs.msg import SimStatus
 from rclpy.serialization import deserialize_message
 from test_reliability_planner import FASTDDS_TRANSPORTS_ENV, UDP_ONLY
 
-from ldog_tools.bag import BagReader
-from ldog_tools.fault_report import record_row
+from ldog_tools.faults.fault_report import record_row
+from ldog_tools.recording.bag import BagReader
 from msg_defs import contract
 
 pytestmark = [pytest.mark.ros, pytest.mark.reliability]

@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from ldog_tools.fault_report import record_row
+from ldog_tools.faults.fault_report import record_row
 from msg_defs import contract
 
 SOAK_SECONDS = float(os.environ.get("LDOG_SOAK_SECONDS", "600"))
@@ -43,10 +43,10 @@ def test_soak_composed_with_the_recorder(tmp_path):
 
     from ldog_control.node import ControllerNode
     from ldog_sim.node import SimNode
-    from ldog_tools.bag import BagReader
-    from ldog_tools.processes import private_domain_id
-    from ldog_tools.record import Recorder, RecordOptions
-    from ldog_tools.walk import expected_topics
+    from ldog_tools.bringup.processes import private_domain_id
+    from ldog_tools.bringup.walk import expected_topics
+    from ldog_tools.recording.bag import BagReader
+    from ldog_tools.recording.record import Recorder, RecordOptions
 
     ctx = Context()
     rclpy.init(context=ctx, domain_id=private_domain_id())

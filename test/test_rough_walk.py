@@ -16,8 +16,8 @@ from dataclasses import replace
 import pytest
 
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.batch import run_walk
-from ldog_tools.walk import WalkOptions
+from ldog_tools.bringup.batch import run_walk
+from ldog_tools.bringup.walk import WalkOptions
 
 pytestmark = pytest.mark.slow
 

@@ -13,9 +13,9 @@ import pinocchio as pin
 import pytest
 from tf_util import compose
 
+from ldog_common.terrain import load_course, obstacle
 from ldog_sim.scene import LinkFrames, terrain_triangles
 from ldog_sim.sim_config import SimConfig
-from ldog_sim.terrain import load_course, obstacle
 from msg_defs import contract, convert, viz
 from msg_defs.errors import ConfigError
 from msg_defs.height_map import HeightMap

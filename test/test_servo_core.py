@@ -6,9 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from ldog_common.robot_model import load_robot
 from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
-from ldog_control.robot_model import load_robot
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.servo import OnboardServo
 from ldog_sim.sim_config import SimConfig
@@ -150,9 +150,9 @@ ROBUSTNESS_OFF = {"follow_foot_down": False, "touchdown_wait": False, "stumble_r
 def test_servo_host_walks_a_table1_trial_as_main_did_before_the_servo(tmp_path, monkeypatch):
     from dataclasses import replace
 
-    from ldog_tools import batch
-    from ldog_tools.experiment_config import ExperimentConfig
-    from ldog_tools.experiment_trials import Trial, run_trial
+    from ldog_tools.bringup import batch
+    from ldog_tools.experiments.experiment_config import ExperimentConfig
+    from ldog_tools.experiments.experiment_trials import Trial, run_trial
 
     defaults = batch.default_controller_params
     monkeypatch.setattr(batch, "default_controller_params", lambda: defaults() | ROBUSTNESS_OFF)

@@ -13,8 +13,8 @@ from ldog_msgs.msg import SimStatus, TorqueCommand
 from mcap_ros2._dynamic import serialize_dynamic
 from rclpy.serialization import deserialize_message, serialize_message
 
-from ldog_tools import bag as bag_module
-from ldog_tools.bag import DEFINITION_SEPARATOR, BagReader, BagWriter, message_definition_text
+from ldog_tools.recording import bag as bag_module
+from ldog_tools.recording.bag import DEFINITION_SEPARATOR, BagReader, BagWriter, message_definition_text
 from msg_defs import contract, convert
 from msg_defs.errors import MessageError
 from msg_defs.resources import node_parameters
@@ -194,11 +194,11 @@ def _state_msg(tick: int, s) -> bytes:
 def _walk(servo: str, ticks: int = TICKS):
     """(states, commands) of a short in-process stand: a ``servo`` controller of config/controller.yaml
     (variant LG-F/ID, no plan) driving the sim at that setting's control period."""
+    from ldog_common.robot_model import load_robot
     from ldog_control.controller import WholeBodyController
-    from ldog_control.robot_model import load_robot
     from ldog_sim.physics import LittleDogSim
     from ldog_sim.sim_config import SimConfig
-    from ldog_tools.walk import controller_config
+    from ldog_tools.bringup.walk import controller_config
 
     config = controller_config("LG-F/ID", servo)
     states, commands = [], []
@@ -288,7 +288,7 @@ def test_bag_reader_fills_old_layouts_by_field_name(tmp_path: Path, host_walk) -
 
 def test_report_reads_an_old_bag_and_plots_the_servo_split_of_a_new_one(tmp_path: Path, host_walk,
                                                                          onboard_walk) -> None:
-    from ldog_tools.report import load_run, write_report
+    from ldog_tools.analysis.report import load_run, write_report
 
     states, commands = host_walk
     run_dir = tmp_path / "old_run"
@@ -312,8 +312,8 @@ def test_report_reads_an_old_bag_and_plots_the_servo_split_of_a_new_one(tmp_path
 
 def test_check_controller_on_an_old_layout_bag_compares_effort_with_a_host_controller(
         tmp_path: Path, host_walk, capsys: pytest.CaptureFixture[str]) -> None:
-    from ldog_tools.check_controller import LEGACY_LAYOUT_NOTE, check_controller
-    from ldog_tools.replay import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, main
+    from ldog_tools.recording.check_controller import LEGACY_LAYOUT_NOTE, check_controller
+    from ldog_tools.recording.replay import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, main
 
     states, commands = host_walk
     bag = _write_old_bag(tmp_path / "old", states, commands)
@@ -341,7 +341,7 @@ def test_check_controller_on_an_old_layout_bag_compares_effort_with_a_host_contr
     ("contact_forces_predicted", 5, f"{contract.FOOT_FRAMES[1]} z"), ("kf", 3, contract.FOOT_FRAMES[3])])
 def test_check_controller_compares_the_whole_servo_command(tmp_path: Path, onboard_walk, field, index,
                                                            element) -> None:
-    from ldog_tools.check_controller import check_controller
+    from ldog_tools.recording.check_controller import check_controller
 
     states, commands = onboard_walk
     assert not commands[0].pure_torque  # the onboard setting sends gains
@@ -383,9 +383,9 @@ def _spy(obj, name: str) -> list:
 
 @pytest.mark.ros
 def test_sim_node_safe_stop_fades_a_servo_command_in_the_servo_and_a_torque_as_before(context) -> None:
-    from ldog_control.robot_model import load_robot
+    from ldog_common.robot_model import load_robot
+    from ldog_sim import safe_stop
     from ldog_sim.node import SimNode
-    from ldog_tools import fault_safety
 
     node = SimNode(context=context)
     try:
@@ -422,7 +422,7 @@ def test_sim_node_safe_stop_fades_a_servo_command_in_the_servo_and_a_torque_as_b
             first = len(steps)
             node._safe_tick()
             (command,), kwargs = steps[first]
-            expected = fault_safety.safe_torques(held, v, k * node.config.control_period, p)
+            expected = safe_stop.safe_torques(held, v, k * node.config.control_period, p)
             assert kwargs == {} and isinstance(command, np.ndarray)
             np.testing.assert_array_equal(command, expected)
         assert not np.array_equal(command, held)  # it did fade
@@ -436,9 +436,9 @@ def test_sim_node_safe_stop_fades_a_servo_command_in_the_servo_and_a_torque_as_b
 def test_controller_node_sends_the_core_command_and_its_damping_command(context, servo) -> None:
     from rclpy.parameter import Parameter
 
+    from ldog_common.robot_model import load_robot
     from ldog_control.controller import WholeBodyController
     from ldog_control.node import ControllerNode
-    from ldog_control.robot_model import load_robot
     from ldog_sim.physics import LittleDogSim
     from ldog_sim.sim_config import SimConfig
 
@@ -477,7 +477,7 @@ def test_controller_node_sends_the_core_command_and_its_damping_command(context,
 @pytest.mark.parametrize("servo", ["host", "onboard"])
 def test_walk_servo_option_sets_the_controller_and_the_sim_period(servo) -> None:
     from ldog_sim.sim_config import SimConfig
-    from ldog_tools.walk import parse_args
+    from ldog_tools.bringup.walk import parse_args
 
     yaml_params = node_parameters("controller", "ldog_controller")
     opts = parse_args(["--servo", servo])
@@ -487,7 +487,7 @@ def test_walk_servo_option_sets_the_controller_and_the_sim_period(servo) -> None
 
 
 def test_walk_help_lists_servo_and_a_contradicting_sim_period_is_refused(tmp_path: Path, capsys) -> None:
-    from ldog_tools.walk import main
+    from ldog_tools.bringup.walk import main
 
     with pytest.raises(SystemExit):
         main(["--help"])
@@ -507,8 +507,8 @@ def test_replay_publishes_an_old_layout_command_in_the_installed_layout(tmp_path
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
 
-    from ldog_tools.record import StopFlag
-    from ldog_tools.replay import Player, ReplayOptions
+    from ldog_tools.recording.record import StopFlag
+    from ldog_tools.recording.replay import Player, ReplayOptions
 
     states, commands = host_walk
     bag = _write_old_bag(tmp_path / "old", states, commands)

@@ -17,10 +17,10 @@ import pytest
 
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.batch import planner_params_with, run_walk
-from ldog_tools.experiment_config import ExperimentConfig
-from ldog_tools.experiment_trials import Trial, run_trial, trial_spec
-from ldog_tools.shared_prefix import group_key, run_trial_group, share_groups
+from ldog_tools.bringup.batch import planner_params_with, run_walk
+from ldog_tools.experiments.experiment_config import ExperimentConfig
+from ldog_tools.experiments.experiment_trials import Trial, run_trial, trial_spec
+from ldog_tools.experiments.shared_prefix import group_key, run_trial_group, share_groups
 from msg_defs.errors import SimulationError
 
 CONTROLLER = "MG-PD"

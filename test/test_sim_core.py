@@ -186,7 +186,7 @@ def test_a_thrown_robot_counts_as_fallen(speed, thrown):
 def test_compliant_feet_sink_by_their_load_over_the_stiffness():
     """``contact_model: compliant``: standing still, each foot sinks below where the rigid contact
     holds it by its measured normal force over ``contact_stiffness`` (Hooke's law), within 5 %."""
-    from ldog_control.robot_model import foot_positions
+    from ldog_common.robot_model import foot_positions
 
     feet_z, loads = {}, None
     for model in ("rigid", "compliant"):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ldog_planner.splines import PiecewisePolynomial, hermite_quintic, quintic, quintic_through
+from ldog_common.splines import PiecewisePolynomial, hermite_quintic, quintic, quintic_through
 from msg_defs.errors import ConfigError
 
 RNG = np.random.default_rng(7)

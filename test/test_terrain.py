@@ -6,9 +6,9 @@ import numpy as np
 import pybullet as pb
 import pytest
 
+from ldog_common.terrain import Box, course_height_map, course_names, load_course
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
-from ldog_sim.terrain import Box, course_height_map, course_names, load_course
 from msg_defs.errors import ConfigError
 
 N_RAYS = 400
@@ -85,7 +85,7 @@ def test_unknown_course_lists_the_valid_ones():
 @pytest.mark.parametrize("name", course_names())
 def test_scalar_height_equals_the_vectorised_one(name, rng):
     """``Course.height_at`` (the sim's per-tick fall test) gives ``height``'s numbers, obstacle edges included."""
-    from ldog_sim.terrain import obstacle
+    from ldog_common.terrain import obstacle
 
     course = load_course(name, (obstacle(0.45, 0.06, 0.03),))
     box = course.obstacle_boxes[0]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ldog_control.task_space import TaskTarget
+from ldog_common.task_space import TaskTarget
 from ldog_control.touchdown import TouchdownParams, TouchdownWait, scaled
 from msg_defs.errors import ConfigError
 
@@ -104,9 +104,9 @@ def test_a_step_down_from_an_unperceived_box_waits_for_the_foot():
     is still in the air at its planned touch-down. The plan's clock waits (it lags sim time by the
     time lost) and the foot, left out of the contact set, comes down to the ground."""
     from ldog_sim.sim_config import SimConfig
-    from ldog_tools.batch import planner_params_with, run_walk
-    from ldog_tools.experiment_config import ExperimentConfig
-    from ldog_tools.experiment_trials import Trial, trial_spec
+    from ldog_tools.bringup.batch import planner_params_with, run_walk
+    from ldog_tools.experiments.experiment_config import ExperimentConfig
+    from ldog_tools.experiments.experiment_trials import Trial, trial_spec
 
     spec = trial_spec(Trial("table1", "LG-F/ID", 0, height_cm=5.0), ExperimentConfig.load())
     rec = run_walk(SimConfig(**spec["sim"]), "LG-F/ID", goal=tuple(spec["goal"]),

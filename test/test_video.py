@@ -1,4 +1,4 @@
-"""The walk video (ldog_tools/video.py): options, frame timing, and videos of a short recorded walk.
+"""The walk video (ldog_tools/analysis/video.py): options, frame timing, and videos of a short recorded walk.
 
 The recorded-walk tests decode the MP4 files ffmpeg wrote and compare them with references taken
 from the bag directly (its RobotState stamps and SimStatus ground truth), not from the renderer's
@@ -49,7 +49,7 @@ MOTION_RATIO_RANGE = (0.5, 2.0)
     ({"quality": 11}, ("video quality=11", "[0, 10]")),
 ])
 def test_video_options_refuse_bad_values_naming_value_and_range(kwargs, named) -> None:
-    from ldog_tools.video import VideoOptions
+    from ldog_tools.analysis.video import VideoOptions
 
     with pytest.raises(ConfigError) as info:
         VideoOptions(**kwargs)
@@ -57,7 +57,7 @@ def test_video_options_refuse_bad_values_naming_value_and_range(kwargs, named) -
 
 
 def test_default_options_render_at_least_15_frames_per_sim_second() -> None:
-    from ldog_tools.video import VideoOptions
+    from ldog_tools.analysis.video import VideoOptions
 
     assert VideoOptions().fps >= 15
 
@@ -65,13 +65,13 @@ def test_default_options_render_at_least_15_frames_per_sim_second() -> None:
 @pytest.mark.parametrize(("duration", "fps", "frames"), [(2.0, 15.0, 31), (2.05, 15.0, 31), (1.999, 15.0, 30),
                                                          (0.0, 15.0, 1), (10.0, 24.0, 241)])
 def test_frame_count_is_one_frame_at_the_start_and_one_every_period(duration, fps, frames) -> None:
-    from ldog_tools.video import frame_count
+    from ldog_tools.analysis.video import frame_count
 
     assert frame_count(duration, fps) == frames
 
 
 def test_each_frame_shows_the_last_sample_at_or_before_its_time() -> None:
-    from ldog_tools.video import frame_samples
+    from ldog_tools.analysis.video import frame_samples
 
     t = np.array([10.0, 10.03, 10.06, 10.09, 10.2, 10.21])  # irregular samples
     times, index = frame_samples(t, 10.0)
@@ -80,8 +80,8 @@ def test_each_frame_shows_the_last_sample_at_or_before_its_time() -> None:
 
 
 def test_scene_refuses_inconsistent_arrays() -> None:
-    from ldog_sim.terrain import load_course
-    from ldog_tools.video import WalkScene
+    from ldog_common.terrain import load_course
+    from ldog_tools.analysis.video import WalkScene
 
     course = load_course("flat")
     with pytest.raises(Exception, match="shape"):
@@ -93,13 +93,13 @@ def test_scene_refuses_inconsistent_arrays() -> None:
 
 
 def test_renderer_core_does_not_import_rclpy() -> None:
-    code = "import sys, ldog_tools.video; print('rclpy' in sys.modules)"
+    code = "import sys, ldog_tools.analysis.video; print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
 
 
 def test_report_help_prints_usage_and_renders_nothing(tmp_path: Path, capsys, monkeypatch) -> None:
-    from ldog_tools.report import main
+    from ldog_tools.analysis.report import main
 
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as info:
@@ -111,13 +111,13 @@ def test_report_help_prints_usage_and_renders_nothing(tmp_path: Path, capsys, mo
 
 
 def test_walk_no_video_option_reaches_the_walk_options() -> None:
-    from ldog_tools.walk import parse_args
+    from ldog_tools.bringup.walk import parse_args
 
     assert parse_args([]).video and not parse_args(["--no-video"]).video
 
 
 def test_experiment_video_of_an_unknown_trial_is_refused_before_any_walk(tmp_path: Path, capsys) -> None:
-    from ldog_tools.experiment import main
+    from ldog_tools.experiments.experiment import main
 
     out = tmp_path / "exp"
     assert main(["table1", "--heights", "1", "--controllers", "HG-PD", "--seeds", "0", "--out", str(out),
@@ -131,7 +131,7 @@ def test_experiment_video_of_an_unknown_trial_is_refused_before_any_walk(tmp_pat
 @pytest.fixture(scope="module")
 def recorded_walk(tmp_path_factory) -> Path:
     """A recorded composed walk of WALK_DURATION s on flat ground with an unperceived box (no report)."""
-    from ldog_tools.walk import WalkOptions, walk
+    from ldog_tools.bringup.walk import WalkOptions, walk
 
     out = tmp_path_factory.mktemp("video_walk") / "run"
     walk(WalkOptions(course="flat", duration=WALK_DURATION, obstacle_height=OBSTACLE_HEIGHT, composed=True, out=out,
@@ -141,7 +141,7 @@ def recorded_walk(tmp_path_factory) -> Path:
 
 def _bag_truth(run_dir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(RobotState stamps, SimStatus stamps, SimStatus base positions) read from the bag directly."""
-    from ldog_tools.bag import BagReader
+    from ldog_tools.recording.bag import BagReader
 
     reader = BagReader(run_dir / "bag")
     state_t, truth_t, truth_p = [], [], []
@@ -175,8 +175,8 @@ def test_walk_records_the_obstacle_ground_truth_the_config_defines(recorded_walk
 
 @pytest.mark.slow
 def test_report_renders_an_h264_video_with_a_frame_per_period_of_sim_time(recorded_walk: Path) -> None:
-    from ldog_tools.report import main, write_report
-    from ldog_tools.video import VIDEO_FILE, VideoOptions
+    from ldog_tools.analysis.report import main, write_report
+    from ldog_tools.analysis.video import VIDEO_FILE, VideoOptions
 
     write_report(recorded_walk)  # the library call renders no video unless asked
     assert not (recorded_walk / VIDEO_FILE).exists()
@@ -201,8 +201,8 @@ def _project(point_W: np.ndarray, view: tuple, projection: tuple, width: int, he
 
 @pytest.mark.slow
 def test_fixed_camera_sees_the_robot_move_along_world_x(recorded_walk: Path, tmp_path: Path) -> None:
-    from ldog_tools.report import load_run
-    from ldog_tools.video import SceneRenderer, VideoOptions, render_video, scene_from_run
+    from ldog_tools.analysis.report import load_run
+    from ldog_tools.analysis.video import SceneRenderer, VideoOptions, render_video, scene_from_run
 
     scene = scene_from_run(load_run(recorded_walk / "bag"), recorded_walk)
     opts = VideoOptions(fps=FIXED_FPS, camera="fixed", progress=False)
@@ -243,11 +243,11 @@ def test_fixed_camera_sees_the_robot_move_along_world_x(recorded_walk: Path, tmp
 def test_experiment_video_of_an_inprocess_trial_reruns_it_and_renders_its_walk(tmp_path: Path, capsys) -> None:
     import io
 
-    from ldog_tools.experiment import VIDEOS_DIR, render_trial_video
-    from ldog_tools.experiment_config import ExperimentConfig
-    from ldog_tools.experiment_runner import run_trials
-    from ldog_tools.experiment_trials import Trial
-    from ldog_tools.video import VideoOptions
+    from ldog_tools.analysis.video import VideoOptions
+    from ldog_tools.experiments.experiment import VIDEOS_DIR, render_trial_video
+    from ldog_tools.experiments.experiment_config import ExperimentConfig
+    from ldog_tools.experiments.experiment_runner import run_trials
+    from ldog_tools.experiments.experiment_trials import Trial
 
     cfg = ExperimentConfig.load(None)
     trial = Trial("table1", "HG-PD", 0, height_cm=1.0)

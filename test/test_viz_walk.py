@@ -25,8 +25,8 @@ import ros_util
 import yaml
 from tf_util import compose
 
-from ldog_tools.foxglove_bridge import NODE_NAME
-from ldog_tools.walk import BAG_DIR
+from ldog_tools.bringup.foxglove_bridge import NODE_NAME
+from ldog_tools.bringup.walk import BAG_DIR
 from msg_defs import contract
 from msg_defs.resources import node_parameters, urdf_path
 

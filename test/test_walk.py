@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ldog_tools.report import load_run, write_report
-from ldog_tools.walk import BAG_DIR, WalkOptions, walk
+from ldog_tools.analysis.report import load_run, write_report
+from ldog_tools.bringup.walk import BAG_DIR, WalkOptions, walk
 from msg_defs import contract
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -121,14 +121,14 @@ def test_composed_run_equals_separate_processes(separate, composed):
 
 def test_walk_refuses_a_used_output_directory(tmp_path):
     (tmp_path / "old.txt").write_text("keep me")
-    from ldog_tools.walk import main
+    from ldog_tools.bringup.walk import main
 
     assert main(["--out", str(tmp_path), "--duration", "1"]) == 2
     assert (tmp_path / "old.txt").read_text() == "keep me"
 
 
 def test_bad_options_name_the_value(tmp_path, capsys):
-    from ldog_tools.walk import main
+    from ldog_tools.bringup.walk import main
 
     assert main(["--course", "moon", "--out", str(tmp_path / "x")]) == 2
     assert "course='moon'" in capsys.readouterr().err
@@ -145,7 +145,7 @@ def test_bad_options_name_the_value(tmp_path, capsys):
     ("foot_friction=high", "foot_friction"),      # wrong type
 ])
 def test_bad_sim_params_name_the_value(item, needle, tmp_path, capsys):
-    from ldog_tools.walk import main
+    from ldog_tools.bringup.walk import main
 
     assert main(["--sim-param", item, "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()
@@ -155,7 +155,7 @@ def test_bad_sim_params_name_the_value(item, needle, tmp_path, capsys):
 
 def test_sim_params_reach_the_simulator():
     from ldog_sim.sim_config import SimConfig
-    from ldog_tools.walk import parse_args
+    from ldog_tools.bringup.walk import parse_args
 
     opts = parse_args(["--sim-param", "joint_damping=0.02", "--sim-param", "start_x=0.1", "--seed", "4"])
     cfg = SimConfig.from_params(opts.sim_params())

@@ -2,7 +2,7 @@
 
 The recorder discovers topics periodically, subscribes with ``raw=True`` and a QoS adapted to the
 publishers' offers (as rosbag2 does: reliable only if every publisher is, transient-local only if
-every publisher is), and writes the CDR bytes straight into a :class:`~ldog_tools.bag.BagWriter`
+every publisher is), and writes the CDR bytes straight into a :class:`~ldog_tools.recording.bag.BagWriter`
 stamped with the receive time. :class:`Recorder` runs on any node, so it can be composed with
 other nodes in one process; :func:`main` is the stand-alone process.
 
@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ldog_tools.bag import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD_S, BagError, BagWriter, prepare_bag_dir
+from ldog_tools.recording.bag import DEFAULT_CHUNK_SIZE, DEFAULT_FLUSH_PERIOD_S, BagError, BagWriter, prepare_bag_dir
 from msg_defs.errors import ConfigError, LdogError, check_range
 
 NODE_NAME = "ldog_record"
@@ -235,7 +235,7 @@ class Recorder:
     def _subscribe(self, topic: str, type_name: str, offers: list[Any]) -> bool:
         from rclpy.event_handler import SubscriptionEventCallbacks
 
-        from ldog_tools.bag import message_class
+        from ldog_tools.recording.bag import message_class
 
         try:
             msg_type = message_class(type_name)

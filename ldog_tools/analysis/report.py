@@ -6,7 +6,7 @@ desired vs actual angle with its motor command split into feed-forward and feedb
 bag's SimStatus carries it), predicted vs measured vertical foot forces, base height and orientation.
 Numbers: distance, time, fall, foothold error at touch-down, minimum stability margin,
 missed ticks, messages recorded; the bring-up's ``result.json`` adds loop speed.
-Video: ``walk.mp4`` (``ldog_tools.video``), unless ``--no-video``.
+Video: ``walk.mp4`` (``ldog_tools.analysis.video``), unless ``--no-video``.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ldog_tools.bag import BagError, BagReader
+from ldog_tools.recording.bag import BagError, BagReader
 from msg_defs import contract, convert
 from msg_defs.errors import LdogError, MessageError
 
@@ -70,7 +70,7 @@ SERVO_SPLIT = ("applied", "feedforward", "pd", "force")
 
 def load_run(bag: Path) -> RunData:
     """Decode the topics the report needs; BagError if the bag cannot be read at all."""
-    from ldog_planner.plan_msg import plan_from_msg
+    from ldog_common.plan_msg import plan_from_msg
 
     reader = BagReader(bag, require_metadata=False)
     types = reader.types
@@ -169,11 +169,11 @@ def _rpy(quat: np.ndarray) -> np.ndarray:
 
 
 def compute_numbers(run: RunData) -> dict:
-    from ldog_control.robot_model import load_robot
+    from ldog_common.robot_model import load_robot
     from ldog_sim.sim_config import SimConfig
-    from ldog_tools.fall_trace import fall_trace
-    from ldog_tools.metrics import feedforward_share, kinematics, plan_tracking_numbers
-    from ldog_tools.obstacle_contacts import obstacle_numbers
+    from ldog_tools.analysis.fall_trace import fall_trace
+    from ldog_tools.analysis.metrics import feedforward_share, kinematics, plan_tracking_numbers
+    from ldog_tools.analysis.obstacle_contacts import obstacle_numbers
 
     robot = load_robot()
     feet, com = kinematics(robot, run.q)
@@ -309,7 +309,7 @@ def write_report(run_dir: Path, video=None) -> Report:
     plots = _plots(run, feet, com, run_dir)
     rendered, video_error = None, ""
     if video is not None:
-        from ldog_tools.video import render_run
+        from ldog_tools.analysis.video import render_run
 
         try:
             rendered = render_run(run_dir, video, run=run)
@@ -343,7 +343,7 @@ def video_lines(report: Report) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ldog_tools.video import VIDEO_FILE, add_video_arguments, options_from_args
+    from ldog_tools.analysis.video import VIDEO_FILE, add_video_arguments, options_from_args
 
     ap = argparse.ArgumentParser(prog="ldog_report", description="Plots, summary and video of a recorded walk.")
     ap.add_argument("run_dir", type=Path)

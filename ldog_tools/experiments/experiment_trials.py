@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ldog_control.robot_model import foot_positions, load_robot
+from ldog_common.robot_model import foot_positions, load_robot
+from ldog_common.terrain import load_course
 from ldog_sim.sim_config import DEFAULTS as SIM_DEFAULTS
 from ldog_sim.sim_config import SimConfig
-from ldog_sim.terrain import load_course
-from ldog_tools.experiment_config import CM, ExperimentConfig
-from ldog_tools.model_error import perturbed_robot
+from ldog_tools.experiments.experiment_config import CM, ExperimentConfig
+from ldog_tools.experiments.model_error import perturbed_robot
 from msg_defs.resources import config_path, load_yaml
 
 EXPERIMENTS = ("table1", "terrains", "mismatch", "push")
@@ -137,7 +137,7 @@ def trial_spec(trial: Trial, cfg: ExperimentConfig) -> dict:
 def servo_control_period(servo: str) -> float:
     """The host tick (s) of a servo setting: config/controller.yaml's ``<servo>_control_period``."""
     from ldog_control.control_law import ControllerConfig
-    from ldog_tools.batch import default_controller_params
+    from ldog_tools.bringup.batch import default_controller_params
 
     return ControllerConfig.from_params(default_controller_params() | {"servo": servo}).control_period
 
@@ -201,9 +201,9 @@ def run_trial_ros(trial: Trial, cfg: ExperimentConfig, out: Path, composed: bool
     """Run one trial through ``ldog_walk`` (ROS nodes, recorded to MCAP); its numbers come from the bag."""
     from ldog_planner.node_keys import default_start_delay
     from ldog_sim.physics import LittleDogSim
-    from ldog_tools.batch import initial_plan, plan_time_limit, planner_params_with
-    from ldog_tools.report import compute_numbers, load_run
-    from ldog_tools.walk import BAG_DIR, OPTION_OWNED_SIM_PARAMS, WalkOptions, walk
+    from ldog_tools.analysis.report import compute_numbers, load_run
+    from ldog_tools.bringup.batch import initial_plan, plan_time_limit, planner_params_with
+    from ldog_tools.bringup.walk import BAG_DIR, OPTION_OWNED_SIM_PARAMS, WalkOptions, walk
 
     spec = trial_spec(trial, cfg)
     sim = SimConfig(**spec["sim"])
@@ -253,7 +253,7 @@ def run_trial(trial: Trial, cfg: ExperimentConfig, out: Path, bags: bool, runner
 
 def walk_inprocess(spec: dict, on_reveal=None):
     """``batch.run_walk`` as ``spec`` (a ``trial_spec``) says; ``on_reveal`` as there."""
-    from ldog_tools.batch import planner_params_with, run_walk
+    from ldog_tools.bringup.batch import planner_params_with, run_walk
 
     me = spec["model_error"]
     controller_robot = None

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ldog_tools.bag import BagError, BagMessage, BagReader, MessageDecoder
+from ldog_tools.recording.bag import BagError, BagMessage, BagReader, MessageDecoder
 from msg_defs import contract
 from msg_defs.errors import LdogError, MessageError, check_range
 from msg_defs.servo_command import SERVO_SETTINGS
@@ -245,7 +245,7 @@ class _PlanTimeline:
     """The plans of a bag by log time; ``at(ns)`` is the one in force (malformed ones refused)."""
 
     def __init__(self, plans: list[_Recorded]) -> None:
-        from ldog_planner.plan_msg import plan_from_msg
+        from ldog_common.plan_msg import plan_from_msg
 
         self.times: list[int] = []
         self.plans: list[tuple[Any, float]] = []
@@ -300,9 +300,9 @@ def check_controller(bag_path: str | Path, variant: str | None = None,
     ControllerConfig (or sway) parameters. Raises CheckInputError for a bag or options
     that cannot be checked.
     """
+    from ldog_common.robot_model import load_robot
     from ldog_control.control_law import DEFAULT_VARIANT, VARIANT_NAMES
     from ldog_control.controller import WholeBodyController
-    from ldog_control.robot_model import load_robot
     from msg_defs.convert import servo_command_from_msg, state_from_msg, torque_command_msg
 
     started = time.monotonic()

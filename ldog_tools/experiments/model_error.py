@@ -3,7 +3,7 @@
 Problem: the paper's inverse-dynamics controller (eqs. 3-7) is only as good as its model,
 and the authors note theirs was poor (Sec. V.B); the claim to test is that the ID
 controller degrades gracefully. This module builds the perturbed pinocchio model handed to
-``ldog_tools.batch.run_walk(controller_robot=...)``:
+``ldog_tools.bringup.batch.run_walk(controller_robot=...)``:
 
 - every body's mass and rotational inertia (trunk and all leg links) scaled by
   ``1 + scale_error`` (e.g. -0.3 ... +0.3), centres of mass kept;
@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ldog_control.robot_model import RobotModel, make_robot_model
+from ldog_common.robot_model import RobotModel, make_robot_model
 from msg_defs.errors import ConfigError, check_range
 
 MAX_SCALE_ERROR = 0.9

@@ -2,7 +2,7 @@
 
 Reliability tests call :func:`record_row`; rows go to the JSON-lines file named by the
 environment variable ``LDOG_RELIABILITY_LOG`` (nothing is written when it is unset, so a
-plain ``make test`` leaves no files). ``python -m ldog_tools.fault_report FILE`` prints the
+plain ``make test`` leaves no files). ``python -m ldog_tools.faults.fault_report FILE`` prints the
 table, summing rows of the same class: cases tried, cases handled, messages lost.
 """
 
@@ -82,7 +82,7 @@ def table(rows: list[dict]) -> str:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
-        print("usage: python -m ldog_tools.fault_report RELIABILITY_LOG.jsonl", file=sys.stderr)
+        print("usage: python -m ldog_tools.faults.fault_report RELIABILITY_LOG.jsonl", file=sys.stderr)
         return 2
     path = Path(argv[0])
     if not path.is_file():

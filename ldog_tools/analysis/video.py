@@ -29,7 +29,7 @@ from typing import TextIO
 
 import numpy as np
 
-from ldog_sim.terrain import Box, Course, Field, load_course
+from ldog_common.terrain import Box, Course, Field, load_course
 from msg_defs import contract
 from msg_defs.errors import ConfigError, LdogError, check_choice, check_range
 
@@ -449,7 +449,7 @@ def _height_map_course(hmap, name: str) -> Course:
 
 def _recorded_height_map(bag: Path):
     """The last /ldog/height_map of ``bag`` (a msg_defs HeightMap), or None if it has none."""
-    from ldog_tools.bag import BagReader
+    from ldog_tools.recording.bag import BagReader
     from msg_defs import convert
 
     reader = BagReader(bag, require_metadata=False)
@@ -489,7 +489,7 @@ def scene_from_run(run, run_dir: Path) -> WalkScene:
     The base pose is the sim's ground truth (SimStatus) of each robot-state tick, the joint angles the
     robot state's (the sim's joint encoders; equal to the truth unless the run configured their noise or
     latency). Without ``result.json`` the terrain is the bag's height map (the planner's view)."""
-    from ldog_tools.report import BAG_DIR
+    from ldog_tools.analysis.report import BAG_DIR
 
     run_dir = Path(run_dir)
     warnings: list[str] = []
@@ -532,7 +532,7 @@ def scene_from_record(rec, sim_config, controller: str, servo: str | None = None
 def render_run(run_dir: Path, options: VideoOptions = VideoOptions(), run=None,
                stream: TextIO | None = None) -> VideoResult:
     """``run_dir/walk.mp4`` of a recorded run (``run``: its ``report.load_run``, if the caller has it)."""
-    from ldog_tools.report import BAG_DIR, load_run
+    from ldog_tools.analysis.report import BAG_DIR, load_run
 
     run_dir = Path(run_dir)
     if run is None:

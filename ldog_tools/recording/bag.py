@@ -46,7 +46,7 @@ STORAGE_IDENTIFIER = "mcap"
 METADATA_VERSION = 9
 METADATA_FILE = "metadata.yaml"
 ROS_DISTRO = "jazzy"
-LIBRARY = "ldog_tools.bag"
+LIBRARY = "ldog_tools.recording.bag"
 DEFINITION_SEPARATOR = "=" * 80
 DEFAULT_CHUNK_SIZE = 1024 * 1024
 """Bytes of uncompressed messages per chunk (rosbag2's MCAP default is 768 KiB)."""

@@ -1,9 +1,9 @@
 """The paper's Fig. 5 from a walk's arrays: a knee's desired vs actual angle, and its motor
 command split into the feed-forward part (inverse dynamics, eq. 4) and the feedback part
 (PD and force control, eqs. 6 and 9), with the share of the command that is feed-forward
-(``ldog_tools.metrics.feedforward_share``: Σ|u_ff| / (Σ|u_ff| + Σ|u_fb|)).
+(``ldog_tools.analysis.metrics.feedforward_share``: Σ|u_ff| / (Σ|u_ff| + Σ|u_fb|)).
 
-Input: the arrays of ``ldog_tools.batch.WalkRecord`` or an experiment bag (``.npz``, same
+Input: the arrays of ``ldog_tools.bringup.batch.WalkRecord`` or an experiment bag (``.npz``, same
 names): ``t`` (n,), ``q`` (n, 19), ``q_d`` (n, 12), ``tau`` and ``tau_ff`` (n, 12).
 """
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ldog_tools.metrics import feedforward_share
+from ldog_tools.analysis.metrics import feedforward_share
 from msg_defs import contract
 from msg_defs.errors import ConfigError
 

@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from ldog_tools.experiment_config import ExperimentConfig
-from ldog_tools.experiment_trials import Trial, load_result, result_path, same_spec, trial_spec
-from ldog_tools.shared_prefix import run_trial_group, share_groups
+from ldog_tools.experiments.experiment_config import ExperimentConfig
+from ldog_tools.experiments.experiment_trials import Trial, load_result, result_path, same_spec, trial_spec
+from ldog_tools.experiments.shared_prefix import run_trial_group, share_groups
 from msg_defs.errors import ConfigError
 
 SECONDS_PER_MINUTE = 60
@@ -147,7 +147,7 @@ def run_trials(trials: list[Trial], cfg: ExperimentConfig, out: Path, jobs: int 
 
 def load_results(dirs: list[Path]) -> list[dict]:
     """Every result file under ``DIR/trials`` of each directory (first one wins for a repeated id)."""
-    from ldog_tools.experiment_trials import TRIALS_DIR
+    from ldog_tools.experiments.experiment_trials import TRIALS_DIR
 
     seen: dict[str, dict] = {}
     for d in dirs:

@@ -18,10 +18,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from ldog_control.control_law import VARIANT_NAMES
-from ldog_tools import experiment_tables as tables
-from ldog_tools.experiment_config import ExperimentConfig, check_controllers, check_count, check_heights
-from ldog_tools.experiment_runner import RunSummary, Shard, load_results, run_trials
-from ldog_tools.experiment_trials import EXPERIMENTS, RUNNERS, TRIALS_DIR, Trial, check_runner
+from ldog_tools.experiments import experiment_tables as tables
+from ldog_tools.experiments.experiment_config import ExperimentConfig, check_controllers, check_count, check_heights
+from ldog_tools.experiments.experiment_runner import RunSummary, Shard, load_results, run_trials
+from ldog_tools.experiments.experiment_trials import EXPERIMENTS, RUNNERS, TRIALS_DIR, Trial, check_runner
 from msg_defs.errors import ConfigError, LdogError
 from msg_defs.params import parse_key_values
 from msg_defs.servo_command import SERVO_SETTINGS
@@ -146,13 +146,13 @@ def render_trial_video(trial: Trial, result: dict, cfg: ExperimentConfig, out: P
     runner kept one; an in-process trial's arrays (bags/<id>.npz) hold no plan and only the measured
     state, so that trial is run again in process (deterministic: the same spec, the same walk)."""
     from ldog_sim.sim_config import SimConfig
-    from ldog_tools import video
-    from ldog_tools.experiment_trials import trial_spec, walk_inprocess
+    from ldog_tools.analysis import video
+    from ldog_tools.experiments.experiment_trials import trial_spec, walk_inprocess
 
     options = options or video.VideoOptions()
     dest = out / VIDEOS_DIR / f"{trial.trial_id}.mp4"
     if result.get("runner") in ROS_BAG_RUNNERS and result.get("bag"):
-        from ldog_tools.report import load_run
+        from ldog_tools.analysis.report import load_run
 
         bag = out / result["bag"]
         return video.render_video(video.scene_from_run(load_run(bag), bag.parent), dest, options)
@@ -184,8 +184,8 @@ def cmd_run(cmd: str, args: argparse.Namespace, cfg: ExperimentConfig) -> int:
 
 
 def cmd_tracking(args: argparse.Namespace, cfg: ExperimentConfig) -> int:
-    from ldog_tools.experiment_tracking import load_bag, write_tracking
-    from ldog_tools.experiment_trials import run_trial
+    from ldog_tools.experiments.experiment_tracking import load_bag, write_tracking
+    from ldog_tools.experiments.experiment_trials import run_trial
 
     s = cfg.tracking
     joint = args.joint or s.joint

@@ -7,7 +7,7 @@ The sim keeps its topics; the controller is started remapped onto the relay's si
 
 and the relay forwards ``/ldog/robot_state`` -> ``/ldog/faulty/robot_state`` and
 ``/ldog/faulty/torque_command`` -> ``/ldog/torque_command`` as raw CDR bytes through one
-:class:`~ldog_tools.fault_inject.FaultInjector` per direction (drop probability, delay in
+:class:`~ldog_tools.faults.fault_inject.FaultInjector` per direction (drop probability, delay in
 control ticks, seed). At exit it prints one line of counts and writes them to ``--stats``
 (JSON) if given. Exit 2 on bad options.
 """
@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ldog_sim.sim_config import DEFAULTS as SIM_DEFAULTS
-from ldog_tools.fault_inject import FaultInjector, FaultSpec
+from ldog_tools.faults.fault_inject import FaultInjector, FaultSpec
 from msg_defs import contract
 from msg_defs.errors import ConfigError, LdogError
 

@@ -23,8 +23,8 @@ import time
 import traceback
 from pathlib import Path
 
-from ldog_tools.experiment_config import ExperimentConfig
-from ldog_tools.experiment_trials import (
+from ldog_tools.experiments.experiment_config import ExperimentConfig
+from ldog_tools.experiments.experiment_trials import (
     Trial,
     load_result,
     result_path,

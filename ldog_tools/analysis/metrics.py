@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ldog_control.robot_model import RobotModel, foot_positions
-from ldog_planner.plan import WalkPlan
+from ldog_common.robot_model import RobotModel, foot_positions
+from ldog_common.walk_plan import WalkPlan
 
 TOUCHDOWN_SETTLE = 0.0
 """Foot positions are taken this long (s) after the planned touch-down."""

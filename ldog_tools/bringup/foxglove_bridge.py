@@ -24,7 +24,7 @@ from typing import Any
 from foxglove.websocket import ServerListener
 from rclpy.node import Node
 
-from ldog_tools.bag import NS_PER_S, message_class, message_definition_text
+from ldog_tools.recording.bag import NS_PER_S, message_class, message_definition_text
 from msg_defs import contract
 from msg_defs.errors import LdogError, check_range
 

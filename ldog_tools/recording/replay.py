@@ -9,7 +9,7 @@ damaged bag is replayed as far as it reads.
 
 ``--check-controller`` publishes nothing: it feeds the recorded robot states to a fresh
 controller in this process and compares its commands with the recorded ones
-(``ldog_tools/check_controller.py``). The same code and parameters give bit-identical
+(``ldog_tools/recording/check_controller.py``). The same code and parameters give bit-identical
 commands, hence the default ``--tolerance 0``; another machine's numpy/BLAS may round
 differently and need a small tolerance (e.g. 1e-9). Exit 0 on pass, 1 on fail, 2 on
 bad input.
@@ -26,8 +26,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ldog_tools.bag import NS_PER_S, BagError, BagReader, TopicInfo, message_class, parse_qos_yaml, qos_from_dict
-from ldog_tools.record import StopFlag
+from ldog_tools.recording.bag import (
+    NS_PER_S,
+    BagError,
+    BagReader,
+    TopicInfo,
+    message_class,
+    parse_qos_yaml,
+    qos_from_dict,
+)
+from ldog_tools.recording.record import StopFlag
 from msg_defs.contract import TOPICS, clock_qos
 from msg_defs.errors import ConfigError, LdogError, check_range
 
@@ -252,7 +260,7 @@ def parse_args(argv: list[str] | None) -> ReplayOptions:
 
 def check_main(args: argparse.Namespace) -> int:
     """``--check-controller``: compare a fresh controller with the bag; prints the report."""
-    from ldog_tools.check_controller import check_controller, parse_overrides
+    from ldog_tools.recording.check_controller import check_controller, parse_overrides
 
     label = f"{NODE_NAME} --check-controller"
     try:

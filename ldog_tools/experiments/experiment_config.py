@@ -185,7 +185,7 @@ class TerrainSettings:
     trials: int
 
     def __post_init__(self) -> None:
-        from ldog_sim.terrain import course_names
+        from ldog_common.terrain import course_names
 
         for c in self.courses:
             check_choice("terrains.courses", c, course_names())
@@ -202,7 +202,7 @@ class MismatchSettings:
     trials: int
 
     def __post_init__(self) -> None:
-        from ldog_tools.model_error import MAX_COM_OFFSET, MAX_SCALE_ERROR
+        from ldog_tools.experiments.model_error import MAX_COM_OFFSET, MAX_SCALE_ERROR
 
         for e in self.levels:
             check_range("mismatch.levels", e, -MAX_SCALE_ERROR, MAX_SCALE_ERROR)

@@ -10,8 +10,8 @@ from ldog_msgs.msg import Footstep as FootstepMsg
 from ldog_msgs.msg import PolynomialSegment
 from ldog_msgs.msg import WalkPlan as WalkPlanMsg
 
-from ldog_planner.plan import Footstep, WalkPlan
-from ldog_planner.splines import PiecewisePolynomial
+from ldog_common.splines import PiecewisePolynomial
+from ldog_common.walk_plan import Footstep, WalkPlan
 from msg_defs import convert
 from msg_defs.errors import ConfigError, MessageError
 

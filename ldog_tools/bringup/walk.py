@@ -51,7 +51,7 @@ PERIOD_KEY = "control_period"
 def controller_config(variant: str, servo: str | None = None):
     """The ControllerConfig of config/controller.yaml with ``variant`` and ``servo`` (None: the file's)."""
     from ldog_control.control_law import ControllerConfig
-    from ldog_tools.batch import default_controller_params
+    from ldog_tools.bringup.batch import default_controller_params
 
     params = default_controller_params() | {"variant": variant}
     return ControllerConfig.from_params(params if servo is None else params | {"servo": servo})
@@ -76,7 +76,7 @@ class WalkOptions:
     record: bool = True
     report: bool = True
     video: bool = True
-    """With the report (``ldog_walk``'s end), also render ``walk.mp4`` (``ldog_tools.video``)."""
+    """With the report (``ldog_walk``'s end), also render ``walk.mp4`` (``ldog_tools.analysis.video``)."""
     sim_overrides: dict = field(default_factory=dict)
     """Further ``ldog_sim`` parameters (config/sim.yaml keys), e.g. {"joint_damping": 0.02}."""
     planner_overrides: dict = field(default_factory=dict)
@@ -87,9 +87,9 @@ class WalkOptions:
     """Serve the live walk to Foxglove (``ldog_foxglove``) on this WebSocket port; None: no live view."""
 
     def __post_init__(self) -> None:
+        from ldog_common.terrain import course_names
         from ldog_control.control_law import VARIANT_NAMES
         from ldog_sim.sim_config import MODES
-        from ldog_sim.terrain import course_names
         from msg_defs.errors import check_choice
 
         check_choice("course", self.course, course_names())
@@ -105,7 +105,7 @@ class WalkOptions:
                               f"(config/controller.yaml); choose the setting with --servo")
         check_range("obstacle_height", self.obstacle_height, 0.0, 0.10)
         if self.foxglove_port is not None:
-            from ldog_tools.foxglove_bridge import MAX_PORT
+            from ldog_tools.bringup.foxglove_bridge import MAX_PORT
 
             check_range("foxglove_port", self.foxglove_port, 0, MAX_PORT)
         check_range("duration", self.duration, 0.0, 3600.0, low_open=True)
@@ -226,14 +226,14 @@ def _record_argv(bag: Path) -> list[str]:
 
 
 def _foxglove_argv(port: int) -> list[str]:
-    from ldog_tools.foxglove_bridge import NODE_NAME
+    from ldog_tools.bringup.foxglove_bridge import NODE_NAME
 
     return [NODE_NAME, "--port", str(port)]
 
 
 def expected_topics() -> dict[str, str]:
     """Every contract topic for the recorder to subscribe to before its publisher starts."""
-    from ldog_tools.record import LATCHED_SUFFIX
+    from ldog_tools.recording.record import LATCHED_SUFFIX
 
     return {t: ty + (LATCHED_SUFFIX if t in contract.LATCHED_TOPICS else "") for t, ty in contract.TOPIC_TYPES.items()}
 
@@ -243,8 +243,8 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
 
-    from ldog_tools.monitor import WalkMonitor
-    from ldog_tools.processes import NodeProcess, ros_args
+    from ldog_tools.bringup.monitor import WalkMonitor
+    from ldog_tools.bringup.processes import NodeProcess, ros_args
 
     logs = opts.out / "logs"
     ctx = Context()
@@ -260,7 +260,7 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
             procs.append(NodeProcess("record", _record_argv(opts.out / BAG_DIR), domain, logs))
             graph.wait(lambda: graph.subscribed("ldog_record", contract.TOPIC_TYPES), "the recorder", procs)
         if opts.foxglove_port is not None:
-            from ldog_tools import foxglove_bridge
+            from ldog_tools.bringup import foxglove_bridge
 
             procs.append(NodeProcess("foxglove", _foxglove_argv(opts.foxglove_port), domain, logs))
             graph.wait(lambda: graph.subscribed(foxglove_bridge.NODE_NAME, foxglove_bridge.VIEW_TOPICS),
@@ -295,8 +295,8 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
     from ldog_control.node import ControllerNode
     from ldog_planner.node import PlannerNode
     from ldog_sim.node import SimNode
-    from ldog_tools.monitor import WalkMonitor
-    from ldog_tools.record import Recorder, RecordOptions
+    from ldog_tools.bringup.monitor import WalkMonitor
+    from ldog_tools.recording.record import Recorder, RecordOptions
 
     def overrides(params: dict) -> list:
         return [Parameter(k, value=v) for k, v in params.items()]
@@ -316,7 +316,7 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
             nodes.append(rec_node)
             executor.add_node(rec_node)
         if opts.foxglove_port is not None:
-            from ldog_tools.foxglove_bridge import FoxgloveBridge
+            from ldog_tools.bringup.foxglove_bridge import FoxgloveBridge
 
             bridge = FoxgloveBridge(port=opts.foxglove_port, context=ctx)
             nodes.append(bridge)
@@ -372,7 +372,7 @@ def obstacle_boxes(opts: WalkOptions) -> list[dict]:
 
 def walk(opts: WalkOptions) -> WalkResult:
     """Run one walk and write ``result.json`` (and the report) into ``opts.out``."""
-    from ldog_tools.processes import private_domain_id
+    from ldog_tools.bringup.processes import private_domain_id
 
     _check_out_dir(opts.out)
     domain = opts.domain_id if opts.domain_id is not None else private_domain_id()
@@ -389,7 +389,7 @@ def walk(opts: WalkOptions) -> WalkResult:
 
 
 def parse_args(argv: list[str] | None) -> WalkOptions:
-    from ldog_tools import foxglove_bridge
+    from ldog_tools.bringup import foxglove_bridge
 
     ap = argparse.ArgumentParser(prog="ldog_walk", description=__doc__.split("\n\n")[0])
     ap.add_argument("--course", default="flat")
@@ -458,8 +458,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     print("\n".join(summary_lines(result)))
     if opts.report and opts.record and (opts.out / BAG_DIR).is_dir():
-        from ldog_tools.report import video_lines, write_report
-        from ldog_tools.video import VideoOptions
+        from ldog_tools.analysis.report import video_lines, write_report
+        from ldog_tools.analysis.video import VideoOptions
 
         try:
             report = write_report(opts.out, VideoOptions() if opts.video else None)

@@ -15,17 +15,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ldog_common.robot_model import RobotModel, foot_positions, load_robot
+from ldog_common.walk_plan import WalkPlan
 from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
 from ldog_control.node_keys import controller_section
-from ldog_control.robot_model import RobotModel, foot_positions, load_robot
 from ldog_planner.node_keys import default_start_delay, planner_params_with
-from ldog_planner.plan import PlannerParams, WalkPlan, make_plan
+from ldog_planner.plan import PlannerParams, make_plan
 from ldog_sim.physics import LittleDogSim
 from ldog_sim.sim_config import SimConfig
-from ldog_tools.fall_trace import fall_trace
-from ldog_tools.metrics import feedforward_share, kinematics, plan_tracking_numbers
-from ldog_tools.obstacle_contacts import obstacle_numbers
+from ldog_tools.analysis.fall_trace import fall_trace
+from ldog_tools.analysis.metrics import feedforward_share, kinematics, plan_tracking_numbers
+from ldog_tools.analysis.obstacle_contacts import obstacle_numbers
 from msg_defs import contract
 from msg_defs.errors import ConfigError
 from msg_defs.resources import node_parameters
@@ -118,7 +119,7 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
     enter the world and before it does (``SimConfig.obstacle_reveal_distance``): the walk so far
     does not depend on the obstacle's height, which the call may still change (``shared_prefix``).
     """
-    from ldog_sim.terrain import load_course
+    from ldog_common.terrain import load_course
 
     robot = robot or load_robot()
     sim = LittleDogSim(sim_config, robot)

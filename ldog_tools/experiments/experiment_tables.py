@@ -2,7 +2,7 @@
 and the terrains, model-mismatch and push summaries.
 
 Foothold error: each trial's mean and max 3-D distance of a foot from its planned
-foothold at the planned touch-down (``ldog_tools.metrics``), over the steps taken before
+foothold at the planned touch-down (``ldog_tools.analysis.metrics``), over the steps taken before
 the trial ended; a cell's mean is the mean of its trials' means, its max the largest.
 """
 
@@ -138,7 +138,7 @@ def table1(rows: list[dict], out: Path) -> list[dict]:
 
 
 def write_falls_md(rows: list[dict], out: Path, name: str) -> None:
-    """``name_falls.md``: each fallen trial with its trace (``ldog_tools.fall_trace``)."""
+    """``name_falls.md``: each fallen trial with its trace (``ldog_tools.analysis.fall_trace``)."""
     falls = sorted((r for r in rows if r["outcome"] == "fell"), key=lambda r: r["id"])
     lines = [f"**Falls ({len(falls)} of {len(rows)} trials): first obstacle contact, first plan/sensor mismatch, "
              "the declared fall; stance in leg order lf lh rf rh, margin of the COM to the sensed support "

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ldog_tools.obstacle_contacts import first_contact, tick_at
+from ldog_tools.analysis.obstacle_contacts import first_contact, tick_at
 from msg_defs import contract
 
 MISMATCH_TIME = 0.05

@@ -1,0 +1,1 @@
+"""Bags: the MCAP/rosbag2 format, the recorder node, replay and the recorded-controller check."""

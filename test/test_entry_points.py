@@ -1,0 +1,99 @@
+"""Every console script of setup.py resolves, and ``--help`` prints a usage and starts nothing.
+
+The scripts are read from setup.py's source (not hard-coded here), so a new one is checked too.
+"Starts nothing" is observed: the help run of a node joins no ROS graph, which a listener on
+the same private domain would see as a node name.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from ros_util import fresh_domain_id
+
+ROOT = Path(__file__).resolve().parent.parent
+VENV_BIN = Path(sys.executable).parent
+HELP_TIMEOUT = 60.0
+POLL_PERIOD = 0.05
+NODE_SCRIPTS = {"ldog_sim": "sim", "ldog_controller": "controller", "ldog_planner": "planner"}
+"""Node entry points and the config file whose parameters their help lists."""
+
+
+def console_scripts() -> dict[str, str]:
+    """``name -> module:function`` of setup.py's console_scripts."""
+    tree = ast.parse((ROOT / "setup.py").read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for key, value in zip(node.keys, node.values, strict=True):
+                if isinstance(key, ast.Constant) and key.value == "console_scripts":
+                    specs = [ast.literal_eval(v) for v in value.elts]
+                    return {s.split("=")[0].strip(): s.split("=")[1].strip() for s in specs}
+    raise AssertionError("setup.py declares no console_scripts")
+
+
+SCRIPTS = console_scripts()
+
+
+def test_setup_declares_the_documented_scripts() -> None:
+    assert {"ldog_walk", "ldog_experiment", "ldog_report", *NODE_SCRIPTS} <= set(SCRIPTS)
+
+
+@pytest.mark.parametrize("name", sorted(SCRIPTS))
+def test_entry_point_resolves(name: str) -> None:
+    module, func = SCRIPTS[name].split(":")
+    assert callable(getattr(importlib.import_module(module), func)), SCRIPTS[name]
+    assert (VENV_BIN / name).is_file(), f"{name} is not installed in {VENV_BIN} (make setup)"
+
+
+@pytest.mark.parametrize("name", sorted(SCRIPTS))
+def test_help_prints_usage_and_exits_zero(name: str) -> None:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain_id()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    done = subprocess.run([str(VENV_BIN / name), "--help"], capture_output=True, text=True, env=env,
+                          timeout=HELP_TIMEOUT, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.startswith(f"usage: {name}") or f"usage: {name}" in done.stdout.splitlines()[0], done.stdout
+    if name in NODE_SCRIPTS:
+        # the node's own parameters with their defaults, from its config file
+        from msg_defs.resources import node_parameters
+
+        params = node_parameters(NODE_SCRIPTS[name], name)
+        listed = {line.split()[0] for line in done.stdout.splitlines() if line.startswith("  ")}
+        assert set(params) <= listed, sorted(set(params) - listed)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("name", sorted(NODE_SCRIPTS))
+def test_node_help_joins_no_ros_graph(name: str) -> None:
+    """While ``--help`` runs, a listener on the same domain never sees the node."""
+    import rclpy
+
+    domain = fresh_domain_id()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        listener = rclpy.create_node("help_listener", context=context)
+        proc = subprocess.Popen([str(VENV_BIN / name), "--help"], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, env=env)
+        seen: set[str] = set()
+        deadline = time.monotonic() + HELP_TIMEOUT
+        while proc.poll() is None and time.monotonic() < deadline:
+            seen |= set(listener.get_node_names())
+            time.sleep(POLL_PERIOD)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+            pytest.fail(f"{name} --help still ran after {HELP_TIMEOUT} s (it started the node)")
+        seen |= set(listener.get_node_names())
+        assert proc.returncode == 0
+        assert name not in seen, seen
+        listener.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
