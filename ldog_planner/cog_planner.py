@@ -76,6 +76,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ldog_common.geometry import (
+    PARALLEL_EPS,
+    closest_in_triangle,
+    edge_distance,
+    edge_planes,
+    incircle,
+    line_normals,
+    triangle_margin,
+)
 from ldog_common.rotations import yaw_matrix
 from ldog_common.splines import PiecewisePolynomial, hermite_quintic, knot_derivatives
 from ldog_planner.footholds import FootholdPlan
@@ -89,8 +98,6 @@ PAIR_MODES = ("paper", "deep")
 DEEP_FRACTION = 0.25
 """``pair_mode: deep``: H (F) lies this far from the double support triangle's incentre towards the hind
 (front) support triangle's incentre."""
-PARALLEL_EPS = 1e-9
-"""Determinant below which two lines count as parallel."""
 MIN_SEGMENT_TIME = 1e-4
 """Knots closer in time than this (s) are merged (e.g. SO = SI when the margin is 0)."""
 MARGIN_CHECK_TOL = 1e-5
@@ -241,57 +248,15 @@ def assemble(times: np.ndarray, P: np.ndarray, V: np.ndarray, A: np.ndarray | No
     return hermite_quintic(times, P, V3, A3)
 
 
-def edge_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Signed distance of points p to the lines a-b (rows, 2-D), > 0 on the side of w."""
-    u = b - a
-    n = np.column_stack([-u[..., 1], u[..., 0]]) / np.linalg.norm(u, axis=-1)[..., None]
-    n *= np.sign(np.sum((w - a) * n, axis=-1))[..., None]
-    return np.sum((p - a) * n, axis=-1)
-
-
 def unit_rows(u: np.ndarray) -> np.ndarray:
     """Rows of u scaled to unit length (zero rows stay zero)."""
     return u / np.maximum(np.linalg.norm(u, axis=1), PARALLEL_EPS)[:, None]
 
 
-def edge_planes(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inward unit normals n (..., 3, 2) and offsets c (..., 3) of the edges of triangles tri (..., 3, 2):
-    a point x is inside iff n . x >= c for all three edges (edge i runs from vertex i to i + 1)."""
-    a, b, w = tri, np.roll(tri, -1, axis=-2), np.roll(tri, -2, axis=-2)
-    u = b - a
-    n = np.stack([-u[..., 1], u[..., 0]], axis=-1) / np.linalg.norm(u, axis=-1)[..., None]
-    n *= np.sign(np.sum((w - a) * n, axis=-1))[..., None]
-    return n, np.sum(a * n, axis=-1)
-
-
-def triangle_margin(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """Signed distance (n,) of points p (n, 2) to the nearest edge of triangles tri (n, 3, 2); > 0 inside."""
-    n, c = edge_planes(tri)
-    return np.min(np.einsum("nd,ned->ne", p, n) - c, axis=-1)
-
-
-def closest_in_triangle(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """The points of the (solid) triangles tri (n, 3, 2) closest to the points p (n, 2)."""
-    best = p.copy()
-    best_d = np.full(p.shape[0], np.inf)
-    for i, k in ((0, 1), (1, 2), (2, 0)):
-        u = tri[:, k] - tri[:, i]
-        s = np.clip(np.sum((p - tri[:, i]) * u, axis=1) / np.maximum(np.sum(u * u, axis=1), PARALLEL_EPS), 0.0, 1.0)
-        q = tri[:, i] + s[:, None] * u
-        dist = np.linalg.norm(p - q, axis=1)
-        closer = dist < best_d
-        best[closer], best_d[closer] = q[closer], dist[closer]
-    inside = triangle_margin(p, tri) >= 0.0
-    best[inside] = p[inside]
-    return best
-
-
 def shifted_intersection(a1, b1, w1, a2, b2, w2, m: float) -> np.ndarray:
     """Intersection of the lines a1-b1 and a2-b2 after shifting each by m towards w1 / w2 (rows)."""
     def shift(a, b, w):
-        u = b - a
-        n = np.column_stack([-u[:, 1], u[:, 0]]) / np.linalg.norm(u, axis=1)[:, None]
-        n *= np.sign(np.sum((w - a) * n, axis=1))[:, None]
+        n = line_normals(a, b, w)
         return a + m * n, b + m * n
     p1, q1 = shift(a1, b1, w1)
     p2, q2 = shift(a2, b2, w2)
@@ -321,14 +286,6 @@ def pair_geometry(s_before: np.ndarray, s_mid: np.ndarray, ih, if_, ch, cf) -> P
     return PairGeometry(hind, front, double, *incircle(double))
 
 
-def incircle(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Centres (..., 2) and radii (...) of the circles inscribed in triangles tri (..., 3, 2)."""
-    side = np.stack([np.linalg.norm(tri[..., (i + 1) % 3, :] - tri[..., (i + 2) % 3, :], axis=-1)
-                     for i in range(3)], axis=-1)
-    perimeter = np.sum(side, axis=-1)
-    u, v = tri[..., 1, :] - tri[..., 0, :], tri[..., 2, :] - tri[..., 0, :]
-    area = 0.5 * np.abs(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0])
-    return np.einsum("...i,...ij->...j", side, tri) / perimeter[..., None], 2.0 * area / perimeter
 @dataclass(frozen=True)
 class PairKnots:
     """Knots of every pair j (rows): SI -> H (hind swing) -> F (four-leg, if H != F) -> SO (front swing).

@@ -49,6 +49,7 @@ from itertools import pairwise
 
 import numpy as np
 
+from ldog_common.geometry import incircle
 from ldog_common.rotations import rotation_zyx, yaw_matrix
 from ldog_planner.body_pose import BodyParams, attitude_of, feet_plane, plane_height_of
 from ldog_planner.kinematics import LegGeometry
@@ -272,12 +273,7 @@ def shrunk_triangle_points(tri: np.ndarray, margin: float) -> np.ndarray:
     by (r - margin) / r (r the inradius); ``TRIANGLE_SAMPLES`` barycentric points cover it,
     its corners included.
     """
-    side = np.stack([np.linalg.norm(tri[..., (i + 1) % 3, :] - tri[..., (i + 2) % 3, :], axis=-1)
-                     for i in range(3)], axis=-1)
-    perimeter = np.maximum(np.sum(side, axis=-1), MIN_PERIMETER)
-    u, v = tri[..., 1, :] - tri[..., 0, :], tri[..., 2, :] - tri[..., 0, :]
-    r = np.abs(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]) / perimeter
-    centre = np.einsum("...i,...ij->...j", side, tri) / perimeter[..., None]
+    centre, r = incircle(tri, MIN_PERIMETER)
     scale = np.where(r > margin, (r - margin) / np.maximum(r, MIN_PERIMETER), np.nan)
     shrunk = centre[..., None, :] + scale[..., None, None] * (tri - centre[..., None, :])
     return np.einsum("pk,...kj->...pj", BARYCENTRIC, shrunk)

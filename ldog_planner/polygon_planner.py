@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ldog_common.geometry import ccw, cross2, edge_planes
 from ldog_planner.cog_planner import CogParams, CogPlan, assemble, cog_height, pair_structure, start_end_points
 from ldog_planner.footholds import FootholdPlan
 from ldog_planner.kinematics import LegGeometry
@@ -31,28 +32,13 @@ CHEBYSHEV_TOL = 1e-5
 AREA_EPS = 1e-12
 
 
-def cross2(u: np.ndarray, v: np.ndarray) -> float:
-    """z-component of the cross product of two 2-D vectors."""
-    return float(u[0] * v[1] - u[1] * v[0])
-
-
-def ccw(tri: np.ndarray) -> np.ndarray:
-    """The triangle's 2-D vertices in counter-clockwise order."""
-    t = np.asarray(tri, dtype=float)[:, :2]
-    return t if cross2(t[1] - t[0], t[2] - t[0]) > 0 else t[::-1]
-
-
 def half_planes(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inward unit normals n (3, 2) and offsets c (3,) of a triangle: inside iff n.x >= c."""
-    tri = np.asarray(tri, dtype=float)[:, :2]
-    area2 = cross2(tri[1] - tri[0], tri[2] - tri[0])
-    if abs(area2) < AREA_EPS:
-        raise PlanningError(f"support triangle {tri.tolist()} is degenerate")
-    if area2 < 0:
-        tri = tri[::-1]
-    edges = np.roll(tri, -1, axis=0) - tri
-    n = np.column_stack([-edges[:, 1], edges[:, 0]]) / np.linalg.norm(edges, axis=1)[:, None]
-    return n, np.sum(n * tri, axis=1)
+    """Inward unit normals n (3, 2) and offsets c (3,) of a triangle: inside iff n.x >= c;
+    PlanningError if it is degenerate."""
+    t = ccw(tri)
+    if abs(cross2(t[1] - t[0], t[2] - t[0])) < AREA_EPS:
+        raise PlanningError(f"support triangle {np.asarray(tri)[:, :2].tolist()} is degenerate")
+    return edge_planes(t)
 
 
 def clip(poly: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:

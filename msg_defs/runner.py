@@ -17,6 +17,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from msg_defs.errors import LdogError
 from msg_defs.resources import node_parameters
@@ -56,6 +57,25 @@ def spin_until(nodes: Sequence[Node], done: Callable[[], bool], executor: Events
 HELP_FLAGS = ("-h", "--help")
 
 
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the spin loop checks it every turn.
+
+    Used instead of rclpy's own handler, which shuts the context down inside the signal and
+    so fails a publish that a callback has under way; here the callback finishes, the loop
+    ends and the node closes with its summary."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __call__(self, signum: int, _frame: object) -> None:
+        self.signal = signum
+
+    def install(self) -> None:
+        """Take SIGINT and SIGTERM for this flag."""
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self)
+
+
 def wants_help(args: Sequence[str] | None) -> bool:
     """True when ``-h``/``--help`` stands among a program's own arguments (before ``--ros-args``)."""
     argv = list(sys.argv[1:] if args is None else args)
@@ -88,12 +108,13 @@ def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None
             print(f"{program}: error: {exc}", file=sys.stderr)
             return EXIT_CONFIG
         return EXIT_OK
+    stop = StopFlag()
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except RCLError as exc:  # e.g. a malformed --params-file: one line, not a traceback
         print(f"{program}: error: cannot start: {str(exc).splitlines()[0]}", file=sys.stderr)
         return EXIT_CONFIG
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    stop.install()
     try:
         node = make_node()
     except LdogError as exc:
@@ -104,7 +125,7 @@ def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None
     # generations, a full collection no longer walks it while the loop runs (shorter pauses per tick)
     gc.freeze()
     try:
-        spin_until([node], lambda: getattr(node, "done", False))
+        spin_until([node], lambda: stop.signal is not None or getattr(node, "done", False))
         return int(getattr(node, "exit_code", EXIT_OK))
     finally:
         close = getattr(node, "close", None)

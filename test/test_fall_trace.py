@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ldog_tools.analysis.fall_trace import MISMATCH_TIME, convex_hull_2d, fall_trace, first_mismatch, support_margin
+from ldog_common.geometry import convex_hull_2d, signed_distance_to_hull
+from ldog_tools.analysis.fall_trace import MISMATCH_TIME, fall_trace, first_mismatch
 from ldog_tools.analysis.metrics import signed_distances_to_triangles
 
 SQUARE = np.array([[1.0, 1.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])  # unit square, vertices out of order
@@ -19,23 +20,23 @@ SQUARE = np.array([[1.0, 1.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])  # unit squa
     ((1.0, 0.5), 0.0),            # on a side
 ])
 def test_margin_of_a_square(p, expected):
-    assert support_margin(np.array(p), SQUARE) == pytest.approx(expected, abs=1e-12)
+    assert signed_distance_to_hull(np.array(p), SQUARE) == pytest.approx(expected, abs=1e-12)
 
 
 def test_margin_of_triangles_matches_the_metrics_implementation():
     rng = np.random.default_rng(7)
     tri = rng.uniform(-0.2, 0.2, size=(200, 3, 2))
     p = rng.uniform(-0.3, 0.3, size=(200, 2))
-    ours = np.array([support_margin(p[k], tri[k]) for k in range(len(p))])
+    ours = np.array([signed_distance_to_hull(p[k], tri[k]) for k in range(len(p))])
     np.testing.assert_allclose(ours, signed_distances_to_triangles(p, tri), atol=1e-12)
 
 
 def test_hull_drops_an_inner_point_and_margins_of_fewer_feet():
     pts = np.vstack([SQUARE, [[0.5, 0.5]]])
     assert len(convex_hull_2d(pts)) == 4
-    assert support_margin(np.array([0.5, 2.0]), SQUARE[[1, 2]]) == pytest.approx(-2.0)  # segment (0,0)-(1,0)
-    assert support_margin(np.array([3.0, 4.0]), SQUARE[[1]]) == pytest.approx(-5.0)
-    assert support_margin(np.array([0.0, 0.0]), np.zeros((0, 2))) == -np.inf
+    assert signed_distance_to_hull(np.array([0.5, 2.0]), SQUARE[[1, 2]]) == pytest.approx(-2.0)  # segment (0,0)-(1,0)
+    assert signed_distance_to_hull(np.array([3.0, 4.0]), SQUARE[[1]]) == pytest.approx(-5.0)
+    assert signed_distance_to_hull(np.array([0.0, 0.0]), np.zeros((0, 2))) == -np.inf
 
 
 class _Plan:

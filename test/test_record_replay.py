@@ -382,8 +382,8 @@ def test_recorder_composed_in_one_process(tmp_path: Path, monkeypatch: pytest.Mo
 def test_player_window_topics_and_rate(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import rclpy
 
-    from ldog_tools.recording.record import StopFlag
     from ldog_tools.recording.replay import Player, ReplayOptions
+    from msg_defs.runner import StopFlag
 
     per_topic, period_ns = 40, int(1e9 / RATE_HZ)  # 0.2 s of bag
     _make_bag(tmp_path / "bag", per_topic, period_ns)

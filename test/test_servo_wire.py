@@ -507,8 +507,8 @@ def test_replay_publishes_an_old_layout_command_in_the_installed_layout(tmp_path
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
 
-    from ldog_tools.recording.record import StopFlag
     from ldog_tools.recording.replay import Player, ReplayOptions
+    from msg_defs.runner import StopFlag
 
     states, commands = host_walk
     bag = _write_old_bag(tmp_path / "old", states, commands)

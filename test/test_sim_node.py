@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 
@@ -133,3 +134,25 @@ def test_realtime_mode_steps_on_wall_clock_with_the_latest_command(domain, tmp_p
         obs.close()
         ros_util.stop(ctrl)
         ros_util.stop(sim)
+
+
+def test_ctrl_c_mid_walk_ends_each_node_with_its_summary_and_exit_0(domain, tmp_path):
+    """SIGINT (Ctrl-C) while the lockstep loop runs: the sim finishes the tick under way, prints its
+    summary line and exits 0, without an error from a publish on a shut-down context; then the
+    controller the same."""
+    sim = ros_util.start(["ldog_sim"], domain, tmp_path, "sim")
+    ctrl = ros_util.start(["ldog_controller"], domain, tmp_path, "controller")
+    obs = Observer(domain)
+    try:
+        ros_util.wait_for(lambda: obs.status is not None and obs.status.tick >= round(1.0 / CONTROL_PERIOD),
+                          STARTUP_TIMEOUT, "1 s of lockstep ticks", poll=obs.spin, procs=(sim, ctrl))
+    finally:
+        obs.close()
+    for proc, summary in ((sim, "stopping at tick"), (ctrl, "stopping after")):
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=STARTUP_TIMEOUT)
+        log = ros_util.log_text(proc)
+        assert code == 0, log[-3000:]
+        assert summary in log, log[-3000:]
+        for bad in ("FATAL", "Traceback", "context is invalid"):
+            assert bad not in log, log[-3000:]

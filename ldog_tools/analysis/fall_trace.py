@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ldog_common.geometry import signed_distance_to_hull
 from ldog_tools.analysis.obstacle_contacts import first_contact, tick_at
 from msg_defs import contract
 
@@ -34,49 +35,8 @@ def stance_string(flags) -> str:
     return "".join("S" if f else "-" for f in flags)
 
 
-def convex_hull_2d(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull (m, 2) of 2-D points (Andrew's monotone chain)."""
-    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
-    if len(pts) <= 2:
-        return np.array(pts)
-
-    def half(seq):
-        out: list = []
-        for p in seq:
-            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
-                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0.0:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(reversed(pts))
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def support_margin(p_xy: np.ndarray, feet_xy: np.ndarray) -> float:
-    """Signed distance (m) of ``p_xy`` to the convex hull of ``feet_xy`` (> 0 inside); with fewer
-    than three feet the hull has no inside: minus the distance to the point or segment."""
-    p = np.asarray(p_xy, dtype=float)
-    hull = convex_hull_2d(feet_xy) if len(feet_xy) else np.zeros((0, 2))
-    if len(hull) == 0:
-        return float("-inf")
-    if len(hull) == 1:
-        return -float(np.linalg.norm(p - hull[0]))
-    a = hull
-    b = np.roll(hull, -1, axis=0)
-    e = b - a
-    length = np.linalg.norm(e, axis=1)
-    rel = p - a
-    s = np.clip(np.einsum("ij,ij->i", rel, e) / length ** 2, 0.0, 1.0)
-    dist = float(np.linalg.norm(rel - s[:, None] * e, axis=1).min())
-    if len(hull) == 2:
-        return -dist
-    inside = bool(np.all(e[:, 0] * rel[:, 1] - e[:, 1] * rel[:, 0] >= 0.0))
-    return dist if inside else -dist
-
-
 def _state_at(k: int, plan_stance: np.ndarray, loaded: np.ndarray, feet: np.ndarray, com: np.ndarray) -> dict:
-    margin = support_margin(com[k, :2], feet[k][loaded[k], :2])
+    margin = signed_distance_to_hull(com[k, :2], feet[k][loaded[k], :2])
     return {"t_index": int(k), "plan_stance": stance_string(plan_stance[k]), "sensed_stance": stance_string(loaded[k]),
             "margin_mm": round(MM_PER_M * margin, 1) if np.isfinite(margin) else None}
 

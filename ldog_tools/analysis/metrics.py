@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ldog_common.geometry import signed_distances_to_triangles
 from ldog_common.robot_model import RobotModel, foot_positions
 from ldog_common.walk_plan import WalkPlan
 
@@ -57,21 +58,6 @@ def foothold_errors(plan: WalkPlan, t_plan: np.ndarray, feet_W: np.ndarray) -> F
         e3.append(float(np.linalg.norm(d)))
         exy.append(float(np.linalg.norm(d[:2])))
     return FootholdErrors(tuple(legs), np.array(e3), np.array(exy))
-
-
-def signed_distances_to_triangles(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """Signed distances (m) of 2-D points p (n, 2) to triangles ``tri`` (n, 3, 2): >0 inside,
-    <0 outside (then the Euclidean distance to the triangle, negated)."""
-    a = tri
-    edge = np.roll(tri, -1, axis=1) - a  # (n, 3, 2): edge i from vertex i to vertex i+1
-    area2 = edge[:, 0, 0] * (tri[:, 2, 1] - tri[:, 0, 1]) - edge[:, 0, 1] * (tri[:, 2, 0] - tri[:, 0, 0])
-    orient = np.where(area2 >= 0, 1.0, -1.0)[:, None]
-    rel = p[:, None, :] - a  # (n, 3, 2)
-    length = np.linalg.norm(edge, axis=2)
-    inside = (orient * (edge[:, :, 0] * rel[:, :, 1] - edge[:, :, 1] * rel[:, :, 0]) / length).min(axis=1)
-    s = np.clip(np.einsum("nij,nij->ni", rel, edge) / length**2, 0.0, 1.0)
-    outside = np.linalg.norm(rel - s[:, :, None] * edge, axis=2).min(axis=1)
-    return np.where(inside >= 0, inside, -outside)
 
 
 def stability_margins(plan: WalkPlan, t_plan: np.ndarray, cog_W: np.ndarray) -> np.ndarray:

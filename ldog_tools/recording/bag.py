@@ -61,8 +61,6 @@ PRIMITIVE_TYPES = frozenset({
 _ARRAY_SUFFIX = re.compile(r"\[[^\]]*\]$")
 _BOUND_SUFFIX = re.compile(r"<=\d+$")
 _TYPE_NAME = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)/(?:(msg)/)?([A-Za-z][A-Za-z0-9_]*)$")
-_PLAIN_SCALAR = re.compile(r"^[A-Za-z0-9_/.+-][A-Za-z0-9_/.+ -]*$")
-_YAML_SPECIAL_WORDS = frozenset({"true", "false", "yes", "no", "on", "off", "null", "~", "y", "n"})
 _COMMENT = re.compile(r"#.*$")
 _SEQUENCE_TYPE = re.compile(r"^sequence<([^,>]+)(?:,\s*\d+)?>$")
 """A rosidl field type ``sequence<T>`` or ``sequence<T, N>`` (bounded)."""
@@ -318,7 +316,19 @@ def qos_from_dict(profile: dict[str, Any]) -> Any:
 def qos_yaml(profiles: Sequence[Any]) -> str:
     """The ``offered_qos_profiles`` text rosbag2 stores in a channel (yaml-cpp block style)."""
     dicts = [p if isinstance(p, dict) else qos_to_dict(p) for p in profiles]
-    return "\n".join(_emit(dicts, 0)) if dicts else "[]"
+    return _yaml_text(dicts).rstrip("\n") if dicts else "[]"
+
+
+class _RosbagDumper(yaml.SafeDumper):
+    """PyYAML's safe dumper with sequences indented under their key, as rosbag2 (yaml-cpp) writes them."""
+
+    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+        return super().increase_indent(flow, False)
+
+
+def _yaml_text(value: Any) -> str:
+    """Block-style YAML of plain data, keys in their order."""
+    return yaml.dump(value, Dumper=_RosbagDumper, default_flow_style=False, sort_keys=False, allow_unicode=True)
 
 
 def parse_qos_yaml(text: str) -> list[dict[str, Any]]:
@@ -332,55 +342,6 @@ def parse_qos_yaml(text: str) -> list[dict[str, Any]]:
     if not isinstance(loaded, list) or not all(isinstance(p, dict) for p in loaded):
         raise BagError(f"offered_qos_profiles is not a list of QoS mappings: {text[:80]!r}")
     return loaded
-
-
-# --------------------------------------------------------------------------------------------
-# A small yaml-cpp-style emitter (block style, sequences indented under their key)
-
-
-def _scalar(value: Any) -> str:
-    if value is None:
-        return "~"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    text = str(value)
-    plain = (_PLAIN_SCALAR.match(text) and text.lower() not in _YAML_SPECIAL_WORDS
-             and not text.endswith(" ") and not _looks_numeric(text))
-    return text if plain else json.dumps(text)
-
-
-def _looks_numeric(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
-def _emit(value: Any, indent: int) -> list[str]:
-    """Lines of ``value`` (a dict or list) at ``indent`` spaces."""
-    pad = " " * indent
-    lines: list[str] = []
-    if isinstance(value, dict):
-        for key, item in value.items():
-            if isinstance(item, (dict, list)) and item:
-                lines.append(f"{pad}{key}:")
-                lines += _emit(item, indent + 2)
-            elif isinstance(item, (dict, list)):
-                lines.append(f"{pad}{key}: {'{}' if isinstance(item, dict) else '[]'}")
-            else:
-                lines.append(f"{pad}{key}: {_scalar(item)}")
-    else:
-        for item in value:
-            if isinstance(item, (dict, list)) and item:
-                sub = _emit(item, indent + 2)
-                lines.append(f"{pad}- {sub[0][indent + 2:]}")
-                lines += sub[1:]
-            else:
-                lines.append(f"{pad}- {_scalar(item)}")
-    return lines
 
 
 # --------------------------------------------------------------------------------------------
@@ -535,7 +496,7 @@ class BagWriter:
         self._writer.finish()
         self._stream.close()
         self.closed = True
-        text = "\n".join(_emit({"rosbag2_bagfile_information": self.metadata()}, 0)) + "\n"
+        text = _yaml_text({"rosbag2_bagfile_information": self.metadata()})
         tmp = self.directory / f".{METADATA_FILE}.tmp"
         tmp.write_text(text)
         tmp.replace(self.directory / METADATA_FILE)

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import signal
 import sys
 import time
 from collections import Counter
@@ -354,16 +353,6 @@ def parse_args(argv: list[str] | None) -> RecordOptions:
                          discovery_period_s=args.discovery_period, expect=_parse_expect(args.expect))
 
 
-class StopFlag:
-    """Set by SIGINT/SIGTERM; the spin loop checks it every turn."""
-
-    def __init__(self) -> None:
-        self.signal: int | None = None
-
-    def __call__(self, signum: int, _frame: Any) -> None:
-        self.signal = signum
-
-
 def drain(executor: Any, recorder: Recorder) -> None:
     """Take what the middleware already delivered: spin until a turn brings nothing new."""
     deadline = time.monotonic() + DRAIN_MAX_S
@@ -382,9 +371,10 @@ def run(options: RecordOptions) -> int:
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from msg_defs.runner import StopFlag
+
     stop = StopFlag()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, stop)
+    stop.install()
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     recorder = None

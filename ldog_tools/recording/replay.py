@@ -18,13 +18,12 @@ bad input.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ldog_tools.recording.bag import (
     NS_PER_S,
@@ -35,9 +34,11 @@ from ldog_tools.recording.bag import (
     parse_qos_yaml,
     qos_from_dict,
 )
-from ldog_tools.recording.record import StopFlag
 from msg_defs.contract import TOPICS, clock_qos
 from msg_defs.errors import ConfigError, LdogError, check_range
+
+if TYPE_CHECKING:
+    from msg_defs.runner import StopFlag
 
 NODE_NAME = "ldog_replay"
 DEFAULT_CLOCK_HZ = 100.0
@@ -280,9 +281,10 @@ def run(options: ReplayOptions, reader: BagReader) -> int:
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
+    from msg_defs.runner import StopFlag
+
     stop = StopFlag()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, stop)
+    stop.install()
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = None
