@@ -68,7 +68,9 @@ def plan_from_msg(msg: WalkPlanMsg) -> tuple[WalkPlan, float]:
                         polynomial_from_msgs(msg.attitude) if len(msg.attitude) else None)
     except (ConfigError, ValueError, json.JSONDecodeError) as exc:
         raise MessageError(f"walk plan {msg.plan_id} is malformed: {exc}") from exc
+    if not (np.isfinite(plan.duration) and plan.duration >= 0.0):
+        raise MessageError(f"walk plan {msg.plan_id} has duration {plan.duration}; it must be finite and >= 0 s")
     times = [s.t_liftoff for s in plan.steps]
-    if any(b < a for a, b in itertools.pairwise(times)) or not np.isfinite(plan.duration):
+    if any(b < a for a, b in itertools.pairwise(times)):
         raise MessageError(f"walk plan {msg.plan_id} has steps going back in time: lift-off times {times}")
     return plan, convert.seconds(msg.header.stamp)

@@ -257,18 +257,26 @@ class ControllerConfig:
         servo = params.get("servo", defaults.servo)
         check_choice("servo", servo, SERVO_SETTINGS)
 
-        def block(key: str, default):  # the plain key overrides the setting's block
-            return params.get(key, params.get(f"{servo}_{key}", default))
-
         joints = contract.JOINTS_PER_LEG
-        kp = tuple(block(PARAM_KP_PREFIX + j, d) for j, d in zip(joints, defaults.kp_hg, strict=True))
-        kd = tuple(block(PARAM_KD_PREFIX + j, d) for j, d in zip(joints, defaults.kd_hg, strict=True))
         scalars = {name: params.get(name, getattr(defaults, name))
                    for name in ("effort_limit_scale", "damping_kd", "state_timeout", "tilt_limit",
                                 "id_method", "force_distribution", "heading_blend_time", *TOUCHDOWN_KEYS)}
-        return ControllerConfig(variant=Variant.parse(variant), kp_hg=kp, kd_hg=kd, kf=block("kf", defaults.kf),
-                                servo=servo, control_period=block("control_period", defaults.control_period),
-                                **scalars)
+
+        def config_for(setting: str) -> ControllerConfig:
+            def block(key: str, default):  # the plain key overrides the setting's block
+                return params.get(key, params.get(f"{setting}_{key}", default))
+
+            kp = tuple(block(PARAM_KP_PREFIX + j, d) for j, d in zip(joints, defaults.kp_hg, strict=True))
+            kd = tuple(block(PARAM_KD_PREFIX + j, d) for j, d in zip(joints, defaults.kd_hg, strict=True))
+            return ControllerConfig(variant=Variant.parse(variant), kp_hg=kp, kd_hg=kd, kf=block("kf", defaults.kf),
+                                    servo=setting, control_period=block("control_period", defaults.control_period),
+                                    **scalars)
+
+        # the other setting's block is validated too, so a bad value there is refused before a switch uses it
+        for other in SERVO_SETTINGS:
+            if other != servo:
+                config_for(other)
+        return config_for(servo)
 
     @property
     def touchdown(self) -> TouchdownParams:

@@ -267,3 +267,15 @@ def test_force_term_makes_the_leg_yield_to_unexpected_contact(robot, without, wi
     kf = _config(with_term).kf
     # quasi-static prediction F = k d / (1 + K_F), loosely (contact chatter, leg nonlinearity)
     assert force_with == pytest.approx(force_without / (1.0 + kf), rel=QUASI_STATIC_RTOL)
+
+
+@pytest.mark.parametrize(("key", "value"), [("host_kp_knee", float("nan")), ("host_control_period", -1.0),
+                                            ("onboard_kd_hip_roll", -0.1)])
+def test_a_bad_value_in_either_servo_block_is_refused(key: str, value: float) -> None:
+    """Both settings' gain blocks are checked whichever is active, so a switch never meets a bad value."""
+    bare = key.split("_", 1)[1]
+    for servo in ("onboard", "host"):
+        with pytest.raises(ConfigError, match=bare):
+            ControllerConfig.from_params({"servo": servo, key: value})
+    good = ControllerConfig.from_params({"servo": "onboard", "host_kp_knee": 3.0})
+    assert good.kp_hg == ControllerConfig.from_params({"servo": "onboard"}).kp_hg  # the inactive block is not used

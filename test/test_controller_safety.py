@@ -50,6 +50,7 @@ def test_brief_untrackable_targets_hold_the_last_posture_then_stop(robot):
 
 
 @pytest.mark.ros
+@pytest.mark.slow
 def test_controller_process_refuses_bad_states_and_keeps_answering(robot, tmp_path):
     domain = ros_util.fresh_domain_id()
     ctrl = ros_util.start(["ldog_controller"], domain, tmp_path, "controller")

@@ -65,6 +65,7 @@ def sweep(tmp_path_factory, cfg):
     return {"out": out, "first": _counts(first), "second": _counts(second), "stamps": stamps, "results": results}
 
 
+@pytest.mark.slow
 def test_resume_recomputes_nothing_finished(sweep, cfg):
     q = cfg.quick
     total = len(q.controllers) * len(q.heights_cm) * q.trials
@@ -77,6 +78,7 @@ def test_resume_recomputes_nothing_finished(sweep, cfg):
     assert len(sweep["results"]) == total and len(list((out / "bags").glob("*.npz"))) == total
 
 
+@pytest.mark.slow
 def test_table1_files(sweep, cfg):
     out, q = sweep["out"], cfg.quick
     records = json.loads((out / "table1.json").read_text())
@@ -122,6 +124,7 @@ def _cell(sweep, controller: str, height: float) -> dict:
                 and r["spec"]["trial"]["height_cm"] == height)
 
 
+@pytest.mark.slow
 def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
     """Paper Sec. V: with LG, PD cannot track well enough to walk, and ID makes low gains usable.
 
@@ -154,6 +157,7 @@ def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
     print("\n".join(seen), errors)
 
 
+@pytest.mark.slow
 def test_findings_mg_pd_walks_with_the_onboard_servo(cfg, tmp_path):
     """Paper Sec. V: with MG, PD alone still fulfils the task pretty well. Measured (docs/results.md,
     flat ground, 8 evaluation seeds): with the on-board servo (HG K_P 48, MG 24) MG-PD reaches the
@@ -171,6 +175,7 @@ def test_findings_mg_pd_walks_with_the_onboard_servo(cfg, tmp_path):
     print(seen)
 
 
+@pytest.mark.slow
 def test_tracking_from_bags(sweep, tmp_path, capsys):
     """Fig. 5 numbers from the bags: LG-F/ID's command is mostly feed-forward; PD has none."""
     out = sweep["out"]
@@ -189,6 +194,7 @@ def test_tracking_from_bags(sweep, tmp_path, capsys):
     assert feedforward_share(ff, tau - ff) == pytest.approx(lg["numbers"]["feedforward_share"], rel=1e-4)
 
 
+@pytest.mark.slow
 def test_merge_of_one_folder_reproduces_the_table(sweep, tmp_path):
     assert main(["merge", str(sweep["out"]), "--out", str(tmp_path)]) == 0
     assert json.loads((tmp_path / "table1.json").read_text()) == json.loads((sweep["out"] / "table1.json").read_text())
@@ -297,6 +303,8 @@ def test_config_refuses_unknown_keys(tmp_path, cfg):
         ExperimentConfig.load(str(bad))
 
 
+@pytest.mark.slow
+@pytest.mark.ros
 def test_ros_runners_agree_and_record_a_bag(tmp_path, cfg):
     """One short trial (LG-PD falls within seconds, after its left front foot touched the 1 cm box)
     as separate node processes and composed: the same lockstep messages, so the same numbers from

@@ -142,14 +142,43 @@ def test_one_noise_draw_per_tick_equals_one_normal_draw_per_channel():
             assert set(noise) == {name for name in sigmas if sigmas[name]}
 
 
-def test_times_and_tilt_angle_equal_numpy(rng):
-    from ldog_common.fastmath import tilt_angle, times
+def test_times_equals_numpy(rng):
+    from ldog_common.fastmath import times
 
     for _ in range(50):
-        quat = rng.normal(size=4)
-        R = np.array(rotation_rows(*unit_quaternion(quat)))
+        R = np.array(rotation_rows(*unit_quaternion(rng.normal(size=4))))
         v = rng.normal(size=3)
         np.testing.assert_allclose(times(R.tolist(), v.tolist()), R @ v, atol=1e-15)
-        z = R @ np.array([0.0, 0.0, 1.0])  # the body's z axis in W
-        assert tilt_angle(R[2, 2]) == pytest.approx(np.arccos(np.clip(z[2], -1.0, 1.0)), abs=1e-12)
+
+
+TILT_EPS = np.finfo(float).eps
+NEAR_ENDS = (0.0, 1e-9, 1e-6, 1e-3, np.pi - 1e-3, np.pi - 1e-6, np.pi - 1e-9, np.pi)
+
+
+def test_tilt_angle_is_the_angle_a_rotation_about_a_horizontal_axis_tilts_the_body(rng):
+    """Reference: a body turned by θ about any horizontal axis, with any yaw before and after, has its z axis
+    θ from W's (the yaws turn about z and leave that angle alone). The rotations are pinocchio's; the
+    controller's path (rotation_rows of the quaternion) is checked too."""
+    import pinocchio as pin
+
+    from ldog_common.fastmath import tilt_angle
+
+    def yaw(angle: float) -> np.ndarray:
+        return pin.AngleAxis(angle, np.array([0.0, 0.0, 1.0])).toRotationMatrix()
+
+    angles = [*rng.uniform(0.01, np.pi - 0.01, 200), *NEAR_ENDS]
+    for theta in angles:
+        heading = rng.uniform(-np.pi, np.pi)
+        axis = np.array([np.cos(heading), np.sin(heading), 0.0])
+        R = yaw(rng.uniform(-np.pi, np.pi)) @ pin.AngleAxis(theta, axis).toRotationMatrix() @ yaw(
+            rng.uniform(-np.pi, np.pi))
+        quat = pin.Quaternion(R)
+        # R[2, 2] = cos θ carries a few ulp of rounding; acos turns an error δ into δ / sin θ, and at most
+        # sqrt(2 δ) at θ = 0 or π
+        delta = 8 * TILT_EPS
+        tol = max(1e-14, min(delta / max(np.sin(theta), 1e-300), np.sqrt(2 * delta)))
+        assert tilt_angle(R[2, 2]) == pytest.approx(theta, abs=tol), theta
+        fast = rotation_rows(*unit_quaternion([quat.x, quat.y, quat.z, quat.w]))
+        assert tilt_angle(fast[2][2]) == pytest.approx(theta, abs=tol), theta
+    # rounding past ±1 (|R[2, 2]| a hair above 1) is clamped, not a math domain error
     assert tilt_angle(1.0 + 1e-12) == 0.0 and tilt_angle(-1.0 - 1e-12) == pytest.approx(np.pi)

@@ -39,6 +39,7 @@ def _distance_to_box(p: np.ndarray, box) -> float:
     return float(np.linalg.norm(p - np.clip(p, lo, hi)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("height_cm", [1.0, 4.0])
 def test_first_obstacle_contact_is_where_the_geometry_puts_the_foot(height_cm):
     sim_config, rec = _trial("LG-F/ID", height_cm)
@@ -67,6 +68,7 @@ def test_first_obstacle_contact_is_where_the_geometry_puts_the_foot(height_cm):
         assert rec.numbers["obstacle_first_contact"] == "lf foot on its top in swing"
 
 
+@pytest.mark.slow
 def test_no_obstacle_no_contacts_and_a_fall_is_classified():
     _, rec = _trial("LG-F/ID", 0.0)
     assert rec.obstacle_contacts == [] and rec.numbers["obstacle_contact_ticks"] == 0

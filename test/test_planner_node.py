@@ -31,6 +31,7 @@ class LateListener(ros_util.GraphProbe):
         self.goal_pub = self.publisher(PoseStamped, contract.TOPICS.goal, contract.sensor_qos())
 
 
+@pytest.mark.slow
 def test_plan_is_latched_and_replanned_on_a_new_goal(tmp_path):
     domain = ros_util.fresh_domain_id()
     sim = ros_util.start(["ldog_sim"], domain, tmp_path, "sim")
@@ -65,6 +66,7 @@ def test_plan_is_latched_and_replanned_on_a_new_goal(tmp_path):
             ros_util.stop(p)
 
 
+@pytest.mark.slow
 def test_plan_is_sent_again_to_each_new_subscriber_and_the_controller_keeps_it(tmp_path):
     """A subscriber joining makes the planner send its plan again (``msg_defs.latched``): a listener
     that already had it gets an equal copy, and the controller keeps the plan it runs."""
@@ -136,6 +138,7 @@ class MapServer(ros_util.GraphProbe):
         return response
 
 
+@pytest.mark.slow
 def test_a_planner_without_a_height_map_asks_for_it_and_gets_it(tmp_path):
     domain = ros_util.fresh_domain_id()
     server = MapServer(domain)
@@ -154,6 +157,7 @@ def test_a_planner_without_a_height_map_asks_for_it_and_gets_it(tmp_path):
     assert ros_util.log_text(planner).count("asked for the height map again") >= server.requests >= 1
 
 
+@pytest.mark.slow
 def test_the_sim_sends_its_height_map_again_on_request(tmp_path):
     domain = ros_util.fresh_domain_id()
     probe = ros_util.GraphProbe(domain, "map_listener")

@@ -94,6 +94,7 @@ def _live_count(mcap_file: Path) -> int:
         return -1
 
 
+@pytest.mark.slow
 def test_record_every_message_then_sigint(tmp_path: Path) -> None:
     n = 200
     domain = ros_util.fresh_domain_id()
@@ -167,6 +168,7 @@ rclpy.try_shutdown(context=ctx)
 """
 
 
+@pytest.mark.slow
 def test_superseded_latched_samples_are_not_lost(tmp_path: Path) -> None:
     """A latched topic republished faster than it is delivered: the copies the middleware drops are
     counted as superseded, none as lost, and the bag holds the latest one."""
@@ -193,6 +195,7 @@ def test_superseded_latched_samples_are_not_lost(tmp_path: Path) -> None:
     assert maps[-1].header.frame_id == f"copy{LATCHED_BURST - 1}"
 
 
+@pytest.mark.slow
 def test_sigkill_leaves_bag_readable_up_to_last_flush(tmp_path: Path) -> None:
     n = 1000  # 5 s at RATE_HZ; the recorder is killed in the middle
     kill_after = 300
@@ -262,6 +265,7 @@ def _make_bag(path: Path, per_topic: int, period_ns: int) -> tuple[dict[str, lis
     return sent, t0, t0 + per_topic * period_ns
 
 
+@pytest.mark.slow
 def test_replay_publishes_every_message_with_clock(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import rclpy
     from rclpy.context import Context

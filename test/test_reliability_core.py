@@ -100,3 +100,56 @@ def test_report_table_sums_by_class(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv(fault_report.ENV_VAR)
     fault_report.record_row("c", 1, 1)  # no log configured: nothing written
     assert len(log.read_text().splitlines()) == 3
+
+
+def _tally_of(handler, cases) -> fault_report.CaseTally:
+    """A tally of ``handler`` over ``cases`` ((valid, value) pairs), as a fuzz test keeps it."""
+    tally = fault_report.CaseTally("ConfigError")
+    tally.reset("h")
+    for valid, value in cases:
+        got = tally.run("h", valid, lambda v=value: handler(v), ConfigError)
+        if valid:
+            assert got == value
+            tally.handled("h")
+    return tally
+
+
+def _strict_handler(value: float) -> float:
+    if value < 0:
+        raise ConfigError(f"value={value} must be >= 0")
+    return value
+
+
+def test_case_tally_fails_a_handler_that_refuses_accepts_or_is_not_run(tmp_path, monkeypatch):
+    cases = [(True, 1.0), (False, -1.0), (True, 2.0), (False, -3.0)]
+    counts = _tally_of(_strict_handler, cases).check("h", min_valid=2, min_invalid=2)
+    assert (counts.tried, counts.valid, counts.accepted, counts.refused, counts.handled) == (4, 2, 2, 2, 4)
+
+    def refuse_all(value):
+        raise ConfigError("refused")
+
+    def refuse_silently(value):
+        raise ConfigError()
+
+    with pytest.raises(AssertionError, match="a valid case was refused"):
+        _tally_of(refuse_all, cases)
+    with pytest.raises(AssertionError, match="an invalid case was accepted"):
+        _tally_of(lambda value: value, cases)
+    with pytest.raises(AssertionError, match="without a message"):
+        _tally_of(refuse_silently, [(False, -1.0)])
+    never_run = fault_report.CaseTally("ConfigError")
+    with pytest.raises(AssertionError, match="0 valid cases generated, fewer than 1"):
+        never_run.check("h", min_valid=1, min_invalid=1)
+    one_sided = _tally_of(_strict_handler, [(True, 1.0)] * 3)
+    with pytest.raises(AssertionError, match="0 invalid cases generated, fewer than 1"):
+        one_sided.check("h", min_valid=1, min_invalid=1)
+    unchecked = fault_report.CaseTally("ConfigError")
+    unchecked.run("h", True, lambda: 1.0, ConfigError)  # accepted, but the caller's checks never passed
+    with pytest.raises(AssertionError, match="1 of 1 cases not handled"):
+        unchecked.check("h", min_valid=1, min_invalid=0)
+    log = tmp_path / "rel.jsonl"
+    monkeypatch.setenv(fault_report.ENV_VAR, str(log))
+    _tally_of(_strict_handler, cases).report()
+    (row,) = [json.loads(line) for line in log.read_text().splitlines()]
+    assert row == {"fault": "fuzz: h", "tried": 4, "handled": 4, "lost": 0,
+                   "note": "2 valid: 2 accepted; 2 invalid: 2 refused (ConfigError)"}

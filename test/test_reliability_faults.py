@@ -27,9 +27,9 @@ from ldog_sim.safe_stop import SafeStopParams, ramp_weight
 from ldog_tools.faults.fault_relay import controller_remaps
 from ldog_tools.faults.fault_report import record_row
 from ldog_tools.recording.bag import BagReader, message_class
-from msg_defs import contract
+from msg_defs import contract, resources
 
-pytestmark = [pytest.mark.ros, pytest.mark.reliability]
+pytestmark = [pytest.mark.ros, pytest.mark.reliability, pytest.mark.slow]
 STARTUP_TIMEOUT = 90.0
 HOST_PERIOD = 0.002
 """s: the ``servo: host`` tick (config/controller.yaml host_control_period)."""
@@ -42,6 +42,8 @@ SERVO_SETUPS = {
 }
 EFFORT_LIMIT = 3.0
 """URDF effort limit of every joint (N m)."""
+DAMPING_KD = resources.node_parameters("controller", "ldog_controller")["damping_kd"]
+"""The controller's safety-state joint damping (N m s/rad, config/controller.yaml)."""
 COMMAND_TIMEOUT = 0.2
 """The sim's command timeout in these runs (s, wall clock)."""
 WARMUP_TICKS = 250
@@ -222,12 +224,32 @@ def _check_safe_stop(states: dict[int, RobotState], since: int, n: int, params: 
     return worst_step, worst_after_ramp, checked
 
 
+def check_controller_torques(diags: list[ControllerDiagnostics], states: dict[int, RobotState]) -> tuple[int, int]:
+    """Each diagnostics' ``tau_total`` against its unclamped value clipped at ±EFFORT_LIMIT: the sum of its
+    terms (eq. 6) or, in a safety state (no terms), the damping −kd q̇ of its tick's state (ticks whose state
+    is not in ``states`` are skipped). Returns (ticks checked, joint values clamped)."""
+    checked, clamped = 0, 0
+    for d in diags:
+        if len(d.tau_feedforward) == contract.NUM_JOINTS:
+            raw = (np.array(d.tau_feedforward) + np.array(d.tau_feedback_p) + np.array(d.tau_feedback_d)
+                   + np.array(d.tau_force))
+        elif d.tick in states:
+            raw = -DAMPING_KD * np.array(states[d.tick].v[6:])
+        else:
+            continue
+        np.testing.assert_allclose(d.tau_total, np.clip(raw, -EFFORT_LIMIT, EFFORT_LIMIT), rtol=0.0, atol=1e-12,
+                                   err_msg=f"tick {d.tick} ({d.safety_state})")
+        checked += 1
+        clamped += int(np.count_nonzero(np.abs(raw) > EFFORT_LIMIT))
+    return checked, clamped
+
+
 def _check_servo_fade(statuses: dict[int, SimStatus], since: int, n: int, params: SafeStopParams,
                       period: float) -> tuple[float, float, int]:
     """The servo's safe stop, from what it reports it applied (SimStatus, tick means; tick k's torque is in
-    the status of tick k+1): within the effort limit throughout; once the ramp is over, no feed-forward and
-    no force term, and pure damping within the safe torque limit. Returns (largest per-tick change,
-    largest |tau| after the ramp, ticks checked)."""
+    the status of tick k+1): once the ramp is over, no feed-forward and no force term, and pure damping
+    within the safe torque limit (the servo's clamp at the effort limit: test_servo_core). Returns (largest
+    per-tick change, largest |tau| after the ramp, ticks checked)."""
     worst_step, worst_after_ramp, checked = 0.0, 0.0, 0
     for k in range(since, since + n):
         if k + 1 not in statuses:
@@ -236,7 +258,6 @@ def _check_servo_fade(statuses: dict[int, SimStatus], since: int, n: int, params
         applied = np.array(st.tau_applied)
         assert applied.shape == (contract.NUM_JOINTS,), f"tick {k}: no servo split in SimStatus"
         checked += 1
-        assert np.abs(applied).max() <= EFFORT_LIMIT + 1e-12
         if k in statuses and len(statuses[k].tau_applied):
             worst_step = max(worst_step, float(np.abs(applied - np.array(statuses[k].tau_applied)).max()))
         if (k - since) * period > params.safe_ramp_time:  # the whole tick is past the ramp
@@ -377,8 +398,6 @@ def test_sim_sigkill_puts_the_controller_in_its_safe_state_and_the_bag_closes(tm
         safe = probe.ctrl_diag[-1]
         assert int(probe.last("ldog_controller", "stale_events", "0")) >= 1
         assert "no robot state" in safe.safety_reason
-        tau = np.array(safe.tau_total)
-        assert np.all(np.isfinite(tau)) and np.abs(tau).max() <= EFFORT_LIMIT
         assert ctrl.poll() is None  # still alive, waiting for a sim
         # the recorder gets the no_state diagnostics after the probe did: stop it once it has flushed one
         ros_util.wait_for(lambda: _recorded_no_state(out), STARTUP_TIMEOUT, "no_state in the bag",
@@ -393,6 +412,10 @@ def test_sim_sigkill_puts_the_controller_in_its_safe_state_and_the_bag_closes(tm
     ticks = sorted({m.tick for m in bag["/ldog/robot_state"]})
     assert ticks == list(range(ticks[0], ticks[-1] + 1)) and ticks[-1] >= WARMUP_TICKS
     assert any(d.safety_state == "no_state" for d in bag["/ldog/controller_diagnostics"])
+    # the no_state command damps the joint rates of the last state the controller had (its tick)
+    states = probe.states | {m.tick: m for m in bag["/ldog/robot_state"]}
+    assert safe.tick in states, f"the state of tick {safe.tick} is neither in the bag nor at the probe"
+    assert check_controller_torques([safe], states)[0] == 1
     assert "no robot state" in ros_util.log_text(ctrl)
     print(f"sim kill: controller safe after {noticed:.2f} s (state_timeout 0.5 s); bag closed with "
           f"{len(bag['/ldog/robot_state'])} states")
@@ -432,14 +455,15 @@ def test_lossy_late_link_degrades_gracefully(tmp_path, drop, delay):
         sim.stop()
     relay_stats = json.loads(stats_path.read_text())
     dropped = relay_stats["state"]["dropped"] + relay_stats["command"]["dropped"]
-    taus = np.array([d.tau_total for d in probe.ctrl_diag])
     applied = np.array([s.tau_measured for s in probe.states.values()])
+    checked, clamped = check_controller_torques(probe.ctrl_diag, probe.states)
     print(f"lossy link drop={drop} delay={delay}: relay {relay_stats}; sim missed {status.missed_commands}, "
           f"timeouts {sdiag['command_timeouts']}; controller missed_states {cdiag['missed_states']}, "
-          f"old_states {cdiag['old_states']}; body z {status.base_pose_truth.position.z:.3f} m")
+          f"old_states {cdiag['old_states']}; body z {status.base_pose_truth.position.z:.3f} m; "
+          f"{checked} of {len(probe.ctrl_diag)} commands checked, {clamped} joint torques clamped")
     assert dropped > 0
-    assert np.all(np.isfinite(taus)) and np.abs(taus).max() <= EFFORT_LIMIT
-    assert np.all(np.isfinite(applied)) and np.abs(applied).max() <= EFFORT_LIMIT
+    assert checked >= MIN_CHECKED_SHARE * len(probe.ctrl_diag) > 0
+    assert np.all(np.isfinite(applied))  # the sim's clamp at the effort limit: test_sim_core
     assert 0 < int(sdiag["command_timeouts"]) <= dropped
     assert int(cdiag["missed_states"]) > 0
     assert not status.fallen and status.base_pose_truth.position.z > 0.12

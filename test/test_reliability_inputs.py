@@ -15,7 +15,7 @@ import ros_util
 
 from ldog_tools.faults.fault_report import record_row
 
-pytestmark = [pytest.mark.ros, pytest.mark.reliability]
+pytestmark = [pytest.mark.ros, pytest.mark.reliability, pytest.mark.slow]
 EXIT_CONFIG = 2
 TIMEOUT = 120.0
 

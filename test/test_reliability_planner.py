@@ -12,11 +12,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import ros_util
-from test_reliability_faults import EFFORT_LIMIT, LoopProbe
+from test_reliability_faults import LoopProbe, check_controller_torques
 
 from ldog_tools.faults.fault_report import record_row
 
-pytestmark = [pytest.mark.ros, pytest.mark.reliability]
+pytestmark = [pytest.mark.ros, pytest.mark.reliability, pytest.mark.slow]
 TIMEOUT = 120.0
 GOAL_X = 0.6
 """A goal far enough that the walk is still going when the planner dies (m)."""
@@ -77,12 +77,15 @@ def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path, monk
                 p.stop()
     after = [d for d in diag if d.tick >= switched.tick]
     tau = np.array([d.tau_total for d in after])
-    assert np.all(np.isfinite(tau)) and np.abs(tau).max() <= EFFORT_LIMIT
+    assert np.all(np.isfinite(tau))
+    checked, clamped = check_controller_torques(after, probe.states)  # each the law's, clipped at the limit
+    assert checked >= 0.8 * len(after) > 0
     states = {d.safety_state for d in after}
     log = ros_util.log_text(ctrl)
     assert log.count("plan 1:") >= 2  # the restarted planner counts from 1 again; the controller took both
     print(f"planner restart: killed at plan time {killed_at:.2f} s, held the plan to {before_restart:.2f} s "
           f"(safety ok), switched at tick {switched.tick} to plan time {switched.plan_time:.2f} s; "
-          f"{len(after)} ticks after, safety states {sorted(states)}, max |tau| {np.abs(tau).max():.2f} N m")
+          f"{len(after)} ticks after, safety states {sorted(states)}, max |tau| {np.abs(tau).max():.2f} N m, "
+          f"{checked} checked, {clamped} joint torques clamped")
     record_row("planner SIGKILL + restart mid-walk", 1, 1, 0,
                f"plan held {before_restart - killed_at:.2f} s, replan picked up; after it: {sorted(states)}")

@@ -34,7 +34,7 @@ from ldog_tools.faults.fault_report import record_row
 from ldog_tools.recording.bag import BagReader
 from msg_defs import contract
 
-pytestmark = [pytest.mark.ros, pytest.mark.reliability]
+pytestmark = [pytest.mark.ros, pytest.mark.reliability, pytest.mark.slow]
 STARTUP_TIMEOUT = 90.0
 FILE_LIMIT = 600_000
 """Bytes the full-disk recorder's bag file may reach (~400 ticks of the sim's streams)."""

@@ -147,6 +147,7 @@ ROBUSTNESS_OFF = {"follow_foot_down": False, "touchdown_wait": False, "stumble_r
 """The controller features added after that commit, switched off (config/controller.yaml)."""
 
 
+@pytest.mark.slow
 def test_servo_host_walks_a_table1_trial_as_main_did_before_the_servo(tmp_path, monkeypatch):
     from dataclasses import replace
 

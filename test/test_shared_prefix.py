@@ -40,6 +40,7 @@ def _walk(sim_config: SimConfig, spec: dict, on_reveal=None):
                     planner_params=planner_params_with(spec["planner"]), on_reveal=on_reveal)
 
 
+@pytest.mark.slow
 def test_a_revealed_box_is_met_as_one_that_was_there_from_the_start():
     spec = _spec(5.0)
     revealed = replace(SimConfig(**spec["sim"]), obstacle_reveal_distance=REVEAL_DISTANCE)
@@ -61,6 +62,7 @@ def test_a_revealed_box_is_met_as_one_that_was_there_from_the_start():
     print(f"revealed at tick {a.obstacle_revealed_tick}, first contact at {t_first:.3f} s")
 
 
+@pytest.mark.slow
 def test_nothing_before_the_reveal_depends_on_the_height_and_a_changed_height_takes_over():
     spec1, spec5 = _spec(1.0), _spec(5.0)
     ticks = {}
@@ -106,6 +108,7 @@ def test_groups_are_the_heights_of_one_controller_and_seed():
     assert group_key(_spec(2.0)) == group_key(_spec(5.0)) != group_key(_spec(5.0, "LG-ID"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fall_height", [None, 0.5])
 def test_a_group_gives_each_trial_the_result_it_has_alone(tmp_path, fall_height):
     """Forked at the reveal (three heights), or all ending before it (a fall at once: fall_height 0.5 m)."""

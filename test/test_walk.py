@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
+from ldog_planner.plan import PlannerParams
 from ldog_tools.analysis.report import load_run, write_report
 from ldog_tools.bringup.walk import BAG_DIR, WalkOptions, walk
 from msg_defs import contract
@@ -26,6 +27,9 @@ TIME_LIMIT = 70.0
 SHUTDOWN_CUT_TICKS = 1
 MODE_TOLERANCE = 0.0
 """Separate processes and composed must agree exactly: lockstep makes the same messages flow."""
+FOOTHOLD_ERROR_LIMIT_MM = 1000 * PlannerParams().footholds.patch_radius
+"""12 mm, the planner's foothold patch radius: it checks the terrain within this distance of each target,
+so a foot that lands farther away stands on ground the plan never looked at."""
 
 
 def _walk(tmp_path_factory, composed: bool):
@@ -94,12 +98,64 @@ def test_bag_decodes_with_independent_readers_and_matches_metadata(separate):
     assert 0 <= surplus <= SHUTDOWN_CUT_TICKS
 
 
+def _foothold_errors_from_bag(bag: Path) -> np.ndarray:
+    """Touch-down errors (m) from the MCAP file alone, with the ``mcap`` readers and pinocchio on the URDF: for
+    every planned step whose touch-down time the controller's plan clock reached, the distance from the
+    foot centre in the first state at or after that plan time to the step's target."""
+    import pinocchio as pin
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from msg_defs.resources import urdf_path
+
+    model = pin.buildModelFromUrdf(str(urdf_path()), pin.JointModelFreeFlyer())
+    data = model.createData()
+    topics = contract.TOPICS
+    states, plan_times, plan = {}, {}, None
+    (mcap_file,) = bag.glob("*.mcap")
+    with open(mcap_file, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        wanted = [topics.robot_state, topics.controller_diagnostics, topics.plan]
+        for _schema, channel, _message, msg in reader.iter_decoded_messages(topics=wanted):
+            if channel.topic == topics.robot_state:
+                states[msg.tick] = msg  # the last of each tick (tick 0 repeats while the sim waits)
+            elif channel.topic == topics.controller_diagnostics:
+                plan_times[msg.tick] = msg.plan_time
+            else:
+                plan = msg  # the plan in force: the last one sent
+    assert plan is not None and states
+    plan_start = plan.header.stamp.sec + 1e-9 * plan.header.stamp.nanosec
+    ticks = sorted(states)
+    plan_t = np.array([plan_times.get(k, states[k].header.stamp.sec + 1e-9 * states[k].header.stamp.nanosec
+                                      - plan_start) for k in ticks])
+    errors = []
+    for step in plan.steps:
+        reached = np.flatnonzero(plan_t >= step.t_touchdown)
+        if step.t_touchdown < plan_t[0] or not reached.size:
+            continue
+        state = states[ticks[reached[0]]]
+        names = list(state.joint_names)
+        q = np.array(state.q)
+        q_model = np.r_[q[:7], [q[7 + names.index(model.names[j])] for j in range(2, model.njoints)]]
+        pin.framesForwardKinematics(model, data, q_model)
+        foot = data.oMf[model.getFrameId(f"{step.leg}_foot")].translation
+        errors.append(np.linalg.norm(foot - [step.target.x, step.target.y, step.target.z]))
+    return np.array(errors)
+
+
 def test_report_from_the_bag(separate):
     _, out = separate
     report = write_report(out)
     n = report.numbers
     assert n["distance_m"] >= WALK_DISTANCE and not n["fell"]
-    assert n["steps_evaluated"] > 0 and n["foothold_error_mm_mean"] < n["foothold_error_mm_max"] + 1e-9
+    # the report's foothold errors against the same errors recomputed from the bag with other readers
+    errors = _foothold_errors_from_bag(out / BAG_DIR)
+    print(f"foothold error from the bag: {1000 * errors.mean():.2f} mm mean, {1000 * errors.max():.2f} mm max "
+          f"over {errors.size} steps")
+    assert n["steps_evaluated"] == errors.size > 0
+    assert n["foothold_error_mm_mean"] == pytest.approx(1000 * errors.mean(), abs=1e-6)
+    assert n["foothold_error_mm_max"] == pytest.approx(1000 * errors.max(), abs=1e-6)
+    assert n["foothold_error_mm_max"] < FOOTHOLD_ERROR_LIMIT_MM
     assert n["feedforward_share"] > 0.5  # the paper: the command is mostly feed-forward
     for name in ("top_view.png", "knee_tracking.png", "foot_forces.png", "base.png", "summary.md"):
         assert (out / name).stat().st_size > 0, name

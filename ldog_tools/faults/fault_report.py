@@ -13,6 +13,7 @@ import os
 import sys
 from collections import defaultdict
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -30,34 +31,92 @@ def record_row(fault: str, tried: int, handled: int, lost: int = 0, note: str = 
         f.write(json.dumps(row) + "\n")
 
 
+@dataclass
+class HandlerCounts:
+    """One handler's fuzzing counts: cases ``tried``, of them generated ``valid``; valid cases the handler
+    ``accepted``, invalid ones it ``refused`` with the expected error; ``handled``: cases whose checks all passed."""
+
+    tried: int = 0
+    valid: int = 0
+    accepted: int = 0
+    refused: int = 0
+    handled: int = 0
+
+    @property
+    def invalid(self) -> int:
+        return self.tried - self.valid
+
+
 class CaseTally:
-    """Fuzzing counts per handler: tried, handled (no crash), refused with a project error."""
+    """Fuzzing counts per handler, for cases generated valid or invalid on purpose.
+
+    ``run`` counts one case and calls the handler: a valid case must be accepted (its value is returned
+    for the caller's checks, after which the caller calls ``handled``), an invalid one must be refused
+    with the expected error type and a message (counted handled at once; the error is returned).
+    ``check`` fails unless every case tried was handled, every valid one accepted, every invalid one
+    refused, and each kind was generated at least a given number of times: a handler that refused
+    everything, accepted everything or was never reached fails it.
+    """
 
     def __init__(self, refusal: str) -> None:
         self.refusal = refusal
-        self.counts: dict[str, list[int]] = {}
+        self.counts: dict[str, HandlerCounts] = {}
 
-    def tried(self, name: str) -> None:
-        self.counts.setdefault(name, [0, 0, 0])[0] += 1
+    def reset(self, name: str) -> None:
+        self.counts[name] = HandlerCounts()
 
-    def handled(self, name: str, refused: bool) -> None:
-        self.counts[name][1] += 1
-        self.counts[name][2] += int(refused)
+    def run(self, name: str, valid: bool, call: Callable[[], Any], refusal: type[Exception]) -> Any:
+        """``call()`` for a valid case; for an invalid one the ``refusal`` it raised.
 
-    def attempt(self, name: str, call: Callable[[], Any], refusal: type[Exception]) -> tuple[bool, Any]:
-        """``(False, call())``, or ``(True, None)`` once a ``refusal`` with a message is counted as handled."""
+        AssertionError if a valid case is refused with ``refusal``, an invalid one is accepted, or the
+        refusal has no message; any other exception propagates.
+        """
+        counts = self.counts.setdefault(name, HandlerCounts())
+        counts.tried += 1
+        counts.valid += int(valid)
         try:
-            return False, call()
+            result = call()
         except refusal as exc:
+            if valid:
+                raise AssertionError(f"{name}: a valid case was refused: {type(exc).__name__}: {exc}") from exc
             if not str(exc):
                 raise AssertionError(f"{name}: {type(exc).__name__} without a message") from exc
-            self.handled(name, True)
-            return True, None
+            counts.refused += 1
+            counts.handled += 1
+            return exc
+        if not valid:
+            raise AssertionError(f"{name}: an invalid case was accepted (expected {refusal.__name__}): "
+                                 f"{result!r:.300}")
+        counts.accepted += 1
+        return result
+
+    def handled(self, name: str) -> None:
+        """The caller's checks of an accepted value passed."""
+        self.counts[name].handled += 1
+
+    def check(self, name: str, min_valid: int, min_invalid: int) -> HandlerCounts:
+        """``name``'s counts; AssertionError unless they add up and each kind was generated often enough."""
+        c = self.counts.get(name, HandlerCounts())
+        problems = []
+        if c.handled != c.tried:
+            problems.append(f"{c.tried - c.handled} of {c.tried} cases not handled")
+        if c.accepted != c.valid:
+            problems.append(f"{c.accepted} of {c.valid} valid cases accepted")
+        if c.refused != c.invalid:
+            problems.append(f"{c.refused} of {c.invalid} invalid cases refused")
+        if c.valid < min_valid:
+            problems.append(f"{c.valid} valid cases generated, fewer than {min_valid}")
+        if c.invalid < min_invalid:
+            problems.append(f"{c.invalid} invalid cases generated, fewer than {min_invalid}")
+        assert not problems, f"{name}: {'; '.join(problems)} ({c})"
+        return c
 
     def report(self) -> None:
         """One reliability row per handler."""
-        for name, (tried, ok, refused) in self.counts.items():
-            record_row(f"fuzz: {name}", tried, ok, note=f"{refused} refused ({self.refusal}), {ok - refused} accepted")
+        for name, c in self.counts.items():
+            record_row(f"fuzz: {name}", c.tried, c.handled,
+                       note=f"{c.valid} valid: {c.accepted} accepted; {c.invalid} invalid: {c.refused} refused "
+                            f"({self.refusal})")
 
 
 def table(rows: list[dict]) -> str:
