@@ -37,8 +37,8 @@ ldog_experiment:
     noise_joint_angle: 0.0005     # rad (a 12-bit encoder step is ~0.0015)
     noise_joint_velocity: 0.01    # rad/s
     noise_foot_force: 0.05        # N
-    noise_mocap_position: 0.0     # m; 0.0002 (white, per tick) made HG-PD fall on flat ground
-                                  # after 2.7 s instead of 12.6 s (docs/results.md "Experiments with servo: host"), so it is off
+    noise_mocap_position: 0.0     # m; off: 0.0002 (white, per tick) made HG-PD fall on flat ground
+                                  # (docs/method.md, [choice] "No motion-capture noise in the experiments")
   sim:
     # Further config/sim.yaml keys for every trial's simulator (validated there); `--sim-param
     # KEY=VALUE` adds to them. A trial sets course, seed, obstacle, start pose, friction and

@@ -2,8 +2,9 @@
 
 A course (``config/courses.yaml``) is a floor plane plus primitives (boxes, logs,
 generated height fields). The same description builds the PyBullet world
-(``physics.py``) and the analytic height function that the *perceived* height map
-is sampled from. Unperceived obstacles (paper Sec. V: 1-7 cm boxes the planner does
+(``ldog_sim.physics``) and the analytic height function that the *perceived* height map
+is sampled from (the planner's, ``ldog_planner.cli`` and the sim node's ``/ldog/height_map``),
+so it lives in the shared layer below both. Unperceived obstacles (paper Sec. V: 1-7 cm boxes the planner does
 not know about) are added to the physics world only, never to the map.
 ``test_terrain.py`` checks the map against PyBullet ray casts of the built world.
 """

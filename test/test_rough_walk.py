@@ -2,7 +2,7 @@
 
 LG-F/ID walks `logs` (three perceived logs 3-4 cm high) with an unperceived 1 cm box under
 its left feet before the first log, and must reach the goal without a fall. With ``servo: host``
-it does; with the on-board servo (the default) it falls at 1.07 m today (a stance foot on a log,
+it does; with the on-board servo (the default) it falls near the third log (a stance foot on a log,
 lightly loaded, slides off; docs/results.md): that case is a strict expected failure, so the test
 reports when it starts to pass. The same walk with eq. (4)'s own force split
 (``force_distribution: min_torque``) is the comparison docs/method.md quotes; it is not asserted here
@@ -28,7 +28,7 @@ tracking has stepped where it was not meant to."""
 
 
 @pytest.mark.parametrize("servo", ["host", pytest.param("onboard", marks=pytest.mark.xfail(
-    strict=True, reason="falls at 1.07 m on the logs with the 100 Hz host (docs/results.md)"))])
+    strict=True, reason="falls near the third log with the 100 Hz host (docs/results.md)"))])
 def test_lg_fid_crosses_logs_with_an_unperceived_obstacle(servo):
     opts = replace(DEMO, servo=servo)
     sim = SimConfig.from_params(opts.sim_params() | {"duration": 0.0})

@@ -1,6 +1,7 @@
 # Everything the simulator measured in one control tick, so that a controller never mixes
 # readings from different ticks. Flat arrays (no nested messages): cheap to (de)serialize
-# at 500 Hz in Python; the layouts are fixed here and in msg_defs/convert.py.
+# at the host rate in Python (100 Hz; 500 Hz with servo: host); the layouts are fixed here and
+# in msg_defs/convert.py.
 std_msgs/Header header
 # Control tick index; the TorqueCommand answering this state carries the same tick.
 uint64 tick
