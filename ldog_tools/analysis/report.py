@@ -77,6 +77,7 @@ def load_run(bag: Path) -> RunData:
     state_rows, truth_rows, diag_rows, servo_rows = [], [], {}, []
     plan_times: dict[int, float] = {}  # the controller's plan clock by tick (it waits for late touch-downs)
     fallen, missed, rejected, plan, plan_start, variant = False, 0, 0, None, 0.0, ""
+    fall_tick, fall_t = None, np.inf  # the tick the sim declared the fall
     contacts: dict[float, tuple] = {}  # by sim time
     skipped: list[str] = []
     wanted = [contract.TOPICS.robot_state, contract.TOPICS.sim_status, contract.TOPICS.controller_diagnostics,
@@ -90,6 +91,8 @@ def load_run(bag: Path) -> RunData:
         elif m.topic == contract.TOPICS.sim_status:
             p, o = msg.base_pose_truth.position, msg.base_pose_truth.orientation
             truth_rows.append((convert.seconds(msg.header.stamp), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w)))
+            if msg.fallen and not fallen:
+                fall_tick, fall_t = msg.tick, truth_rows[-1][0]
             fallen |= msg.fallen
             missed, rejected = msg.missed_commands, msg.rejected_commands
             try:
@@ -117,12 +120,16 @@ def load_run(bag: Path) -> RunData:
             plan, plan_start = plan_from_msg(msg)
     if not state_rows:
         raise BagError(f"{bag} holds no {contract.TOPICS.robot_state} messages")
-    # keep the last state of each tick (tick 0 is repeated while the sim waits)
-    by_tick = {r[0]: r for r in state_rows}
+    # keep the last state of each tick (tick 0 is repeated while the sim waits); a walk that fell ends at
+    # the tick the fall was declared, however many ticks ran before its processes were stopped
+    by_tick = {r[0]: r for r in state_rows if fall_tick is None or r[0] <= fall_tick}
+    truth_rows = [r for r in truth_rows if r[0] <= fall_t]
+    servo_rows = [r for r in servo_rows if r[0] <= fall_t]
+    contacts = {t: c for t, c in contacts.items() if t <= fall_t}
     ticks = np.array(sorted(by_tick))
     rows = [by_tick[k] for k in ticks]
     diag = {}
-    common = [k for k in ticks if k in diag_rows]
+    common = [k for k in ticks if k in diag_rows and (fall_tick is None or k < fall_tick)]  # commands before the end
     if common:
         diag["tick"] = np.array(common)
         names = ("stance", "forces_predicted", *DIAG_FIELDS)
