@@ -146,13 +146,21 @@ def test_ctrl_c_mid_walk_ends_each_node_with_its_summary_and_exit_0(domain, tmp_
     try:
         ros_util.wait_for(lambda: obs.status is not None and obs.status.tick >= round(1.0 / CONTROL_PERIOD),
                           STARTUP_TIMEOUT, "1 s of lockstep ticks", poll=obs.spin, procs=(sim, ctrl))
+    except BaseException:
+        ros_util.stop(ctrl)
+        ros_util.stop(sim)
+        raise
     finally:
         obs.close()
-    for proc, summary in ((sim, "stopping at tick"), (ctrl, "stopping after")):
-        proc.send_signal(signal.SIGINT)
-        code = proc.wait(timeout=STARTUP_TIMEOUT)
-        log = ros_util.log_text(proc)
-        assert code == 0, log[-3000:]
-        assert summary in log, log[-3000:]
-        for bad in ("FATAL", "Traceback", "context is invalid"):
-            assert bad not in log, log[-3000:]
+    try:
+        for proc, summary in ((sim, "stopping at tick"), (ctrl, "stopping after")):
+            proc.send_signal(signal.SIGINT)
+            code = proc.wait(timeout=STARTUP_TIMEOUT)
+            log = ros_util.log_text(proc)
+            assert code == 0, log[-3000:]
+            assert summary in log, log[-3000:]
+            for bad in ("FATAL", "Traceback", "context is invalid"):
+                assert bad not in log, log[-3000:]
+    finally:  # a failed check leaves no process behind
+        ros_util.stop(ctrl)
+        ros_util.stop(sim)
