@@ -59,9 +59,11 @@ CONTROLLER ?= LG-F/ID
 SERVO      ?= onboard
 DEMO_TIME  ?= 90
 
+# A walk that falls or runs out of time is a result (exit 1 of ldog_walk), not a failed make.
 demo: setup
 	$(VENV)/bin/ldog_walk --course $(COURSE) --obstacle-height $(OBSTACLE) --controller $(CONTROLLER) \
-	  --servo $(SERVO) --duration $(DEMO_TIME) --out runs/$$(date +%Y%m%d-%H%M%S)
+	  --servo $(SERVO) --duration $(DEMO_TIME) --out runs/$$(date +%Y%m%d-%H%M%S); \
+	  status=$$?; [ $$status -le 1 ] || exit $$status
 
 test: setup
 	$(PY) -m pytest -q --durations=25 -m "not soak" test

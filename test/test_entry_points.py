@@ -97,3 +97,15 @@ def test_node_help_joins_no_ros_graph(name: str) -> None:
         listener.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+@pytest.mark.parametrize(("outcome", "code"), [("goal", 0), ("fell", 1), ("time_limit", 1), ("error", 3),
+                                                ("interrupted", 3)])
+def test_ldog_walk_exit_status_tells_a_result_from_a_failed_run(outcome, code, monkeypatch, tmp_path, capsys):
+    """``make demo`` accepts 0 and 1 (a walk that falls is a result) and fails on 3 (the run broke)."""
+    from ldog_tools.bringup import walk as walk_module
+
+    result = walk_module.WalkResult(outcome, 0.5, 10.0, 5.0, 1000, 200.0, 2.0, 0, 0, (0.5, 0.0, 0.15), False, 7)
+    monkeypatch.setattr(walk_module, "walk", lambda opts: result)
+    assert walk_module.main(["--course", "flat", "--no-record", "--out", str(tmp_path / "run")]) == code
+    assert f"outcome            {outcome}" in capsys.readouterr().out

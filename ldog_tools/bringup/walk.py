@@ -28,7 +28,11 @@ from msg_defs.params import parse_key_values
 from msg_defs.resources import config_path, load_yaml
 from msg_defs.servo_command import SERVO_SETTINGS
 
-EXIT_OK, EXIT_FAILED, EXIT_CONFIG = 0, 1, 2
+EXIT_OK, EXIT_NOT_REACHED, EXIT_CONFIG, EXIT_RUN_ERROR = 0, 1, 2, 3
+"""Exit codes: the goal; the walk ran but fell or hit its time limit (its outcome is a result, in
+result.json); bad options; the run itself failed (a process died, interrupted)."""
+EXIT_EPILOG = ("exit status: 0 the goal was reached; 1 the walk fell or ran out of time (a result: see "
+               "result.json); 2 bad options; 3 the run failed (a node process died) or was interrupted")
 READY_TIMEOUT = 60.0
 """Longest wait (wall s) for a process to become ready."""
 WALL_TIMEOUT_FACTOR = 20.0
@@ -394,7 +398,7 @@ def walk(opts: WalkOptions) -> WalkResult:
 def parse_args(argv: list[str] | None) -> WalkOptions:
     from ldog_tools.bringup import foxglove_bridge
 
-    ap = argparse.ArgumentParser(prog="ldog_walk", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="ldog_walk", description=__doc__.split("\n\n")[0], epilog=EXIT_EPILOG)
     ap.add_argument("--course", default="flat")
     ap.add_argument("--goal", nargs="+", type=float, metavar=("X", "Y"), help="goal (m, course frame)")
     ap.add_argument("--controller", default="LG-F/ID", help="variant, e.g. LG-F/ID, HG-PD")
@@ -471,4 +475,6 @@ def main(argv: list[str] | None = None) -> int:
         except LdogError as exc:
             print(f"ldog_walk: report failed: {exc}", file=sys.stderr)
     print(f"output             {opts.out}")
-    return EXIT_OK if result.success else EXIT_FAILED
+    if result.success:
+        return EXIT_OK
+    return EXIT_NOT_REACHED if result.outcome in ("fell", "time_limit") else EXIT_RUN_ERROR
