@@ -10,6 +10,7 @@ from __future__ import annotations
 import gc
 import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 
 import rclpy
@@ -71,9 +72,17 @@ class StopFlag:
         self.signal = signum
 
     def install(self) -> None:
-        """Take SIGINT and SIGTERM for this flag."""
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, self)
+        """Take SIGINT and SIGTERM for this flag (``restore`` gives them back); only the main thread
+        can, so elsewhere the flag stays unset and the caller's handlers keep the signals."""
+        if threading.current_thread() is not threading.main_thread():
+            return
+        self._previous = {signum: signal.signal(signum, self) for signum in (signal.SIGINT, signal.SIGTERM)}
+
+    def restore(self) -> None:
+        """The handlers from before ``install``."""
+        for signum, handler in getattr(self, "_previous", {}).items():
+            signal.signal(signum, handler)
+        self._previous = {}
 
 
 def wants_help(args: Sequence[str] | None) -> bool:

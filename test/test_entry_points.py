@@ -109,3 +109,31 @@ def test_ldog_walk_exit_status_tells_a_result_from_a_failed_run(outcome, code, m
     monkeypatch.setattr(walk_module, "walk", lambda opts: result)
     assert walk_module.main(["--course", "flat", "--no-record", "--out", str(tmp_path / "run")]) == code
     assert f"outcome            {outcome}" in capsys.readouterr().out
+
+
+def test_ldog_walk_turns_a_signal_into_an_interrupted_walk_and_restores_the_handlers() -> None:
+    """A stop signal ends the wait as KeyboardInterrupt (the runners' "interrupted"), also when the
+    executor's wait broke with an error because of it; without a signal the error propagates."""
+    import signal as signals
+
+    from ldog_tools.bringup.walk import _Graph
+    from msg_defs.runner import StopFlag
+
+    class BrokenWait:
+        def spin_once(self, timeout_sec: float) -> None:
+            raise RuntimeError("the executor's wait failed")
+
+    before = signals.getsignal(signals.SIGINT)
+    stop = StopFlag()
+    stop.install()
+    try:
+        assert signals.getsignal(signals.SIGINT) is stop
+        graph = _Graph(None, BrokenWait(), stop)
+        with pytest.raises(RuntimeError, match="wait failed"):
+            graph.spin()
+        stop(signals.SIGINT, None)
+        with pytest.raises(KeyboardInterrupt):
+            graph.spin()
+    finally:
+        stop.restore()
+    assert signals.getsignal(signals.SIGINT) is before

@@ -189,13 +189,23 @@ def _result(monitor, outcome: str, wall: float, composed: bool, domain: int, err
 
 
 class _Graph:
-    """Graph and topic conditions, checked from the monitor's node."""
+    """Graph and topic conditions, checked from the monitor's node.
 
-    def __init__(self, monitor, executor) -> None:
-        self.monitor, self.executor = monitor, executor
+    SIGINT/SIGTERM set ``stop`` (``msg_defs.runner.StopFlag``, not rclpy's handler, which can
+    break out of the executor's wait with an error of its own); the next wait turn ends the walk
+    as ``KeyboardInterrupt``, which the runners report as "interrupted"."""
+
+    def __init__(self, monitor, executor, stop) -> None:
+        self.monitor, self.executor, self.stop = monitor, executor, stop
 
     def spin(self) -> None:
-        self.executor.spin_once(timeout_sec=POLL_TIMEOUT)
+        try:
+            self.executor.spin_once(timeout_sec=POLL_TIMEOUT)
+        except RuntimeError:
+            if self.stop.signal is None:
+                raise
+        if self.stop.signal is not None:
+            raise KeyboardInterrupt
 
     def subscribed(self, node_name: str, topics) -> bool:
         node = self.monitor
@@ -246,17 +256,20 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     from ldog_tools.bringup.monitor import WalkMonitor
     from ldog_tools.bringup.processes import NodeProcess, ros_args
+    from msg_defs.runner import StopFlag
 
     logs = opts.out / "logs"
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
+    ctx, stop = Context(), StopFlag()
+    stop.install()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     monitor = WalkMonitor(opts.goal[0], opts.duration, opts.control_period, context=ctx)
     executor = EventsExecutor(context=ctx)
     executor.add_node(monitor)
-    graph = _Graph(monitor, executor)
+    graph = _Graph(monitor, executor, stop)
     procs: list = []
     outcome, error, wall = "error", "", 0.0
     try:
@@ -289,6 +302,7 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
     executor.shutdown()
     monitor.destroy_node()
     rclpy.try_shutdown(context=ctx)
+    stop.restore()
     return result
 
 
@@ -298,23 +312,26 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from ldog_control.node import ControllerNode
     from ldog_planner.node import PlannerNode
     from ldog_sim.node import SimNode
     from ldog_tools.bringup.monitor import WalkMonitor
     from ldog_tools.recording.record import Recorder, RecordOptions
+    from msg_defs.runner import StopFlag
 
     def overrides(params: dict) -> list:
         return [Parameter(k, value=v) for k, v in params.items()]
 
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
+    ctx, stop = Context(), StopFlag()
+    stop.install()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     nodes, recorder, outcome, error, wall = [], None, "error", "", 0.0
     monitor = WalkMonitor(opts.goal[0], opts.duration, opts.control_period, context=ctx)
     executor = EventsExecutor(context=ctx)
     executor.add_node(monitor)
-    graph = _Graph(monitor, executor)
+    graph = _Graph(monitor, executor, stop)
     try:
         if opts.record:
             rec_node = rclpy.create_node("ldog_record", context=ctx)
@@ -353,6 +370,7 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
         node.destroy_node()
     executor.shutdown()
     rclpy.try_shutdown(context=ctx)
+    stop.restore()
     return result
 
 
