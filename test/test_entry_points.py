@@ -137,3 +137,30 @@ def test_ldog_walk_turns_a_signal_into_an_interrupted_walk_and_restores_the_hand
     finally:
         stop.restore()
     assert signals.getsignal(signals.SIGINT) is before
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_an_unexpected_error_in_ldog_walk_leaves_no_node_process_running(monkeypatch, tmp_path):
+    """Whatever ends the walk, its node processes are stopped (a leftover controller would drive
+    the next run that draws the same ROS domain)."""
+    from ldog_tools.bringup import processes
+    from ldog_tools.bringup import walk as walk_module
+
+    started: list = []
+    real_init = processes.NodeProcess.__init__
+
+    def recording_init(self, *args, **kwargs):
+        real_init(self, *args, **kwargs)
+        started.append(self)
+
+    def broken_end(*_args, **_kwargs):
+        raise RuntimeError("the executor's wait failed")
+
+    monkeypatch.setattr(processes.NodeProcess, "__init__", recording_init)
+    monkeypatch.setattr(walk_module, "_await_end", broken_end)
+    opts = walk_module.parse_args(["--course", "flat", "--no-record", "--no-report", "--out", str(tmp_path / "run")])
+    with pytest.raises(RuntimeError, match="wait failed"):
+        walk_module.walk(opts)
+    assert {p.name for p in started} == {"sim", "planner", "controller"}
+    assert all(p.poll() is not None for p in started), [(p.name, p.poll()) for p in started]

@@ -293,11 +293,12 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
         outcome = "interrupted"
     except LdogError as exc:
         error = str(exc)
-    # the sim first (it is the clock: nothing steps after the walk's end, and in real time a sim left
-    # running without its controller would count missed ticks), then controller, planner, the Foxglove
-    # bridge, and the recorder last
-    for p in sorted(reversed(procs), key=lambda proc: proc.name != "sim"):
-        p.stop()
+    finally:  # also on an unexpected error: no node process outlives the walk
+        # the sim first (it is the clock: nothing steps after the walk's end, and in real time a sim left
+        # running without its controller would count missed ticks), then controller, planner, the Foxglove
+        # bridge, and the recorder last
+        for p in sorted(reversed(procs), key=lambda proc: proc.name != "sim"):
+            p.stop()
     result = _result(monitor, outcome, wall, False, domain, error)
     executor.shutdown()
     monitor.destroy_node()
