@@ -84,6 +84,14 @@ class StopFlag:
             signal.signal(signum, handler)
         self._previous = {}
 
+    def __enter__(self) -> StopFlag:
+        """``with StopFlag() as stop:`` holds the signals for the block, whatever ends it."""
+        self.install()
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.restore()
+
 
 def wants_help(args: Sequence[str] | None) -> bool:
     """True when ``-h``/``--help`` stands among a program's own arguments (before ``--ros-args``)."""

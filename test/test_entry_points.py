@@ -157,10 +157,14 @@ def test_an_unexpected_error_in_ldog_walk_leaves_no_node_process_running(monkeyp
     def broken_end(*_args, **_kwargs):
         raise RuntimeError("the executor's wait failed")
 
+    import signal as signals
+
     monkeypatch.setattr(processes.NodeProcess, "__init__", recording_init)
     monkeypatch.setattr(walk_module, "_await_end", broken_end)
     opts = walk_module.parse_args(["--course", "flat", "--no-record", "--no-report", "--out", str(tmp_path / "run")])
+    before = signals.getsignal(signals.SIGINT)
     with pytest.raises(RuntimeError, match="wait failed"):
         walk_module.walk(opts)
     assert {p.name for p in started} == {"sim", "planner", "controller"}
     assert all(p.poll() is not None for p in started), [(p.name, p.poll()) for p in started]
+    assert signals.getsignal(signals.SIGINT) is before  # the walk's stop flag gave the signal back

@@ -142,17 +142,13 @@ def test_ctrl_c_mid_walk_ends_each_node_with_its_summary_and_exit_0(domain, tmp_
     controller the same."""
     sim = ros_util.start(["ldog_sim"], domain, tmp_path, "sim")
     ctrl = ros_util.start(["ldog_controller"], domain, tmp_path, "controller")
-    obs = Observer(domain)
     try:
-        ros_util.wait_for(lambda: obs.status is not None and obs.status.tick >= round(1.0 / CONTROL_PERIOD),
-                          STARTUP_TIMEOUT, "1 s of lockstep ticks", poll=obs.spin, procs=(sim, ctrl))
-    except BaseException:
-        ros_util.stop(ctrl)
-        ros_util.stop(sim)
-        raise
-    finally:
-        obs.close()
-    try:
+        obs = Observer(domain)
+        try:
+            ros_util.wait_for(lambda: obs.status is not None and obs.status.tick >= round(1.0 / CONTROL_PERIOD),
+                              STARTUP_TIMEOUT, "1 s of lockstep ticks", poll=obs.spin, procs=(sim, ctrl))
+        finally:
+            obs.close()
         for proc, summary in ((sim, "stopping at tick"), (ctrl, "stopping after")):
             proc.send_signal(signal.SIGINT)
             code = proc.wait(timeout=STARTUP_TIMEOUT)

@@ -77,7 +77,7 @@ def load_run(bag: Path) -> RunData:
     state_rows, truth_rows, diag_rows, servo_rows = [], [], {}, []
     plan_times: dict[int, float] = {}  # the controller's plan clock by tick (it waits for late touch-downs)
     fallen, missed, rejected, plan, plan_start, variant = False, 0, 0, None, 0.0, ""
-    fall_tick, fall_t = None, np.inf  # the tick the sim declared the fall
+    fall_tick, fall_t = np.inf, np.inf  # the tick (and time) the sim declared the fall; inf: it did not
     contacts: dict[float, tuple] = {}  # by sim time
     skipped: list[str] = []
     wanted = [contract.TOPICS.robot_state, contract.TOPICS.sim_status, contract.TOPICS.controller_diagnostics,
@@ -122,14 +122,14 @@ def load_run(bag: Path) -> RunData:
         raise BagError(f"{bag} holds no {contract.TOPICS.robot_state} messages")
     # keep the last state of each tick (tick 0 is repeated while the sim waits); a walk that fell ends at
     # the tick the fall was declared, however many ticks ran before its processes were stopped
-    by_tick = {r[0]: r for r in state_rows if fall_tick is None or r[0] <= fall_tick}
+    by_tick = {r[0]: r for r in state_rows if r[0] <= fall_tick}
     truth_rows = [r for r in truth_rows if r[0] <= fall_t]
     servo_rows = [r for r in servo_rows if r[0] <= fall_t]
     contacts = {t: c for t, c in contacts.items() if t <= fall_t}
     ticks = np.array(sorted(by_tick))
     rows = [by_tick[k] for k in ticks]
     diag = {}
-    common = [k for k in ticks if k in diag_rows and (fall_tick is None or k < fall_tick)]  # commands before the end
+    common = [k for k in ticks if k in diag_rows and k < fall_tick]  # the commands before the end
     if common:
         diag["tick"] = np.array(common)
         names = ("stance", "forces_predicted", *DIAG_FIELDS)

@@ -21,6 +21,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from msg_defs import contract
 from msg_defs.errors import ConfigError, LdogError, check_range
@@ -28,9 +29,10 @@ from msg_defs.params import parse_key_values
 from msg_defs.resources import config_path, load_yaml
 from msg_defs.servo_command import SERVO_SETTINGS
 
+if TYPE_CHECKING:
+    from msg_defs.runner import StopFlag
+
 EXIT_OK, EXIT_NOT_REACHED, EXIT_CONFIG, EXIT_RUN_ERROR = 0, 1, 2, 3
-"""Exit codes: the goal; the walk ran but fell or hit its time limit (its outcome is a result, in
-result.json); bad options; the run itself failed (a process died, interrupted)."""
 EXIT_EPILOG = ("exit status: 0 the goal was reached; 1 the walk fell or ran out of time (a result: see "
                "result.json); 2 bad options; 3 the run failed (a node process died) or was interrupted")
 READY_TIMEOUT = 60.0
@@ -252,7 +254,7 @@ def expected_topics() -> dict[str, str]:
     return {t: ty + (LATCHED_SUFFIX if t in contract.LATCHED_TOPICS else "") for t, ty in contract.TOPIC_TYPES.items()}
 
 
-def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
+def run_separate(opts: WalkOptions, domain: int, stop: StopFlag) -> WalkResult:
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
@@ -260,11 +262,9 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
 
     from ldog_tools.bringup.monitor import WalkMonitor
     from ldog_tools.bringup.processes import NodeProcess, ros_args
-    from msg_defs.runner import StopFlag
 
     logs = opts.out / "logs"
-    ctx, stop = Context(), StopFlag()
-    stop.install()
+    ctx = Context()
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     monitor = WalkMonitor(opts.goal[0], opts.duration, opts.control_period, context=ctx)
     executor = EventsExecutor(context=ctx)
@@ -303,11 +303,10 @@ def run_separate(opts: WalkOptions, domain: int) -> WalkResult:
     executor.shutdown()
     monitor.destroy_node()
     rclpy.try_shutdown(context=ctx)
-    stop.restore()
     return result
 
 
-def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
+def run_composed(opts: WalkOptions, domain: int, stop: StopFlag) -> WalkResult:
     """All nodes in this process on one executor (lockstep stays exact: the same messages flow)."""
     import rclpy
     from rclpy.context import Context
@@ -320,13 +319,11 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
     from ldog_sim.node import SimNode
     from ldog_tools.bringup.monitor import WalkMonitor
     from ldog_tools.recording.record import Recorder, RecordOptions
-    from msg_defs.runner import StopFlag
 
     def overrides(params: dict) -> list:
         return [Parameter(k, value=v) for k, v in params.items()]
 
-    ctx, stop = Context(), StopFlag()
-    stop.install()
+    ctx = Context()
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     nodes, recorder, outcome, error, wall = [], None, "error", "", 0.0
     monitor = WalkMonitor(opts.goal[0], opts.duration, opts.control_period, context=ctx)
@@ -371,7 +368,6 @@ def run_composed(opts: WalkOptions, domain: int) -> WalkResult:
         node.destroy_node()
     executor.shutdown()
     rclpy.try_shutdown(context=ctx)
-    stop.restore()
     return result
 
 
@@ -399,11 +395,13 @@ def obstacle_boxes(opts: WalkOptions) -> list[dict]:
 def walk(opts: WalkOptions) -> WalkResult:
     """Run one walk and write ``result.json`` (and the report) into ``opts.out``."""
     from ldog_tools.bringup.processes import private_domain_id
+    from msg_defs.runner import StopFlag
 
     _check_out_dir(opts.out)
     domain = opts.domain_id if opts.domain_id is not None else private_domain_id()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    result = (run_composed if opts.composed else run_separate)(opts, domain)
+    with StopFlag() as stop:  # SIGINT/SIGTERM end the walk as "interrupted" (_Graph); restored after it
+        result = (run_composed if opts.composed else run_separate)(opts, domain, stop)
     stats_file = opts.out / BAG_DIR / "record_stats.json"
     if not result.record_stats and stats_file.is_file():
         result.record_stats = json.loads(stats_file.read_text())
