@@ -26,7 +26,7 @@ from ldog_common.robot_model import RobotModel, load_robot
 from ldog_common.rotations import yaw_quaternion
 from ldog_common.terrain import Box, Course, Field, Log, load_course, obstacle
 from ldog_sim.conversions import BulletBaseState, bullet_to_pin_with_rotation, pin_to_bullet
-from ldog_sim.servo import OnboardServo
+from ldog_sim.servo import OnboardServo, TickCommand
 from ldog_sim.sim_config import SimConfig
 from msg_defs import contract
 from msg_defs.errors import SimulationError
@@ -356,42 +356,59 @@ class LittleDogSim:
         return self._finish_tick(forces, touching)
 
     def _step_servo(self, command: ServoCommand, fade: tuple[float, float, float, float] | None) -> SimState:
-        """One control period with the on-board servo evaluating ``command`` every servo period."""
+        """One control period with the on-board servo evaluating ``command`` every servo period.
+
+        Outside the safe stop the servo runs on float lists (``OnboardServo.evaluate_floats``),
+        with the fade on numpy arrays (``evaluate``); both give the same numbers."""
         command.validate()
         self._reveal_if_pending()
-        client, body, c = self.client, self.body, self.config
+        client, body, c, servo = self.client, self.body, self.config, self.servo
+        t0 = self._tick * c.control_period
+        joint_ids = self.joint_ids
+        n = contract.NUM_JOINTS
+        # the tick's sums of the applied torque and of its u_ff, u_PD, u_F parts, in evaluation order
+        sums = [[0.0] * n for _ in range(4)]
+        tc = TickCommand(command)
+
+        def torques_at(k: int) -> list[float]:
+            js = pb.getJointStates(body, joint_ids, physicsClientId=client)
+            q_j, v_j = [s[0] for s in js], [s[1] for s in js]
+            quat = pb.getBasePositionAndOrientation(body, physicsClientId=client)[1] if tc.uses_force else None
+            t = t0 + k * c.physics_period
+            if fade is None:
+                tau, u_pd, u_f = servo.evaluate_floats(tc, t, q_j, v_j, quat, self._last_step_forces)
+                parts = (tau, tc.tau_ff, u_pd, u_f)
+            else:
+                parts = tuple(a.tolist() for a in servo.evaluate(command, t, np.array(q_j), np.array(v_j), quat,
+                                                                  np.array(self._last_step_forces), fade))
+            for i, part in enumerate(parts):
+                sums[i] = [a + b for a, b in zip(sums[i], part, strict=True)]
+            return parts[0]
+
+        forces, touching = self._substeps(torques_at, c.servo_substeps)
+        evaluations = c.substeps // c.servo_substeps
+        self._tau, *split = (np.array(part) / evaluations for part in sums)
+        self._servo_split = tuple(split)
+        return self._finish_tick(forces, touching)
+
+    def _substeps(self, torques_at, every: int) -> tuple[list[list[float]], list[tuple[str, float]]]:
+        """The tick's physics steps, the joint torques set from ``torques_at(k)`` at every ``every``-th
+        step k; the sums of the foot forces over the steps and the obstacle contacts of the last."""
+        client, body, joint_ids = self.client, self.body, self.joint_ids
         forces = [[0.0, 0.0, 0.0] for _ in self.foot_links]
         touching: list[tuple[str, float]] = []
-        every = c.servo_substeps
-        t0 = self._tick * c.control_period
-        applied = np.zeros(contract.NUM_JOINTS)
-        split = [np.zeros(contract.NUM_JOINTS) for _ in range(3)]
         torques: list[float] = []
-        quat = None
-        for k in range(c.substeps):
+        for k in range(self.config.substeps):
             if k % every == 0:
-                js = pb.getJointStates(body, self.joint_ids, physicsClientId=client)
-                q_j = np.array([s[0] for s in js])
-                v_j = np.array([s[1] for s in js])
-                if command.uses_force:
-                    quat = pb.getBasePositionAndOrientation(body, physicsClientId=client)[1]
-                tau, u_ff, u_pd, u_f = self.servo.evaluate(command, t0 + k * c.physics_period, q_j, v_j, quat,
-                                                           np.array(self._last_step_forces), fade)
-                torques = tau.tolist()
-                for acc, part in zip(split, (u_ff, u_pd, u_f), strict=True):
-                    acc += part
-                applied += tau
-            pb.setJointMotorControlArray(body, self.joint_ids, pb.TORQUE_CONTROL, forces=torques,
+                torques = torques_at(k)
+            pb.setJointMotorControlArray(body, joint_ids, pb.TORQUE_CONTROL, forces=torques,
                                          physicsClientId=client)
             pb.stepSimulation(physicsClientId=client)
             touching.clear()
             step_forces = [[0.0, 0.0, 0.0] for _ in self.foot_links]
             self._add_foot_forces(forces, touching, step_forces)
             self._last_step_forces = step_forces
-        evaluations = c.substeps // every
-        self._tau = applied / evaluations
-        self._servo_split = tuple(part / evaluations for part in split)
-        return self._finish_tick(forces, touching)
+        return forces, touching
 
     def _reveal_if_pending(self) -> None:
         if self.obstacle_reveal_pending:

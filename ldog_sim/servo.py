@@ -43,6 +43,8 @@ from ldog_common.robot_model import FootJacobians, RobotModel
 from msg_defs import contract
 from msg_defs.servo_command import ServoCommand
 
+ZERO_LIST = [0.0] * contract.NUM_JOINTS
+"""Twelve zeros as floats (a zero reference rate or force term of ``evaluate_floats``)."""
 NUM_BASE_Q = 7
 """Base coordinates in pinocchio's q (position, quaternion); the servo's Jacobian does not use the position."""
 
@@ -59,6 +61,26 @@ def clipped_damping(v_joints: np.ndarray, damping_kd: float, torque_limit: float
     return np.clip(-damping_kd * v_joints, -torque_limit, torque_limit)
 
 
+class TickCommand:
+    """A ``ServoCommand`` unpacked once per host tick for ``OnboardServo.evaluate_floats`` (plain floats).
+
+    The servo runs every physics step, ten times per host tick; numpy's per-call cost on
+    12-vectors (~1-3 µs each) is many times the arithmetic, so the per-period evaluation works on
+    float lists and only the force term's Jacobian product stays in numpy."""
+
+    __slots__ = ("command", "kd", "kf_column", "kp", "q_ref", "tau_ff", "uses_force", "v_ref")
+
+    def __init__(self, command: ServoCommand) -> None:
+        self.command = command
+        self.uses_force = command.uses_force
+        self.tau_ff = command.tau_ff.tolist()
+        self.q_ref = command.q_ref.tolist()
+        self.v_ref = command.v_ref.tolist()
+        self.kp = command.kp.tolist()
+        self.kd = command.kd.tolist()
+        self.kf_column = command.kf[:, None]
+
+
 class OnboardServo:
     """Evaluates a ``ServoCommand`` at a measured joint state; see the module docstring."""
 
@@ -67,6 +89,7 @@ class OnboardServo:
         self._q = robot.q_nominal.copy()
         self._limit = np.asarray(effort_limit, dtype=float)
         self._neg_limit = -self._limit
+        self._limit_list = self._limit.tolist()
         self.hold_time = float(hold_time)
         self._zero = np.zeros(contract.NUM_JOINTS)
         self._zero.setflags(write=False)
@@ -88,6 +111,37 @@ class OnboardServo:
         q[3:NUM_BASE_Q] = quat_WB
         q[NUM_BASE_Q:] = q_joints
         return self._jacobians(q)
+
+    def _reference_floats(self, tc: TickCommand, t: float) -> tuple[list[float], list[float]]:
+        """``reference`` on float lists (the same operations, element by element)."""
+        if self.hold_time <= 0.0:
+            return tc.q_ref, ZERO_LIST
+        s = t - tc.command.t
+        if s <= 0.0:
+            return tc.q_ref, tc.v_ref
+        if s <= self.hold_time:
+            return [q + v * s for q, v in zip(tc.q_ref, tc.v_ref, strict=True)], tc.v_ref
+        h = self.hold_time
+        return [q + v * h for q, v in zip(tc.q_ref, tc.v_ref, strict=True)], ZERO_LIST
+
+    def evaluate_floats(self, tc: TickCommand, t: float, q_joints: list[float], v_joints: list[float],
+                        quat_WB, forces_W: list[list[float]]) -> tuple[list[float], list[float], list[float]]:
+        """``evaluate`` without the safe-stop fade, on float lists: (applied torque clamped to the
+        effort limits, u_PD, u_F); u_ff is ``tc.tau_ff``. Bit for bit ``evaluate``'s numbers
+        (``test_servo_core``): the same IEEE operations in the same order, and the force term by
+        the same numpy product."""
+        q_ref, v_ref = self._reference_floats(tc, t)
+        u_pd = [kp * (qr - q) + kd * (vr - v)
+                for kp, qr, q, kd, vr, v in zip(tc.kp, q_ref, q_joints, tc.kd, v_ref, v_joints, strict=True)]
+        if tc.uses_force:
+            J = self.foot_jacobians(q_joints, quat_WB)
+            dF = (np.array(forces_W) - tc.command.f_hat) * tc.kf_column
+            u_f = (J[:, 6:].T @ dF.reshape(-1)).tolist()
+        else:
+            u_f = ZERO_LIST
+        tau = [min(max(ff + pd + f, -lim), lim)
+               for ff, pd, f, lim in zip(tc.tau_ff, u_pd, u_f, self._limit_list, strict=True)]
+        return tau, u_pd, u_f
 
     def evaluate(self, command: ServoCommand, t: float, q_joints: np.ndarray, v_joints: np.ndarray,
                  quat_WB, forces_W: np.ndarray, fade: tuple[float, float, float, float] | None = None

@@ -73,20 +73,28 @@ class ServoCommand:
     def validate(self) -> ServoCommand:
         """This command if its arrays have the contract's shapes, are finite and its gains >= 0;
         ``MessageError`` naming the field and the values otherwise."""
-        shapes = {"tau_ff": (contract.NUM_JOINTS,), "q_ref": (contract.NUM_JOINTS,),
-                  "v_ref": (contract.NUM_JOINTS,), "kp": (contract.NUM_JOINTS,), "kd": (contract.NUM_JOINTS,),
-                  "f_hat": (NUM_FEET, FOOT_DIM), "kf": (NUM_FEET,)}
         if not np.isfinite(self.t):
             raise MessageError(f"servo command time t={self.t!r} must be finite")
-        for name, shape in shapes.items():
-            arr = np.asarray(getattr(self, name))
-            if arr.shape != shape:
-                raise MessageError(f"servo command {name} has shape {arr.shape}, expected {shape}")
-            if not np.all(np.isfinite(arr)):
-                bad = np.flatnonzero(~np.isfinite(arr.ravel()))
-                raise MessageError(f"servo command {name} holds NaN/inf at indices {bad.tolist()}")
-        for name in ("kp", "kd", "kf"):
-            arr = getattr(self, name)
-            if np.any(arr < 0):
-                raise MessageError(f"servo command {name} must be >= 0, got {np.asarray(arr).tolist()}")
+        arrays = [np.asarray(getattr(self, name)) for name in _SHAPES]
+        if any(arr.shape != shape for arr, shape in zip(arrays, _SHAPES.values(), strict=True)):
+            for (name, shape), arr in zip(_SHAPES.items(), arrays, strict=True):
+                if arr.shape != shape:
+                    raise MessageError(f"servo command {name} has shape {arr.shape}, expected {shape}")
+        # one check for all arrays (called every host tick); the loops below name the bad field
+        if not np.isfinite(np.concatenate([arr.ravel() for arr in arrays])).all():
+            for name, arr in zip(_SHAPES, arrays, strict=True):
+                if not np.all(np.isfinite(arr)):
+                    bad = np.flatnonzero(~np.isfinite(arr.ravel()))
+                    raise MessageError(f"servo command {name} holds NaN/inf at indices {bad.tolist()}")
+        if min(arrays[3].min(), arrays[4].min(), arrays[6].min()) < 0:  # kp, kd, kf
+            for name in ("kp", "kd", "kf"):
+                arr = getattr(self, name)
+                if np.any(arr < 0):
+                    raise MessageError(f"servo command {name} must be >= 0, got {np.asarray(arr).tolist()}")
         return self
+
+
+_SHAPES: dict[str, tuple[int, ...]] = {
+    "tau_ff": (contract.NUM_JOINTS,), "q_ref": (contract.NUM_JOINTS,), "v_ref": (contract.NUM_JOINTS,),
+    "kp": (contract.NUM_JOINTS,), "kd": (contract.NUM_JOINTS,), "f_hat": (NUM_FEET, FOOT_DIM), "kf": (NUM_FEET,)}
+"""Each array field of ``ServoCommand`` and its shape, in field order."""

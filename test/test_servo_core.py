@@ -10,7 +10,7 @@ from ldog_common.robot_model import load_robot
 from ldog_control.control_law import ControllerConfig
 from ldog_control.controller import WholeBodyController
 from ldog_sim.physics import LittleDogSim
-from ldog_sim.servo import OnboardServo
+from ldog_sim.servo import OnboardServo, TickCommand
 from ldog_sim.sim_config import SimConfig
 from msg_defs import contract
 from msg_defs.errors import MessageError
@@ -62,6 +62,30 @@ def test_servo_evaluates_eqs_6_and_9_at_the_measured_state(robot):
     np.testing.assert_allclose(u_f, expected_f, rtol=1e-10, atol=1e-12)
     np.testing.assert_array_equal(u_ff, cmd.tau_ff)
     np.testing.assert_allclose(tau, cmd.tau_ff + expected_pd + expected_f, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("hold_time", [0.0, HOLD])
+@pytest.mark.parametrize("kf", [0.0, 0.4])
+def test_the_float_path_gives_evaluates_numbers_bit_for_bit(robot, hold_time, kf):
+    """``evaluate_floats`` (the per-physics-step path) against ``evaluate`` on numpy arrays, at
+    instants before, inside and past the hold and with torques past the effort limits."""
+    rng = np.random.default_rng(11)
+    servo = OnboardServo(robot, robot.effort_limit, hold_time)
+    for trial in range(40):
+        cmd = _random_command(rng, t=1.0, kf=kf)
+        if trial % 4 == 0:
+            cmd = ServoCommand(cmd.t, rng.normal(0, 5.0, 12), cmd.q_ref, cmd.v_ref, cmd.kp, cmd.kd, cmd.f_hat, cmd.kf)
+        q = robot.q_nominal.copy()
+        q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(*rng.normal(0, 0.2, 3))).coeffs()
+        q[7:] += rng.normal(0, 0.2, 12)
+        v_j, forces = rng.normal(0, 1.0, 12), rng.normal(0, 4, (4, 3))
+        tc = TickCommand(cmd)
+        for s in (-0.001, 0.0, 0.004, HOLD + 0.002):
+            expected = servo.evaluate(cmd, cmd.t + s, q[7:], v_j, q[3:7], forces)
+            tau, u_pd, u_f = servo.evaluate_floats(tc, cmd.t + s, q[7:].tolist(), v_j.tolist(), q[3:7],
+                                                   forces.tolist())
+            for got, want in zip((tau, tc.tau_ff, u_pd, u_f), expected, strict=True):
+                assert np.array(got).tobytes() == np.asarray(want, dtype=float).tobytes()
 
 
 def test_reference_follows_the_commanded_velocity_then_holds(robot):
