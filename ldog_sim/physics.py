@@ -174,6 +174,7 @@ class LittleDogSim:
     def _build_world(self) -> None:
         c = self.config
         self._pb(pb.resetSimulation)
+        self._robot_loaded = False
         self._pb(pb.setGravity, 0.0, 0.0, -GRAVITY)
         self._pb(pb.setTimeStep, c.physics_period)
         self._pb(pb.setPhysicsEngineParameter, deterministicOverlappingPairs=1)
@@ -184,6 +185,9 @@ class LittleDogSim:
         for body in self.terrain_bodies:
             self._set_surface(body)
         self._obstacle_ids: frozenset[int] = frozenset()
+        self._bodies_after_robot: set[int] = set()
+        """Bodies created after the robot (an obstacle revealed on approach): ``_add_foot_forces`` reads
+        their friction with the other sign."""
         self._fall_course = self.course
         self._reveal_probes: list[tuple[int, list[float]]] = []
         self.obstacle_revealed_tick: int | None = None
@@ -200,6 +204,7 @@ class LittleDogSim:
             self._add_obstacles()
             self.obstacle_revealed_tick = 0
         self._load_robot()
+        self._robot_loaded = True
 
     def _set_surface(self, body: int) -> None:
         self._pb(pb.changeDynamics, body, -1, lateralFriction=self.config.foot_friction, restitution=0.0)
@@ -209,6 +214,8 @@ class LittleDogSim:
             body = add_primitive(self.client, box, OBSTACLE_COLOR)
             self._set_surface(body)
             self.obstacle_bodies.append(body)
+            if self._robot_loaded:
+                self._bodies_after_robot.add(body)
         self._obstacle_ids = frozenset(self.obstacle_bodies)
         self._fall_course = self.course
 
@@ -307,6 +314,7 @@ class LittleDogSim:
         if self._reveal_probes:  # a revealing obstacle leaves the world again until the robot comes near
             for body in self.obstacle_bodies:
                 self._pb(pb.removeBody, body)
+                self._bodies_after_robot.discard(body)  # PyBullet reuses a removed body's id
             self.obstacle_bodies, self._obstacle_ids = [], frozenset()
             self._fall_course = self.course.with_obstacles(())
             self.obstacle_revealed_tick, self.obstacle_reveal_pending = None, False
@@ -438,25 +446,30 @@ class LittleDogSim:
         """Add this physics step's force of the ground (and obstacles) on each foot (W) to ``sums``
         (and to ``step``, if given); append (link, normal z) of each contact with an obstacle to ``touching``."""
         # One query for the whole robot (not one per foot), summed in plain floats.
+        after_robot = self._bodies_after_robot
         for cp in pb.getContactPoints(bodyA=self.body, physicsClientId=self.client):
             if cp[2] in self._obstacle_ids:
                 touching.append((self._link_names[cp[3]], cp[7][2]))
             i = self._foot_index.get(cp[3])
             if i is None:
                 continue  # a shank or the trunk touching something: not a foot sensor
-            # contactNormalOnB points from B (ground) towards A (the foot), so the normal
-            # force on the foot is +n; the lateral friction forces are reported as acting
-            # on B, so on the foot they count negatively (test_sim_core checks this with a
-            # steady push: the feet's horizontal forces sum to minus the push).
-            fn, n, f1, d1, f2, d2 = cp[9], cp[7], cp[10], cp[11], cp[12], cp[13]
+            # contactNormalOnB points from B (ground) towards A (the foot), so the normal force on
+            # the foot is +n. PyBullet turns the pair so that A is the robot and flips the normal,
+            # but it reports the lateral friction in Bullet's own pair order, which follows the
+            # bodies' creation: against a body created before the robot (the floor, the course)
+            # the friction on the foot is -f d, against one created after it (a revealed obstacle)
+            # +f d. test_sim_core checks both with a steady push: the feet's horizontal forces sum
+            # to minus the push.
+            s = 1.0 if cp[2] in after_robot else -1.0
+            fn, n, f1, d1, f2, d2 = cp[9], cp[7], s * cp[10], cp[11], s * cp[12], cp[13]
             acc = sums[i]
             if step is None:
                 for a in range(3):
-                    acc[a] += fn * n[a] - f1 * d1[a] - f2 * d2[a]
+                    acc[a] += fn * n[a] + f1 * d1[a] + f2 * d2[a]
             else:
                 mine = step[i]
                 for a in range(3):
-                    f = fn * n[a] - f1 * d1[a] - f2 * d2[a]
+                    f = fn * n[a] + f1 * d1[a] + f2 * d2[a]
                     acc[a] += f
                     mine[a] += f
 

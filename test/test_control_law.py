@@ -244,9 +244,10 @@ def _press_force(robot, variant: str, gravity: float) -> float:
                 pb.setJointMotorControlArray(body, joints, pb.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=cid)
                 pb.stepSimulation(physicsClientId=cid)
                 for cp in pb.getContactPoints(bodyA=body, bodyB=box, linkIndexA=foot_link, physicsClientId=cid):
-                    # ground-on-foot: +normal along contactNormalOnB; friction reported on B
-                    F_m[PUSH_LEG] += (cp[9] * np.asarray(cp[7]) - cp[10] * np.asarray(cp[11])
-                                      - cp[12] * np.asarray(cp[13])) / SUBSTEPS
+                    # box-on-foot: +normal along contactNormalOnB; the friction with the sign of a body
+                    # created after the robot (LittleDogSim._add_foot_forces)
+                    F_m[PUSH_LEG] += (cp[9] * np.asarray(cp[7]) + cp[10] * np.asarray(cp[11])
+                                      + cp[12] * np.asarray(cp[13])) / SUBSTEPS
             if tick * PHYSICS_DT * SUBSTEPS >= SETTLE_S:
                 forces.append(F_m[PUSH_LEG].copy())
     finally:

@@ -59,6 +59,29 @@ def test_friction_forces_balance_a_steady_push():
     np.testing.assert_allclose(total, -mean_push + [0, 0, weight], atol=0.02)
 
 
+def test_friction_on_a_body_created_after_the_robot_balances_a_steady_push():
+    """Newton again, on a floor created after the robot as an obstacle revealed on approach is: PyBullet
+    reports the friction against such a body with the other sign, and the sim reads it so."""
+    import pybullet as pb
+
+    from ldog_sim.physics import TERRAIN_COLOR, add_primitive, floor_box
+
+    push = np.array([1.0, -0.7, 0.0])
+    with LittleDogSim(_torque_loop()) as sim:
+        pb.removeBody(sim.terrain_bodies[0], physicsClientId=sim.client)
+        floor = add_primitive(sim.client, floor_box(sim.course), TERRAIN_COLOR)
+        sim._set_surface(floor)
+        sim._bodies_after_robot.add(floor)
+        states = _hold(sim, 3.0, push=push)
+        sim._bodies_after_robot.clear()  # read as a body created before the robot: the wrong sign
+        misread = _hold(sim, 3.0, push=push)
+        weight = sim.robot.total_mass * GRAVITY
+    mean_push = push / sim.config.substeps
+    for hold, sign in ((states, -1.0), (misread, 1.0)):
+        total = np.mean([s.foot_forces.sum(axis=0) for s in hold[-100:]], axis=0)
+        np.testing.assert_allclose(total, sign * mean_push + [0, 0, weight], atol=0.02)
+
+
 def test_torques_are_clamped_to_the_effort_limits():
     with LittleDogSim() as sim:
         sim.reset()
