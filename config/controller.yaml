@@ -76,6 +76,11 @@ ldog_controller:
     # A stance foot's held touch-down height follows the foot down when it is measured lower (it
     # slid off the edge it first touched; ldog_control/foot_targets.py). false: held where it touched.
     follow_foot_down: true
+    # An anchored stance foot measured 2 mm (ANCHOR_DROP) below its anchor has slid off what it stood on
+    # (a box's edge): its anchor is released and its held height follows it down, so it aims at the planned
+    # foothold at its own height until it is still again (ldog_control/foot_targets.py). false: the anchor
+    # holds its height, and follow_foot_down acts only before a stance's first anchor.
+    anchor_follow_down: false
     # Late touch-down (ldog_control/touchdown.py, docs/method.md): a planned stance foot still
     # unloaded touchdown_grace_time (s) after its planned touch-down is left out of the contact
     # set and searches down at touchdown_search_speed (m/s, at most touchdown_max_depth m below

@@ -85,7 +85,8 @@ class WholeBodyController:
         """Last tick's desired joints: warm start of the IK (1-2 Newton steps instead of ~5)."""
         self._last_desired: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.feet = FootTargets(len(robot.foot_frames), stumble=config.stumble_reflex,
-                                follow_down=config.follow_foot_down)
+                                follow_down=config.follow_foot_down,
+                                anchor_follow_down=config.anchor_follow_down)
         self.heading = HeadingBlend(config.heading_blend_time)
         self.touchdown = TouchdownWait(config.touchdown, len(robot.foot_frames))
         self._clock_started = False

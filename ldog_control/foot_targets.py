@@ -70,6 +70,11 @@ STUMBLE_RETRACT = 0.01
 STUMBLE_PHASE_TIME = 0.15
 """s (sim time) of each of the reflex's three phases: rise, forward, down."""
 STUMBLE_PHASES = 3
+ANCHOR_DROP = 0.002
+"""m: ``anchor_follow_down`` releases a stance foot's anchor once the foot is measured this far below it.
+Well above the height jitter of a foot standing still (joint-angle noise 0.0005 rad over the ~0.2 m leg
+is 0.1 mm; a compliant contact sinks 0.26 mm) and a fifth of the foot radius (1.03 cm): a foot rolling
+off a box's edge drops past it before its centre is over the edge."""
 ANCHOR_MAX_SPEED = 0.02
 """A loaded stance foot re-anchors only while it moves slower than this (m/s)."""
 SPEED_WINDOW_TICKS = 10
@@ -103,10 +108,16 @@ class FootTargets:
     """
 
     def __init__(self, num_feet: int, early_touchdown: bool = True, stumble: bool = False,
-                 follow_down: bool = True) -> None:
+                 follow_down: bool = True, anchor_follow_down: bool = False) -> None:
         self.early_touchdown = early_touchdown
         self.stumble = stumble
         self.follow_down = follow_down
+        self.anchor_follow_down = anchor_follow_down
+        """[choice] A stance foot measured ``ANCHOR_DROP`` below its anchor has slid off what it was anchored
+        on (a box's edge): the anchor is released and the foot's held height follows it down, so the stance
+        aims at the planned foothold at the foot's height, as for a foot not yet still, instead of holding
+        the leg at the edge it left. Off: an anchor holds its height until the foot is still elsewhere
+        (``follow_down`` then only acts before the first anchor of a stance)."""
         self.anchors = [[0.0, 0.0, 0.0] for _ in range(num_feet)]
         self.anchored = [False] * num_feet
         self._was_stance = [True] * num_feet
@@ -148,6 +159,10 @@ class FootTargets:
             self._was_stance[i] = on
             if self.follow_down and self._touch_z[i] is not None and p[2] < self._touch_z[i]:
                 self._touch_z[i] = p[2]  # the foot is below where it touched: the surface is lower
+            if (self.anchor_follow_down and on and self.anchored[i]
+                    and p[2] < self.anchors[i][2] - ANCHOR_DROP):
+                self.anchored[i] = False  # slid off its support: aim as a foot that is not still yet
+                self._touch_z[i] = p[2]
             if not on:
                 t0, t1 = self._swing_window[i]
                 w, dw, ddw = quintic_fade((t - t0) / (t1 - t0), t1 - t0)

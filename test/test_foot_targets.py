@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ldog_common.task_space import TaskTarget
-from ldog_control.foot_targets import ANCHOR_MAX_SPEED, ANCHOR_MIN_FORCE, FootTargets, quintic_fade
+from ldog_control.foot_targets import ANCHOR_DROP, ANCHOR_MAX_SPEED, ANCHOR_MIN_FORCE, FootTargets, quintic_fade
 
 DT = 0.002
 LOADED = 5.0 * ANCHOR_MIN_FORCE
@@ -68,6 +68,30 @@ def test_a_sliding_foot_keeps_its_anchor():
         out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
     np.testing.assert_allclose(out.p_W_feet[3], anchor)
     assert feet[3, 0] - anchor[0] == pytest.approx(27 * slide)
+
+
+@pytest.mark.parametrize("follow", [False, True])
+def test_a_foot_sliding_off_an_edge_drops_its_anchor_only_with_anchor_follow_down(follow):
+    """A foot anchored on a box's edge 3 cm up that slides back and down off it: with ``anchor_follow_down``
+    the target leaves the edge (planned x, y at the foot's own height, followed down); without, it stays."""
+    ft = FootTargets(4, anchor_follow_down=follow)
+    feet = PLANNED.copy()
+    feet[0] += [0.005, 0.0, 0.03]  # on the edge, 5 mm ahead of the plan
+    for k in range(3):
+        ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
+    anchor = feet[0].copy()
+    for k in range(3, 12):  # slides off: back and down, fast, lightly loaded
+        feet = feet.copy()
+        feet[0] += [-0.001, 0.0, -0.0015]
+        out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
+    assert feet[0, 2] < anchor[2] - ANCHOR_DROP
+    if follow:
+        np.testing.assert_allclose(out.p_W_feet[0, :2], PLANNED[0, :2])
+        assert out.p_W_feet[0, 2] == pytest.approx(feet[0, 2])
+        assert not ft.anchored[0]
+    else:
+        np.testing.assert_allclose(out.p_W_feet[0], anchor)
+    np.testing.assert_allclose(out.p_W_feet[1:], PLANNED[1:])  # the other, still feet keep their anchors
 
 
 def test_an_unloaded_stance_foot_aims_at_its_planned_foothold():
