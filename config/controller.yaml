@@ -80,7 +80,7 @@ ldog_controller:
     # (a box's edge): its anchor is released and its held height follows it down, so it aims at the planned
     # foothold at its own height until it is still again (ldog_control/foot_targets.py). false: the anchor
     # holds its height, and follow_foot_down acts only before a stance's first anchor.
-    anchor_follow_down: false
+    anchor_follow_down: true
     # Late touch-down (ldog_control/touchdown.py, docs/method.md): a planned stance foot still
     # unloaded touchdown_grace_time (s) after its planned touch-down is left out of the contact
     # set and searches down at touchdown_search_speed (m/s, at most touchdown_max_depth m below

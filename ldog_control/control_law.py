@@ -193,7 +193,7 @@ class ControllerConfig:
     touchdown_ramp_time: float = DEFAULT_TOUCHDOWN.ramp_time
     stumble_reflex: bool = False
     follow_foot_down: bool = True
-    anchor_follow_down: bool = False
+    anchor_follow_down: bool = True
 
     def __post_init__(self) -> None:
         for name in ("touchdown_wait", "stumble_reflex", "follow_foot_down", "anchor_follow_down"):

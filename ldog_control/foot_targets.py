@@ -108,7 +108,7 @@ class FootTargets:
     """
 
     def __init__(self, num_feet: int, early_touchdown: bool = True, stumble: bool = False,
-                 follow_down: bool = True, anchor_follow_down: bool = False) -> None:
+                 follow_down: bool = True, anchor_follow_down: bool = True) -> None:
         self.early_touchdown = early_touchdown
         self.stumble = stumble
         self.follow_down = follow_down

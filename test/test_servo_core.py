@@ -167,7 +167,8 @@ MAIN_BEFORE_THE_SERVO = {"outcome": "fell", "ticks": 2579, "distance_m": 0.09718
 (``ldog_experiment table1 --heights 0 --controllers HG-PD --seeds 105``)."""
 
 
-ROBUSTNESS_OFF = {"follow_foot_down": False, "touchdown_wait": False, "stumble_reflex": False}
+ROBUSTNESS_OFF = {"follow_foot_down": False, "anchor_follow_down": False, "touchdown_wait": False,
+                  "stumble_reflex": False}
 """The controller features added after that commit, switched off (config/controller.yaml)."""
 
 
