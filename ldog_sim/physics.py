@@ -174,7 +174,6 @@ class LittleDogSim:
     def _build_world(self) -> None:
         c = self.config
         self._pb(pb.resetSimulation)
-        self._robot_loaded = False
         self._pb(pb.setGravity, 0.0, 0.0, -GRAVITY)
         self._pb(pb.setTimeStep, c.physics_period)
         self._pb(pb.setPhysicsEngineParameter, deterministicOverlappingPairs=1)
@@ -204,7 +203,6 @@ class LittleDogSim:
             self._add_obstacles()
             self.obstacle_revealed_tick = 0
         self._load_robot()
-        self._robot_loaded = True
 
     def _set_surface(self, body: int) -> None:
         self._pb(pb.changeDynamics, body, -1, lateralFriction=self.config.foot_friction, restitution=0.0)
@@ -214,8 +212,6 @@ class LittleDogSim:
             body = add_primitive(self.client, box, OBSTACLE_COLOR)
             self._set_surface(body)
             self.obstacle_bodies.append(body)
-            if self._robot_loaded:
-                self._bodies_after_robot.add(body)
         self._obstacle_ids = frozenset(self.obstacle_bodies)
         self._fall_course = self.course
 
@@ -314,8 +310,8 @@ class LittleDogSim:
         if self._reveal_probes:  # a revealing obstacle leaves the world again until the robot comes near
             for body in self.obstacle_bodies:
                 self._pb(pb.removeBody, body)
-                self._bodies_after_robot.discard(body)  # PyBullet reuses a removed body's id
             self.obstacle_bodies, self._obstacle_ids = [], frozenset()
+            self._bodies_after_robot = set()  # PyBullet reuses a removed body's id
             self._fall_course = self.course.with_obstacles(())
             self.obstacle_revealed_tick, self.obstacle_reveal_pending = None, False
         self.set_state(q0, np.zeros(contract.NV))
@@ -421,6 +417,7 @@ class LittleDogSim:
     def _reveal_if_pending(self) -> None:
         if self.obstacle_reveal_pending:
             self._add_obstacles()
+            self._bodies_after_robot = set(self.obstacle_bodies)
             self.obstacle_reveal_pending = False
             self.obstacle_revealed_tick = self._tick
 

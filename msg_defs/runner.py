@@ -67,6 +67,8 @@ class StopFlag:
 
     def __init__(self) -> None:
         self.signal: int | None = None
+        self._previous: dict = {}
+        """The handlers ``install`` replaced, by signal number."""
 
     def __call__(self, signum: int, _frame: object) -> None:
         self.signal = signum
@@ -80,7 +82,7 @@ class StopFlag:
 
     def restore(self) -> None:
         """The handlers from before ``install``."""
-        for signum, handler in getattr(self, "_previous", {}).items():
+        for signum, handler in self._previous.items():
             signal.signal(signum, handler)
         self._previous = {}
 

@@ -75,22 +75,20 @@ class ServoCommand:
         ``MessageError`` naming the field and the values otherwise."""
         if not np.isfinite(self.t):
             raise MessageError(f"servo command time t={self.t!r} must be finite")
-        arrays = [np.asarray(getattr(self, name)) for name in _SHAPES]
-        if any(arr.shape != shape for arr, shape in zip(arrays, _SHAPES.values(), strict=True)):
-            for (name, shape), arr in zip(_SHAPES.items(), arrays, strict=True):
-                if arr.shape != shape:
-                    raise MessageError(f"servo command {name} has shape {arr.shape}, expected {shape}")
+        arrays = {name: np.asarray(getattr(self, name)) for name in _SHAPES}
+        for name, shape in _SHAPES.items():
+            if arrays[name].shape != shape:
+                raise MessageError(f"servo command {name} has shape {arrays[name].shape}, expected {shape}")
         # one check for all arrays (called every host tick); the loops below name the bad field
-        if not np.isfinite(np.concatenate([arr.ravel() for arr in arrays])).all():
-            for name, arr in zip(_SHAPES, arrays, strict=True):
+        if not np.isfinite(np.concatenate([arr.ravel() for arr in arrays.values()])).all():
+            for name, arr in arrays.items():
                 if not np.all(np.isfinite(arr)):
                     bad = np.flatnonzero(~np.isfinite(arr.ravel()))
                     raise MessageError(f"servo command {name} holds NaN/inf at indices {bad.tolist()}")
-        if min(arrays[3].min(), arrays[4].min(), arrays[6].min()) < 0:  # kp, kd, kf
-            for name in ("kp", "kd", "kf"):
-                arr = getattr(self, name)
-                if np.any(arr < 0):
-                    raise MessageError(f"servo command {name} must be >= 0, got {np.asarray(arr).tolist()}")
+        if min(arrays[name].min() for name in _GAINS) < 0:
+            for name in _GAINS:
+                if np.any(arrays[name] < 0):
+                    raise MessageError(f"servo command {name} must be >= 0, got {arrays[name].tolist()}")
         return self
 
 
@@ -98,3 +96,5 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "tau_ff": (contract.NUM_JOINTS,), "q_ref": (contract.NUM_JOINTS,), "v_ref": (contract.NUM_JOINTS,),
     "kp": (contract.NUM_JOINTS,), "kd": (contract.NUM_JOINTS,), "f_hat": (NUM_FEET, FOOT_DIM), "kf": (NUM_FEET,)}
 """Each array field of ``ServoCommand`` and its shape, in field order."""
+_GAINS = ("kp", "kd", "kf")
+"""The gain fields, which must be >= 0."""

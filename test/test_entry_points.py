@@ -124,9 +124,7 @@ def test_ldog_walk_turns_a_signal_into_an_interrupted_walk_and_restores_the_hand
             raise RuntimeError("the executor's wait failed")
 
     before = signals.getsignal(signals.SIGINT)
-    stop = StopFlag()
-    stop.install()
-    try:
+    with StopFlag() as stop:
         assert signals.getsignal(signals.SIGINT) is stop
         graph = _Graph(None, BrokenWait(), stop)
         with pytest.raises(RuntimeError, match="wait failed"):
@@ -134,8 +132,6 @@ def test_ldog_walk_turns_a_signal_into_an_interrupted_walk_and_restores_the_hand
         stop(signals.SIGINT, None)
         with pytest.raises(KeyboardInterrupt):
             graph.spin()
-    finally:
-        stop.restore()
     assert signals.getsignal(signals.SIGINT) is before
 
 
