@@ -18,6 +18,8 @@ ldog_planner:
     min_swing_time: 0.35    # shortest single swing (s); the swing spline segment is stretched to 2x this
     transfer_factor: 2.0    # start/stop segments (and baseline transfers) take factor * distance / v_x
     min_transfer_time: 0.3  # shortest start/stop/transfer segment (s)
+    max_zmp_shift: 0.01     # a COG segment whose acceleration moves the zero-moment point (a h / g) farther
+                            # than this (m) is stretched in time (cog_planner "Dynamic bound")
     pair_mode: paper        # paper (steps 1-7, adapted where step 7 fails) | deep (every swing keeps the
                             # double support triangle's inradius, the baseline's margin; slower walk)
     # --- body pose (body_pose.BodyParams): attitude and height follow the footholds ---
@@ -53,3 +55,8 @@ ldog_planner:
     lift_fraction: 0.3      # share of the swing time for lifting (and for lowering)
     overlap: 0.3            # share of the lift during which the foot already travels (checked, else 0)
     profile_spacing: 0.005  # terrain profile sampling along the swing path (m)
+    # --- legs (leg_clearance.LegClearanceParams): thighs and lower legs off the perceived terrain ---
+    leg_check: true         # re-plan without footholds whose leg meets the terrain in stance, and raise the
+                            # swing hull to the leg's shadow (ldog_planner/leg_clearance.py)
+    leg_clearance: 0.005    # least clearance of a stance leg over terrain above its ground's plane (m)
+    leg_replans: 8          # at most this many re-plans; the last plan that exists is kept

@@ -18,6 +18,9 @@ from msg_defs import contract
 from msg_defs.errors import ModelError
 from msg_defs.resources import config_path, load_yaml, urdf_path
 
+GRAVITY = 9.81
+"""Standard gravity (m/s^2): the sim's world and pinocchio's model (its default) both use it."""
+
 
 @dataclass(frozen=True)
 class RobotModel:

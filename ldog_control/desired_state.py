@@ -25,9 +25,9 @@ import numpy as np
 import pinocchio as pin
 
 from ldog_common.fastmath import cross3, rotation_rows, transpose_times, unit_quaternion
+from ldog_common.leg_ik import LegIK
 from ldog_common.robot_model import RobotModel
 from ldog_common.task_space import TaskTarget
-from ldog_control.leg_ik import LegIK
 from msg_defs import contract
 from msg_defs.errors import MessageError
 

@@ -64,6 +64,13 @@ walking time, but slower than the paper's pairs (``bench/bench_planner.py``).
 - Start: rest at the centroid of the four feet; end: rest on the last DCO (centre of the
   segment of the last diagonal inside the four-foot polygon). Start/stop segments take
   ``transfer_factor * distance / v_x`` (rest to speed averages half the speed).
+- Dynamic bound: the method is static (the COG's ground projection keeps the margin m), but a
+  COG that accelerates by a moves the zero-moment point by a h / g (h the body height). Where the
+  pair times of step 2 are short for the path (a stall at a gap's edge: the DCOs hardly advance
+  while the COG still crosses from one support side to the other), a segment's peak horizontal
+  acceleration moved the ZMP up to 35 cm, far outside the support triangle. Every segment whose
+  sampled peak moves it more than ``max_zmp_shift`` is stretched by sqrt(peak / bound) (rounds
+  until none does), which on the other courses never happens (their peaks move it 6-7 mm).
 - Height: COG z at each knot = mean height of the feet on the ground then + body height
   above ground + the COM offset of the nominal posture; a multi-knot quintic joins them.
   This is the planner's own (level-body) estimate; ``make_plan`` replaces the z by the body
@@ -85,6 +92,7 @@ from ldog_common.geometry import (
     line_normals,
     triangle_margin,
 )
+from ldog_common.robot_model import GRAVITY
 from ldog_common.rotations import yaw_matrix
 from ldog_common.splines import PiecewisePolynomial, hermite_quintic, knot_derivatives
 from ldog_planner.footholds import FootholdPlan
@@ -104,6 +112,12 @@ MARGIN_CHECK_TOL = 1e-5
 """A swing whose sampled COG comes closer than m - this (m) to its support triangle's edges fails step 7."""
 CHECK_SAMPLES = 41
 """COG samples per swing for that check."""
+ZMP_PASSES = 20
+"""At most this many rounds of stretching the segments whose acceleration moves the ZMP too far."""
+ZMP_SAMPLES = 41
+"""COG acceleration samples per segment for that check."""
+ZMP_TOL = 1e-3
+"""Relative slack of the ZMP bound (a segment within it is not stretched again)."""
 MID_P_GAIN, MID_V_GAIN, MID_VV_GAIN, MID_A_GAIN = 5.0 / 32.0, 15.0 / 8.0, 7.0 / 16.0, 1.5
 """Quintic Hermite basis (zero end accelerations) at the time midpoint (``paper_midpoints``)."""
 
@@ -120,6 +134,7 @@ class CogParams(FromParams):
     transfer_factor: float = 2.0
     min_transfer_time: float = 0.3
     pair_mode: str = "paper"
+    max_zmp_shift: float = 0.01
 
     def __post_init__(self) -> None:
         check_choice("pair_mode", self.pair_mode, PAIR_MODES)
@@ -130,6 +145,7 @@ class CogParams(FromParams):
         check_range("min_swing_time", self.min_swing_time, 0.0, 10.0, low_open=True)
         check_range("transfer_factor", self.transfer_factor, 0.5, 10.0)
         check_range("min_transfer_time", self.min_transfer_time, 0.0, 10.0, low_open=True)
+        check_range("max_zmp_shift", self.max_zmp_shift, 0.0, 0.1, low_open=True)
 
 
     @property
@@ -432,6 +448,28 @@ def paper_midpoints(k: PairKnots, adapted: np.ndarray) -> PairKnots:
     return replace(k, h=h, f=np.where(paper[:, None], h, k.f), v_h=v_h, a_h=a_h)
 
 
+def stretch_knots(k: PairKnots, stretch: np.ndarray, adapted: np.ndarray) -> PairKnots:
+    """The pair durations times ``stretch`` (4 J + 1,), one factor per segment in assembled order (start,
+    then per pair: hind swing, four-leg shift, front swing, four-leg to the next pair; end). A paper pair's
+    two swing halves share one factor (its H splits one quintic at the time midpoint)."""
+    hind, four, front, between = stretch[1:-1:4], stretch[2:-1:4], stretch[3:-1:4], stretch[4:-1:4]
+    both = np.maximum(hind, front)
+    hind, front = np.where(adapted, hind, both), np.where(adapted, front, both)
+    t_in, t_out = k.t_in.copy(), k.t_out.copy()
+    t_out[:-1] *= between
+    t_in[1:] *= between
+    return replace(k, t_in=t_in, t_out=t_out, t_hind=k.t_hind * hind, t_four=k.t_four * four,
+                   t_front=k.t_front * front)
+
+
+def zmp_shift(cog: PiecewisePolynomial, height: float) -> np.ndarray:
+    """Per segment of ``cog``: the largest sampled horizontal acceleration times ``height`` / g (m)."""
+    u = np.linspace(0.0, 1.0, ZMP_SAMPLES)
+    ts = cog.knots[:-1, None] + cog.durations[:, None] * u[None, :]
+    acc = cog.evaluate(ts.reshape(-1), 2)[:, :2].reshape(ts.shape[0], ZMP_SAMPLES, 2)
+    return np.max(np.linalg.norm(acc, axis=2), axis=1) * height / GRAVITY
+
+
 def swing_margins(cog: PiecewisePolynomial, swing: np.ndarray, geo: PairGeometry) -> np.ndarray:
     """Smallest sampled margin (J, 2) of the hind / front swing of every pair to its support triangle."""
     s = np.linspace(0.0, 1.0, CHECK_SAMPLES)
@@ -491,34 +529,41 @@ def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry)
     # step 7, checked: pairs whose midpoint split leaves a swing short of the margin are adapted
     adapted = np.full(J, params.pair_mode == "deep")
     for _ in range(2 * J + 2):  # each pass adapts at least one more pair or ends
-        kn = pair_knots(adapted, dco, si, so, d, geo, params)
-        t_start = max(params.min_transfer_time,
-                      params.transfer_factor * np.linalg.norm(kn.si[0] - start[:2]) / params.v_x)
-        t_end = max(params.min_transfer_time,
-                    params.transfer_factor * np.linalg.norm(end[:2] - kn.so[-1]) / params.v_x)
-        kn = paper_midpoints(clamp_knot_speeds(kn, adapted, start, end, t_start, t_end), adapted)
+        stretch = np.ones(4 * J + 1)
+        for _ in range(ZMP_PASSES):
+            kn = stretch_knots(pair_knots(adapted, dco, si, so, d, geo, params), stretch, adapted)
+            t_start = stretch[0] * max(params.min_transfer_time,
+                                       params.transfer_factor * np.linalg.norm(kn.si[0] - start[:2]) / params.v_x)
+            t_end = stretch[-1] * max(params.min_transfer_time,
+                                      params.transfer_factor * np.linalg.norm(end[:2] - kn.so[-1]) / params.v_x)
+            kn = paper_midpoints(clamp_knot_speeds(kn, adapted, start, end, t_start, t_end), adapted)
+            # knots: start, (SI, H, F, SO) per pair, end
+            seg = np.empty(4 * J + 1)
+            seg[0], seg[-1] = t_start, t_end
+            seg[1:-1:4], seg[2:-1:4], seg[3:-1:4] = kn.t_hind, kn.t_four, kn.t_front
+            seg[4:-1:4] = kn.t_out[:-1] + kn.t_in[1:]
+            times = np.concatenate([[0.0], np.cumsum(seg)])
+            P = np.empty((4 * J + 2, 3))
+            V = np.zeros((4 * J + 2, 3))
+            A = np.zeros((4 * J + 2, 2))
+            P[0], P[-1] = start, end
+            for col, (xy, z) in enumerate(((kn.si, z_si), (kn.h, z_hf), (kn.f, z_hf), (kn.so, z_so))):
+                P[1 + col:-1:4, :2], P[1 + col:-1:4, 2] = xy, z
+            V[1:-1:4, :2], V[2:-1:4, :2], V[3:-1:4, :2], V[4:-1:4, :2] = kn.v_si, kn.v_h, kn.v_h, kn.v_so
+            A[2:-1:4], A[3:-1:4] = kn.a_h, kn.a_h
+            keep = np.concatenate([[True], np.diff(times) > MIN_SEGMENT_TIME])  # H = F, and SO = SI when m = 0
+            cog = assemble(times[keep], P[keep], V[keep], A[keep])
+            ratio = zmp_shift(cog, params.body_height) / params.max_zmp_shift  # per kept segment
+            over = ratio > 1.0 + ZMP_TOL
+            if not np.any(over):
+                break
+            stretch[np.flatnonzero(keep[1:])[over]] *= np.sqrt(ratio[over])
         # a switch point H short of the margin fails the sampled check below: adapt without assembling
         at_switch = np.minimum(triangle_margin(kn.h, geo.hind), triangle_margin(kn.h, geo.front))
         early = ~adapted & (at_switch < m - MARGIN_CHECK_TOL)
         if np.any(early):
             adapted |= early
             continue
-        # knots: start, (SI, H, F, SO) per pair, end
-        seg = np.empty(4 * J + 1)
-        seg[0], seg[-1] = t_start, t_end
-        seg[1:-1:4], seg[2:-1:4], seg[3:-1:4] = kn.t_hind, kn.t_four, kn.t_front
-        seg[4:-1:4] = kn.t_out[:-1] + kn.t_in[1:]
-        times = np.concatenate([[0.0], np.cumsum(seg)])
-        P = np.empty((4 * J + 2, 3))
-        V = np.zeros((4 * J + 2, 3))
-        A = np.zeros((4 * J + 2, 2))
-        P[0], P[-1] = start, end
-        for col, (xy, z) in enumerate(((kn.si, z_si), (kn.h, z_hf), (kn.f, z_hf), (kn.so, z_so))):
-            P[1 + col:-1:4, :2], P[1 + col:-1:4, 2] = xy, z
-        V[1:-1:4, :2], V[2:-1:4, :2], V[3:-1:4, :2], V[4:-1:4, :2] = kn.v_si, kn.v_h, kn.v_h, kn.v_so
-        A[2:-1:4], A[3:-1:4] = kn.a_h, kn.a_h
-        keep = np.concatenate([[True], np.diff(times) > MIN_SEGMENT_TIME])  # H = F, and SO = SI when m = 0
-        cog = assemble(times[keep], P[keep], V[keep], A[keep])
         swing = np.empty((2 * J, 2))
         swing[0::2, 0], swing[0::2, 1] = times[1:-1:4], times[2:-1:4]
         swing[1::2, 0], swing[1::2, 1] = times[3:-1:4], times[4:-1:4]

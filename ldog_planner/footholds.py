@@ -75,6 +75,10 @@ MIN_PERIMETER = 1e-9
 REACH_CHECKS = ("out of reach at the end of its stance", "touch-down out of reach from its support triangle",
                 "next lift-off out of reach from its support triangle")
 """The reach tests of a candidate, in the order they are counted in a PlanningError."""
+FORBIDDEN_BAND = 0.02
+"""A foothold the finished plan's leg-clearance check rejected bars the candidates this close (m) to it
+along the heading (a band across the path: the terrain a leg meets lies ahead or behind its foot)
+from that step in the next pass (``plan.make_plan``)."""
 REACH_FIRST_CHUNK, REACH_CHUNK = 8, 64
 """Candidates are tested for reach in cost order, the first this many, then that many at a time
 (the cheapest admissible wins; usually one of the first few)."""
@@ -210,12 +214,14 @@ def nominal_footholds(hm: HeightMap, geometry: LegGeometry, x: float, y: float, 
 
 def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, float], geometry: LegGeometry,
                    params: FootholdParams, features: TerrainFeatures | None = None,
-                   body: BodyParams | None = None, margin: float = 0.0) -> FootholdPlan:
+                   body: BodyParams | None = None, margin: float = 0.0,
+                   forbidden: dict[int, np.ndarray] | None = None) -> FootholdPlan:
     """Footholds from ``start_feet`` (4, 3) to the goal, whole 4-step cycles in swing order.
 
     ``body`` gives the body-pose parameters the reach test assumes (default ``BodyParams()``);
     ``margin`` the COG planner's design stability margin (``CogParams.margin``) the support-reach
-    tests shrink the support triangles by.
+    tests shrink the support triangles by; ``forbidden`` maps a step's index to footholds (m, 2) whose
+    ``FORBIDDEN_BAND`` that step may not use (the legs' clearance check of ``make_plan``).
     """
     pose = body if body is not None else BodyParams()
     feet = np.asarray(start_feet, dtype=float).reshape(4, 3).copy()
@@ -256,7 +262,8 @@ def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, flo
             body = start_xy + ((body - start_xy) @ e) * e  # project onto the start-goal line
             nominal = body + foot_B_W[leg, :2] + LEAD_OF_PLACEMENT * L * e
             p = _choose(hm, feat, feet, leg, nominal, nominal + offsets, body + L * e, geometry,
-                        params, pose, e, len(legs), margin, STALL_FRACTION * L if stalled >= STALL_CYCLES else -np.inf)
+                        params, pose, e, len(legs), margin, STALL_FRACTION * L if stalled >= STALL_CYCLES else -np.inf,
+                        None if forbidden is None else forbidden.get(len(legs)))
             feet[leg] = p
             legs.append(leg)
             targets.append(p)
@@ -311,7 +318,7 @@ def _reach_tests(state: np.ndarray, leg: int, b_own: np.ndarray, next_leg: int, 
 
 
 def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k, margin: float,
-            min_advance: float = -np.inf) -> np.ndarray:
+            min_advance: float = -np.inf, forbidden: np.ndarray | None = None) -> np.ndarray:
     """Cheapest admissible candidate for one step; PlanningError with the rejection counts.
 
     The reach tests (end of stance, touch-down in this swing's support triangle, next lift-off
@@ -340,6 +347,10 @@ def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k
     terrain = np.logical_and.reduce(list(checks.values()))
     checks["no progress (stalled)"] = step >= min_advance
     ok = terrain & checks["no progress (stalled)"]
+    if forbidden is not None:
+        near = np.min(np.abs((cand[:, None, :] - np.asarray(forbidden)[None, :, :]) @ e), axis=1)
+        checks["leg on the terrain (plan check)"] = near > FORBIDDEN_BAND
+        ok &= checks["leg on the terrain (plan check)"]
     cost = (params.w_slope * slope + params.w_roughness * rng
             + params.w_edge * np.maximum(0.0, params.edge_preferred - edge_d)
             + params.w_nominal * np.sum((cand - nominal) ** 2, axis=1)

@@ -10,6 +10,13 @@ foot in reach (``body_pose``), both quintic splines (C2). The body target is the
 less the rotated constant COM offset of the nominal posture (the legs' motion shifts the true
 COM by a few mm; the whole-body IK may correct for it).
 
+Legs off the terrain (``leg_check``, ``leg_clearance``): the swings fly above the legs' shadow
+(``swing``), and the finished plan's stances are checked at its own body poses
+(``leg_clearance.stance_violations``). [choice] A step whose leg touches is re-planned without
+footholds within ``footholds.FORBIDDEN_BAND`` of it along the heading (up to ``leg_replans`` times, the bars
+accumulating); a re-plan is kept only if fewer stances touch and it does not leave the joint limits
+more often (``unreachable_samples``, ``IK_SLACK_SAMPLES``), else the best plan so far stays.
+
 Final check (``check_reach``): every stance foot within ``REACH_CHECK_FRACTION`` of the leg
 length (+ ``REACH_TOL``) of its hip-pitch joint, at the planned body pose, every
 ``REACH_CHECK_PERIOD``; PlanningError otherwise.
@@ -21,13 +28,15 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from ldog_common.rotations import rotation_zyx
 from ldog_common.walk_plan import Footstep, WalkPlan
-from ldog_planner.body_pose import BodyParams, plan_body
+from ldog_planner.body_pose import BodyParams, BodyPlan, plan_body
 from ldog_planner.cog_planner import CogParams, CogPlan, plan_cog_line
 from ldog_planner.footholds import FootholdParams, FootholdPlan, nominal_footholds, plan_footholds
 from ldog_planner.kinematics import LegGeometry, leg_geometry
+from ldog_planner.leg_clearance import LegClearanceParams, leg_points, leg_shapes, stance_violations
 from ldog_planner.polygon_planner import plan_cog_polygon
-from ldog_planner.swing import SwingParams, swing_trajectory
+from ldog_planner.swing import LegPostures, SwingParams, swing_trajectory
 from msg_defs import contract
 from msg_defs.errors import ConfigError, PlanningError, check_choice
 from msg_defs.height_map import HeightMap
@@ -37,18 +46,23 @@ REACH_CHECK_PERIOD = 0.05
 """Period (s) at which the finished plan's stance feet are checked for reach."""
 REACH_CHECK_FRACTION = 1.0
 """Fraction of the leg length a stance foot may be from its hip in the finished plan."""
+IK_SLACK_SAMPLES = 2
+"""A re-plan may have this many more samples (``unreachable_samples``) than the first plan: a swing
+foot out of the joint limits for a tenth of a second, which the controller rides out holding its
+last trackable posture (``max_bad_target_ticks``)."""
 REACH_TOL = 0.006
 """Tolerance (m) of that check: the foothold search only estimates the body path."""
 
 
 @dataclass(frozen=True)
-class PlannerParams:
+class PlannerParams:  # the fields in the order of PARTS
     """All planner parameters; ``from_params`` reads the flat ``ldog_planner`` ROS mapping."""
 
     footholds: FootholdParams = field(default_factory=FootholdParams)
     cog: CogParams = field(default_factory=CogParams)
     swing: SwingParams = field(default_factory=SwingParams)
     body: BodyParams = field(default_factory=BodyParams)
+    legs: LegClearanceParams = field(default_factory=LegClearanceParams)
 
     def __post_init__(self) -> None:
         if self.body.min_body_height > self.cog.body_height:
@@ -57,18 +71,21 @@ class PlannerParams:
 
     @classmethod
     def from_params(cls, params: dict) -> PlannerParams:
-        known = {f.name for c in (FootholdParams, CogParams, SwingParams, BodyParams) for f in fields(c)}
+        known = {f.name for c in PARTS for f in fields(c)}
         unknown = sorted(set(params) - known)
         if unknown:
             raise ConfigError(f"unknown planner parameter(s) {unknown}; valid: {sorted(known)}")
-        return cls(FootholdParams.from_params(params), CogParams.from_params(params),
-                   SwingParams.from_params(params), BodyParams.from_params(params))
+        return cls(*(part.from_params(params) for part in PARTS))
 
     def to_dict(self) -> dict:
         out: dict = {}
-        for part in (self.footholds, self.cog, self.swing, self.body):
+        for part in (self.footholds, self.cog, self.swing, self.body, self.legs):
             out.update({f.name: getattr(part, f.name) for f in fields(part)})
         return out
+
+
+PARTS = (FootholdParams, CogParams, SwingParams, BodyParams, LegClearanceParams)
+"""The parameter groups of ``PlannerParams``, in its field order."""
 
 
 def plan_cog(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry, planner: str = "line") -> CogPlan:
@@ -102,22 +119,82 @@ def make_plan(height_map: HeightMap, start, goal: tuple[float, float], params: P
         params = PlannerParams.from_params(params)
     geometry = geometry or leg_geometry()
     feet0 = start_feet(height_map, start, geometry)
+    plan = _plan_once(height_map, feet0, goal, params, planner, geometry, {})
+    best, best_bad = plan, stance_violations(plan, height_map, params.legs) if params.legs.leg_check else {}
+    bad, forbidden = best_bad, {}
+    allowed = unreachable_samples(plan) + IK_SLACK_SAMPLES if best_bad else 0
+    for _ in range(params.legs.leg_replans if best_bad else 0):
+        for k, xy in bad.items():
+            forbidden[k] = np.vstack([forbidden[k], xy]) if k in forbidden else xy[None]
+        try:
+            plan = _plan_once(height_map, feet0, goal, params, planner, geometry, forbidden)
+        except PlanningError:
+            break  # no plan without those footholds: keep the best one so far
+        bad = stance_violations(plan, height_map, params.legs)
+        # [choice] a re-plan is kept only if fewer of its stances touch and its feet leave the legs' joint
+        # limits at most IK_SLACK_SAMPLES more often than the first plan's: a foothold pushed far from the
+        # body otherwise squats the body until a swing (over a barrier) leaves them
+        if len(bad) < len(best_bad) and unreachable_samples(plan) <= allowed:
+            best, best_bad = plan, bad
+        if not bad:
+            break
+    plan = best
+    check_reach(plan, geometry)
+    return plan
+
+
+def unreachable_samples(plan: WalkPlan) -> int:
+    """How many feet of ``plan`` (stance and swing), sampled every ``REACH_CHECK_PERIOD`` at the planned
+    body pose, have no solution of the closed-form leg IK within the URDF's joint limits."""
+    from ldog_common.leg_ik import leg_chains, solve_leg
+    from ldog_common.robot_model import load_robot
+
+    robot = load_robot()
+    chains = leg_chains(robot)
+    ts = np.arange(0.0, plan.duration, REACH_CHECK_PERIOD)
+    body, R = plan.body_at(ts)
+    feet, _ = plan.contacts_at(ts)
+    for step in plan.steps:
+        on = (ts > step.t_liftoff) & (ts < step.t_touchdown)
+        feet[on, contract.LEGS.index(step.leg)] = step.swing.evaluate(ts[on])
+    p_B = np.einsum("nji,nkj->nki", R, feet - body[:, None, :]).tolist()
+    guess = robot.q_nominal[7:].tolist()
+    return sum(solve_leg(chains[i], p[i], guess[3 * i:3 * i + 3]) is None for p in p_B for i in range(4))
+
+
+def leg_postures(body: BodyPlan, heading: float, geometry: LegGeometry, leg: int, times: tuple[float, float],
+                 feet: tuple[np.ndarray, np.ndarray]) -> LegPostures:
+    """``leg``'s cylinder axis points relative to its foot at lift-off and touch-down (``times``, feet
+    ``feet``), the body where the plan puts it then."""
+    ts = np.asarray(times, dtype=float)
+    ang = body.attitude.evaluate(ts)
+    R = rotation_zyx(heading, ang[:, 0], ang[:, 1])
+    p_body = body.cog.evaluate(ts) - R @ geometry.com_B
+    foot = np.asarray(feet, dtype=float)
+    shapes = leg_shapes()
+    pts = leg_points(shapes, leg, p_body, R, foot)
+    return LegPostures(pts[0] - foot[0], pts[1] - foot[1], shapes.radii)
+
+
+def _plan_once(height_map: HeightMap, feet0: np.ndarray, goal, params: PlannerParams, planner: str,
+               geometry: LegGeometry, forbidden: dict[int, np.ndarray]) -> WalkPlan:
+    """One pass of ``make_plan``: footholds (without the ``forbidden`` ones), COG, body and swings."""
     fplan = plan_footholds(height_map, feet0, goal, geometry, params.footholds, body=params.body,
-                           margin=params.cog.margin)
+                           margin=params.cog.margin, forbidden=forbidden)
     cplan = plan_cog(fplan, params.cog, geometry, planner)
     states = fplan.states()
+    body = plan_body(cplan.cog, states, fplan.legs, cplan.swing_times, fplan.heading, params.body,
+                     params.cog.body_height, geometry, params.footholds.reach_min_fraction)
     steps = []
     for k, leg in enumerate(fplan.legs):
         t0, t1 = (float(x) for x in cplan.swing_times[k])
+        postures = (leg_postures(body, fplan.heading, geometry, int(leg), (t0, t1), (states[k, leg], fplan.targets[k]))
+                    if params.legs.leg_check else None)
         traj = swing_trajectory(height_map, states[k, leg], fplan.targets[k], t0, t1, params.swing,
-                                geometry.foot_radius)
+                                geometry.foot_radius, postures)
         steps.append(Footstep(contract.LEGS[leg], t0, t1, states[k, leg], fplan.targets[k], traj))
-    body = plan_body(cplan.cog, states, fplan.legs, cplan.swing_times, fplan.heading, params.body,
-                     params.cog.body_height, geometry, params.footholds.reach_min_fraction)
-    plan = WalkPlan(planner, contract.LEGS, fplan.initial, steps, body.cog, cplan.dco, cplan.si, cplan.so,
+    return WalkPlan(planner, contract.LEGS, fplan.initial, steps, body.cog, cplan.dco, cplan.si, cplan.so,
                     params.to_dict(), body.cog.end, fplan.heading, geometry.com_B, body.attitude)
-    check_reach(plan, geometry)
-    return plan
 
 
 def check_reach(plan: WalkPlan, geometry: LegGeometry, fraction: float = REACH_CHECK_FRACTION) -> None:

@@ -14,6 +14,13 @@ foot radius (along the path) from the lift-off and touch-down points, else the p
 are run one after the other (which clears it by construction: the foot travels at the apex
 height, the hull maximum plus the margins). Unknown (NaN) cells are ignored; a profile with
 no known cell uses the two endpoints.
+
+Legs ([choice], ``leg_clearance``): given the leg's cylinder axis points relative to the foot in
+the lift-off and touch-down postures, the profile is raised to the leg's "shadow": at each
+sample the highest terrain under a shifted axis point less that point's height above the foot
+(plus its cylinder's radius less the foot's), so a foot above the hull keeps the leg above the
+terrain too, as long as the leg holds one of those postures. A front lower leg trails behind its
+foot: the foot stays up until it is far enough past a barrier or a step's edge.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ldog_common.splines import PiecewisePolynomial, hermite_quintic
+from ldog_planner.leg_clearance import terrain_under
 from msg_defs.errors import check_range
 from msg_defs.height_map import HeightMap
 from msg_defs.params import FromParams
@@ -65,14 +73,38 @@ def upper_hull(s: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return s[idx], h[idx]
 
 
+@dataclass(frozen=True)
+class LegPostures:
+    """Leg cylinder axis points relative to the foot, (S, 3) each, at lift-off and at touch-down; ``radii``
+    (S,) their cylinders' (``leg_clearance.leg_points`` less the foot)."""
+
+    liftoff: np.ndarray
+    touchdown: np.ndarray
+    radii: np.ndarray
+
+
+def leg_shadow(hm: HeightMap, xy: np.ndarray, offsets: np.ndarray, radii: np.ndarray, foot_radius: float) -> np.ndarray:
+    """Heights (n,) at foot positions ``xy`` (n, 2) below which a foot centre less ``foot_radius`` puts the
+    leg (axis points ``offsets`` (S, 3) from the foot, cylinder ``radii`` (S,)) into the terrain."""
+    pts = np.concatenate([xy[:, None, :] + offsets[None, :, :2], np.zeros((xy.shape[0], offsets.shape[0], 1))],
+                         axis=-1)
+    under = terrain_under(hm, pts, radii)
+    return np.max(under - offsets[None, :, 2] + radii - foot_radius, axis=1)
+
+
 def terrain_profile(hm: HeightMap, start: np.ndarray, target: np.ndarray, spacing: float,
-                    foot_radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Ground heights along the straight path (distance s from ``start``); endpoints from the feet."""
+                    foot_radius: float, legs: LegPostures | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Ground heights along the straight path (distance s from ``start``); endpoints from the feet; raised
+    to the leg's shadow (``leg_shadow``) in both postures if ``legs`` is given."""
     length = float(np.linalg.norm(target[:2] - start[:2]))
     n = max(2, int(np.ceil(length / spacing)) + 1)
     s = np.linspace(0.0, length, n)
     xy = start[:2] + (target[:2] - start[:2]) * (s / max(length, 1e-12))[:, None]
     h = np.asarray(hm.height(xy[:, 0], xy[:, 1]), dtype=float).reshape(-1)
+    if legs is not None:
+        shadow = np.fmax(leg_shadow(hm, xy, legs.liftoff, legs.radii, foot_radius),
+                         leg_shadow(hm, xy, legs.touchdown, legs.radii, foot_radius))
+        h = np.where(np.isfinite(h), np.fmax(h, shadow), h)
     h[0] = min(h[0], start[2] - foot_radius) if np.isfinite(h[0]) else start[2] - foot_radius
     h[-1] = min(h[-1], target[2] - foot_radius) if np.isfinite(h[-1]) else target[2] - foot_radius
     known = np.isfinite(h)
@@ -80,11 +112,13 @@ def terrain_profile(hm: HeightMap, start: np.ndarray, target: np.ndarray, spacin
 
 
 def swing_trajectory(hm: HeightMap, start: np.ndarray, target: np.ndarray, t_liftoff: float, t_touchdown: float,
-                     params: SwingParams, foot_radius: float) -> PiecewisePolynomial:
-    """Foot-centre spline (3-D) from ``start`` to ``target`` over [t_liftoff, t_touchdown]."""
+                     params: SwingParams, foot_radius: float,
+                     legs: LegPostures | None = None) -> PiecewisePolynomial:
+    """Foot-centre spline (3-D) from ``start`` to ``target`` over [t_liftoff, t_touchdown]; ``legs``: keep
+    the leg in those postures above the terrain too."""
     start, target = np.asarray(start, dtype=float), np.asarray(target, dtype=float)
     T = t_touchdown - t_liftoff
-    s, h = terrain_profile(hm, start, target, params.profile_spacing, foot_radius)
+    s, h = terrain_profile(hm, start, target, params.profile_spacing, foot_radius, legs)
     hs, hh = upper_hull(s, h)
     apex = max(float(np.max(hh)) + foot_radius + params.clearance, start[2], target[2])
     tl = params.lift_fraction * T

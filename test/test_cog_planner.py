@@ -198,3 +198,44 @@ def test_deep_pairs_hold_the_baseline_margin_and_keep_moving(v_x):
     moved = [np.linalg.norm(np.diff(deep.cog.evaluate(np.linspace(t0, t1, 5))[:, :2], axis=0), axis=1).sum()
              for t0, t1 in deep.swing_times]
     assert np.median(moved) > 2e-3  # the COG travels during a typical swing (the baseline stands still)
+
+
+ZMP_H = 0.16  # m: CogParams.body_height, the height the bound uses
+ZMP_FD_STEP = 1e-3  # s: finite-difference step of the acceleration reference
+ZMP_TOL = 1e-3  # m: finite differences and sampling between the planner's samples
+
+
+def _zmp_shift_fd(cog, height: float) -> float:
+    """Largest a h / g along ``cog``, the acceleration by central differences of its positions."""
+    t = np.arange(cog.start + ZMP_FD_STEP, cog.end - ZMP_FD_STEP, ZMP_FD_STEP)
+    p = cog.evaluate(np.concatenate([t - ZMP_FD_STEP, t, t + ZMP_FD_STEP]))[:, :2].reshape(3, t.size, 2)
+    acc = (p[0] - 2.0 * p[1] + p[2]) / ZMP_FD_STEP**2
+    return float(np.max(np.linalg.norm(acc, axis=1))) * height / 9.81
+
+
+def test_zmp_bound_stretches_the_fast_shifts_at_a_gap():
+    """At the `gap` course's edge the DCOs stall while the COG still crosses between support sides: the
+    paper's pair times alone move the ZMP (a h / g) by centimetres; with ``max_zmp_shift`` every
+    segment keeps it within the bound, and the swings still keep the design margin."""
+    from ldog_common.terrain import course_height_map
+
+    hm = course_height_map("gap")
+    geo = leg_geometry()
+    fparams = FootholdParams(search_half_length=0.16)
+    fplan = plan_footholds(hm, start_feet(hm, (0.0, 0.0, 0.0), geo), (1.4, 0.0), geo, fparams,
+                           margin=CogParams(m_s=0.035).margin)
+    bound = CogParams(m_s=0.035).max_zmp_shift
+    free = plan_cog_line(fplan, CogParams(m_s=0.035, max_zmp_shift=0.1), geo)
+    bounded = plan_cog_line(fplan, CogParams(m_s=0.035), geo)
+    assert _zmp_shift_fd(free.cog, ZMP_H) > 3 * bound
+    assert _zmp_shift_fd(bounded.cog, ZMP_H) < bound + ZMP_TOL
+    assert min_swing_margin(fplan, bounded) >= bounded.margin - MARGIN_TOL
+    assert bounded.cog.end > free.cog.end
+
+
+def test_zmp_bound_leaves_a_steady_crawl_unchanged():
+    fplan, geo = _footholds(0.08)
+    free = plan_cog_line(fplan, CogParams(m_s=0.035, max_zmp_shift=0.1), geo)
+    bounded = plan_cog_line(fplan, CogParams(m_s=0.035), geo)
+    np.testing.assert_array_equal(free.cog.coefficients, bounded.cog.coefficients)
+    np.testing.assert_array_equal(free.swing_times, bounded.swing_times)

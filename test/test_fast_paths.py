@@ -67,7 +67,7 @@ def test_leg_jacobian_lu_solves_and_gives_each_legs_determinant(rng):
         b = rng.normal(size=12)
         np.testing.assert_allclose(J @ lu.solve(b), b, atol=1e-9)
     # a stretched leg (foot on the line through the hip pitch and knee axes): det J_f vanishes
-    from ldog_control.leg_ik import leg_chains
+    from ldog_common.leg_ik import leg_chains
 
     g = leg_chains(robot)[0]
     q = robot.q_nominal.copy()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ldog_control.leg_ik import LegIK, foot_positions_B
+from ldog_common.leg_ik import LegIK, foot_positions_B
 
 N_CONFIGS = 300
 
