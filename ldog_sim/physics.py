@@ -22,7 +22,7 @@ import numpy as np
 import pybullet as pb
 
 from ldog_common.fastmath import tilt_angle
-from ldog_common.robot_model import RobotModel, load_robot
+from ldog_common.robot_model import GRAVITY, RobotModel, load_robot
 from ldog_common.rotations import yaw_quaternion
 from ldog_common.terrain import Box, Course, Field, Log, load_course, obstacle
 from ldog_sim.conversions import BulletBaseState, bullet_to_pin_with_rotation, pin_to_bullet
@@ -34,7 +34,6 @@ from msg_defs.height_map import HeightMap
 from msg_defs.resources import urdf_path
 from msg_defs.servo_command import ServoCommand
 
-GRAVITY = 9.81
 TERRAIN_COLOR = (0.55, 0.5, 0.45, 1.0)
 OBSTACLE_COLOR = (0.85, 0.2, 0.2, 1.0)
 FLOOR_HALF_THICKNESS = 0.05
@@ -133,6 +132,9 @@ class SimState:
     obstacle_contacts: tuple[tuple[str, float], ...] = ()
     """Ground truth for analysis, no sensor: (robot link, z of the obstacle's surface normal there) for
     every contact with an unperceived obstacle in the tick's last physics step (1: its top face)."""
+    leg_contacts: tuple[tuple[str, float], ...] = ()
+    """Ground truth likewise for every contact of a link other than a foot (a shank, a thigh, the trunk)
+    with the terrain, which the plan keeps off it: (robot link, z of the terrain's surface normal)."""
     servo_ff: np.ndarray | None = None
     """(12,) N m: the tick's mean feed-forward torque the servo applied (before clamping); with
     ``servo_pd`` and ``servo_force`` the split of what it applied (a pure torque command: all
@@ -153,6 +155,7 @@ class LittleDogSim:
         self._build_world()
         self._tick = 0
         self._tau = np.zeros(contract.NUM_JOINTS)
+        self._leg_touching: list[tuple[str, float]] = []
         self._servo_split = (self._tau, ZERO_JOINTS, ZERO_JOINTS)
         self.servo = OnboardServo(self.robot, self.robot.effort_limit, self.config.servo_hold_time)
         self._last_step_forces = [[0.0, 0.0, 0.0] for _ in contract.FOOT_FRAMES]
@@ -427,7 +430,7 @@ class LittleDogSim:
         forces = [[f / n for f in foot] for foot in forces]
         v_before = self._last_v_W
         self._tick += 1
-        state = self._measure(forces, v_before, tuple(touching))
+        state = self._measure(forces, v_before, tuple(touching), tuple(self._leg_touching))
         self._history.append(state)
         if self.obstacle_revealed_tick is None and self._reveal_due():
             self.obstacle_reveal_pending = True
@@ -441,15 +444,19 @@ class LittleDogSim:
     def _add_foot_forces(self, sums: list[list[float]], touching: list[tuple[str, float]],
                          step: list[list[float]] | None = None) -> None:
         """Add this physics step's force of the ground (and obstacles) on each foot (W) to ``sums``
-        (and to ``step``, if given); append (link, normal z) of each contact with an obstacle to ``touching``."""
+        (and to ``step``, if given); append (link, normal z) of each contact with an obstacle to ``touching``
+        and of each other link than a foot with the terrain to ``_leg_touching`` (this step's only)."""
+        legs = self._leg_touching = []
         # One query for the whole robot (not one per foot), summed in plain floats.
         after_robot = self._bodies_after_robot
         for cp in pb.getContactPoints(bodyA=self.body, physicsClientId=self.client):
             if cp[2] in self._obstacle_ids:
                 touching.append((self._link_names[cp[3]], cp[7][2]))
             i = self._foot_index.get(cp[3])
-            if i is None:
-                continue  # a shank or the trunk touching something: not a foot sensor
+            if i is None:  # a shank or the trunk touching something: not a foot sensor
+                if cp[2] not in self._obstacle_ids:
+                    legs.append((self._link_names[cp[3]], cp[7][2]))
+                continue
             # contactNormalOnB points from B (ground) towards A (the foot), so the normal force on
             # the foot is +n. PyBullet turns the pair so that A is the robot and flips the normal,
             # but it reports the lateral friction in Bullet's own pair order, which follows the
@@ -471,9 +478,10 @@ class LittleDogSim:
                     mine[a] += f
 
     def _measure(self, forces: list[list[float]], v_before_W: np.ndarray,
-                 obstacle_contacts: tuple[tuple[str, float], ...] = ()) -> SimState:
+                 obstacle_contacts: tuple[tuple[str, float], ...] = (),
+                 leg_contacts: tuple[tuple[str, float], ...] = ()) -> SimState:
         """The sensors' view of the state after a tick; ``v_before_W`` the body COM velocity a tick ago,
-        ``obstacle_contacts`` the ground truth passed through (``SimState.obstacle_contacts``)."""
+        ``obstacle_contacts`` and ``leg_contacts`` the ground truth passed through (``SimState``)."""
         c = self.config
         q, v, R_WB, v_W_com = self._true_state()
         noise = self._noise()
@@ -501,6 +509,7 @@ class LittleDogSim:
             foot_forces=fm, contact=contact, imu_quat=quat.copy(), imu_gyro=gyro, imu_accel=accel,
             mocap_position=mocap, mocap_quat=quat.copy(), truth_q=q, truth_v=v,
             fallen=self._fallen(q, float(R_WB[2, 2]), v_W_com), obstacle_contacts=obstacle_contacts,
+            leg_contacts=leg_contacts,
             servo_ff=self._servo_split[0], servo_pd=self._servo_split[1], servo_force=self._servo_split[2],
         )
 

@@ -73,7 +73,7 @@ def test_a_late_touchdown_is_the_first_mismatch_and_the_fall_state_is_reported()
     assert trace["first_mismatch"] == {"t": pytest.approx(1.8), "foot": "rf", "kind": "planned stance, unloaded"}
     assert trace["at_fall"]["sensed_stance"] == "SS--" and trace["at_fall"]["plan_stance"] == "SSSS"
     assert trace["at_fall"]["margin_mm"] == pytest.approx(-250.0)  # to the left feet's segment at y = 0.05
-    assert trace["first_contact"] is None and "no obstacle contact" in trace["text"]
+    assert trace["first_contact"] is None and "no unexpected contact" in trace["text"]
 
 
 def test_a_struck_swing_foot_after_the_first_contact():
@@ -94,3 +94,18 @@ def test_no_mismatch():
     t, _, _, forces = _walk()
     stance = np.ones((len(t), 4), dtype=bool)
     assert first_mismatch(t, stance, np.linalg.norm(forces, axis=2) > 0.5, 0) is None
+
+
+def test_a_leg_on_the_terrain_before_the_obstacle_is_the_first_contact():
+    """The first unexpected contact is the earlier one: a shank on the terrain at 1.55 s before the
+    obstacle's first touch at 1.6 s; without it, the obstacle's."""
+    t, feet, com, forces = _walk()
+    plan_t = t - 0.5
+    contacts = [(1.6, (("rf_foot", 0.0),))]
+    legs = [(1.55, (("rf_lower_leg", 0.9),)), (1.56, (("rf_lower_leg", 0.9),))]
+    trace = fall_trace(t, plan_t, _Plan(), feet, com, forces, contacts, 0.5, legs)
+    assert trace["first_contact"] == {"t": pytest.approx(1.55), "what": "rf shank on the terrain in swing"}
+    assert "contact 1.55 s: rf shank on the terrain in swing" in trace["text"]
+    late = [(1.7, (("lh_upper_leg", 0.9),))]
+    trace = fall_trace(t, plan_t, _Plan(), feet, com, forces, contacts, 0.5, late)
+    assert trace["first_contact"]["what"] == "rf foot on its side in swing"

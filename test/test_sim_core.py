@@ -82,6 +82,17 @@ def test_friction_on_a_body_created_after_the_robot_balances_a_steady_push():
         np.testing.assert_allclose(total, sign * mean_push + [0, 0, weight], atol=0.02)
 
 
+def test_links_other_than_feet_on_the_terrain_are_reported():
+    """Standing on its feet, no other link touches the ground; let go (zero torque), the robot sinks
+    onto its legs or trunk and those contacts appear in ``leg_contacts``, never a foot."""
+    with LittleDogSim(_torque_loop()) as sim:
+        standing = _hold(sim, 1.0)
+        limp = [sim.step(np.zeros(12)) for _ in range(round(2.0 / sim.config.control_period))]
+    assert not any(s.leg_contacts for s in standing)
+    touched = {link for s in limp for link, _ in s.leg_contacts}
+    assert touched and not any(link.endswith("foot") for link in touched), touched
+
+
 def test_torques_are_clamped_to_the_effort_limits():
     with LittleDogSim() as sim:
         sim.reset()

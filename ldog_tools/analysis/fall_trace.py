@@ -2,7 +2,8 @@
 
 Where a Table I or terrains trial reports only "fell", this says what the robot stood on:
 
-- the first unexpected contact (the first touch of the unperceived obstacle, ground truth),
+- the first unexpected contact (ground truth): the first touch of the unperceived obstacle, or of the
+  terrain by a link other than a foot (a shank, a thigh, the trunk), whichever came first,
 - at that tick and at the tick the fall was declared: which feet the plan calls stance and
   which the force sensors do (|F| above the sim's ``contact_threshold``), and the static
   stability margin there, i.e. the signed distance (m, > 0 inside) of the COM's ground
@@ -20,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ldog_common.geometry import signed_distance_to_hull
-from ldog_tools.analysis.obstacle_contacts import first_contact, tick_at
+from ldog_tools.analysis.obstacle_contacts import first_contact, link_part, plan_time_at, tick_at
 from msg_defs import contract
 
 MISMATCH_TIME = 0.05
@@ -60,13 +61,28 @@ def first_mismatch(t: np.ndarray, plan_stance: np.ndarray, loaded: np.ndarray, k
     return None
 
 
+def first_leg_contact(leg_contacts: list, plan, t: np.ndarray, plan_t: np.ndarray) -> dict | None:
+    """{"t", "what"} of the first touch of the terrain by a link other than a foot (``leg_contacts``:
+    (t, ((link, normal z), ...)) in time order), e.g. "lf shank on the terrain in swing"; None if none."""
+    if not leg_contacts:
+        return None
+    t_contact, touching = leg_contacts[0]
+    leg, part = link_part(touching[0][0])
+    what = f"{leg or 'trunk'} {part} on the terrain"
+    if leg and plan is not None:
+        stance = plan.stance_at(plan_time_at(t, plan_t, t_contact))
+        what += " in stance" if stance[contract.LEGS.index(leg)] else " in swing"
+    return {"t": float(t_contact), "what": what}
+
+
 def fall_trace(t: np.ndarray, plan_t: np.ndarray, plan, feet: np.ndarray, com: np.ndarray, forces: np.ndarray,
-               contacts: list, contact_threshold: float) -> dict:
+               contacts: list, contact_threshold: float, leg_contacts: list | None = None) -> dict:
     """The trace of a fallen walk (JSON-able); the fall is declared at the last tick of ``t``.
 
     ``plan_t`` (n,) the controller's plan time at each tick (``t`` less the plan's start and any
     wait), ``feet`` (n, 4, 3) foot positions and ``com`` (n, 3) in W, ``forces`` (n, 4, 3) the
-    measured foot forces, ``contacts`` the obstacle contacts (``obstacle_contacts.first_contact``).
+    measured foot forces, ``contacts`` the obstacle contacts (``obstacle_contacts.first_contact``),
+    ``leg_contacts`` those of other links than the feet with the terrain (``first_leg_contact``).
     """
     t = np.asarray(t, dtype=float)
     plan_t = np.asarray(plan_t, dtype=float)
@@ -78,10 +94,16 @@ def fall_trace(t: np.ndarray, plan_t: np.ndarray, plan, feet: np.ndarray, com: n
         plan_stance = np.ones_like(loaded)
     out: dict = {"declared_t": float(t[-1]), "at_fall": _state_at(n - 1, plan_stance, loaded, feet, com),
                  "first_contact": None, "at_first_contact": None}
+    candidates = []
     if contacts:
-        k_contact = tick_at(t, contacts[0][0])
         first = first_contact(contacts, plan, t, plan_t)
-        out["first_contact"] = {"t": first.t, "what": f"{first.leg or 'trunk'} {first.label}"}
+        candidates.append({"t": first.t, "what": f"{first.leg or 'trunk'} {first.label}"})
+    leg_first = first_leg_contact(leg_contacts or [], plan, t, plan_t)
+    if leg_first is not None:
+        candidates.append(leg_first)
+    if candidates:
+        out["first_contact"] = min(candidates, key=lambda c: c["t"])
+        k_contact = tick_at(t, out["first_contact"]["t"])
         out["at_first_contact"] = _state_at(k_contact, plan_stance, loaded, feet, com)
         k0 = k_contact
     else:
@@ -103,7 +125,7 @@ def fall_trace_text(trace: dict) -> str:
     if c is not None:
         parts.append(f"contact {c['t']:.2f} s: {c['what']} ({state(trace['at_first_contact'])})")
     else:
-        parts.append("no obstacle contact")
+        parts.append("no unexpected contact")
     m = trace.get("first_mismatch")
     parts.append(f"first mismatch {m['t']:.2f} s {m['foot']} {m['kind']}" if m else "no plan/sensor mismatch")
     parts.append(f"fall {trace['declared_t']:.2f} s ({state(trace['at_fall'])})")

@@ -61,6 +61,8 @@ class WalkRecord:
     numbers: dict = field(default_factory=dict)
     obstacle_contacts: list = field(default_factory=list)
     """(t, ((link, normal z), ...)) of each tick the robot touched an unperceived obstacle (ground truth)."""
+    leg_contacts: list = field(default_factory=list)
+    """The same for each tick a link other than a foot touched the terrain (``SimState.leg_contacts``)."""
     obstacle_revealed_tick: int | None = None
     """``LittleDogSim.obstacle_revealed_tick`` at the end of the walk."""
     plan_t: np.ndarray | None = None
@@ -142,7 +144,7 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
         limit = time_limit if time_limit is not None else plan_time_limit(plan, delay)
         rows = []
         plan_times: list[float] = []
-        contacts = []
+        contacts, leg_contacts = [], []
         outcome = "time_limit"
         while s.t < limit + (ctrl.touchdown.paused_time if time_limit is None else 0.0):  # waits extend the plan
             out = ctrl.step(s.t, s.q, s.v, s.foot_forces)
@@ -163,6 +165,8 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
                 on_reveal = None
             if s.obstacle_contacts:
                 contacts.append((s.t, s.obstacle_contacts))
+            if s.leg_contacts:
+                leg_contacts.append((s.t, s.leg_contacts))
             if s.fallen:
                 outcome = "fell"
                 break
@@ -170,7 +174,7 @@ def run_walk(sim_config: SimConfig, variant: str, goal: tuple[float, float] | No
                 outcome = "goal"
                 break
         cols = [np.array(c) for c in zip(*rows, strict=True)] if rows else [np.zeros((0,))] * 8
-        rec = WalkRecord(outcome, plan, delay, *cols, obstacle_contacts=contacts,
+        rec = WalkRecord(outcome, plan, delay, *cols, obstacle_contacts=contacts, leg_contacts=leg_contacts,
                          obstacle_revealed_tick=sim.obstacle_revealed_tick, plan_t=np.array(plan_times))
         rec.numbers = walk_numbers(rec, robot, sim_config.contact_threshold)
         return rec
@@ -191,8 +195,9 @@ def walk_numbers(rec: WalkRecord, robot: RobotModel, contact_threshold: float | 
     out["feedforward_share"] = feedforward_share(rec.tau_ff, rec.tau - rec.tau_ff)
     out.update(obstacle_numbers(rec.obstacle_contacts, rec.plan, rec.t, plan_t, rec.outcome == "fell",
                                 out["sim_time_s"]))
+    out["leg_contact_ticks"] = len(rec.leg_contacts)
     if rec.outcome == "fell":
         threshold = SimConfig().contact_threshold if contact_threshold is None else contact_threshold
         out["fall_trace"] = fall_trace(rec.t, plan_t, rec.plan, feet, com, rec.forces,
-                                       rec.obstacle_contacts, threshold)
+                                       rec.obstacle_contacts, threshold, rec.leg_contacts)
     return out

@@ -140,9 +140,9 @@ def table1(rows: list[dict], out: Path) -> list[dict]:
 def write_falls_md(rows: list[dict], out: Path, name: str) -> None:
     """``name_falls.md``: each fallen trial with its trace (``ldog_tools.analysis.fall_trace``)."""
     falls = sorted((r for r in rows if r["outcome"] == "fell"), key=lambda r: r["id"])
-    lines = [f"**Falls ({len(falls)} of {len(rows)} trials): first obstacle contact, first plan/sensor mismatch, "
-             "the declared fall; stance in leg order lf lh rf rh, margin of the COM to the sensed support "
-             "polygon**", ""]
+    lines = [f"**Falls ({len(falls)} of {len(rows)} trials): first unexpected contact (the obstacle, or the "
+             "terrain by a leg or the trunk), first plan/sensor mismatch, the declared fall; stance in leg "
+             "order lf lh rf rh, margin of the COM to the sensed support polygon**", ""]
     lines += [f"- `{r['id']}` ({_fmt(r['distance_m'], 2)} m): {r['fall_trace'] or 'no trace recorded'}"
               for r in falls]
     (out / f"{name}_falls.md").write_text("\n".join(lines) + "\n")
