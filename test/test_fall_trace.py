@@ -106,6 +106,8 @@ def test_a_leg_on_the_terrain_before_the_obstacle_is_the_first_contact():
     trace = fall_trace(t, plan_t, _Plan(), feet, com, forces, contacts, 0.5, legs)
     assert trace["first_contact"] == {"t": pytest.approx(1.55), "what": "rf shank on the terrain in swing"}
     assert "contact 1.55 s: rf shank on the terrain in swing" in trace["text"]
+    trunk = fall_trace(t, plan_t, _Plan(), feet, com, forces, [], 0.5, [(1.5, (("body", 1.0),))])
+    assert trunk["first_contact"]["what"] == "trunk on the terrain"
     late = [(1.7, (("lh_upper_leg", 0.9),))]
     trace = fall_trace(t, plan_t, _Plan(), feet, com, forces, contacts, 0.5, late)
     assert trace["first_contact"]["what"] == "rf foot on its side in swing"

@@ -68,7 +68,7 @@ def first_leg_contact(leg_contacts: list, plan, t: np.ndarray, plan_t: np.ndarra
         return None
     t_contact, touching = leg_contacts[0]
     leg, part = link_part(touching[0][0])
-    what = f"{leg or 'trunk'} {part} on the terrain"
+    what = f"{leg} {part} on the terrain" if leg else f"{part} on the terrain"
     if leg and plan is not None:
         stance = plan.stance_at(plan_time_at(t, plan_t, t_contact))
         what += " in stance" if stance[contract.LEGS.index(leg)] else " in swing"
