@@ -7,7 +7,12 @@ import pytest
 
 from ldog_common.terrain import course_height_map
 from ldog_planner.plan import make_plan
-from ldog_tools.analysis.metrics import signed_distances_to_triangles, stability_margins
+from ldog_tools.analysis.metrics import (
+    TOUCHDOWN_SETTLE,
+    foothold_errors,
+    signed_distances_to_triangles,
+    stability_margins,
+)
 from ldog_tools.bringup.batch import default_planner_params
 
 EDGE_SAMPLES = 20001
@@ -73,3 +78,16 @@ def test_stability_margins_equal_a_per_sample_evaluation(rng):
         tri = plan.footholds_at(t)[stance][:, :2]
         assert margins[k] == pytest.approx(_scalar_signed_distance(cog[k, :2], tri), abs=1e-14)
     assert np.isfinite(margins).sum() > ts.size / 3  # a crawl spends most of its time on three feet
+
+
+def test_foothold_errors_survive_a_safe_stop_at_the_end():
+    """A walk whose controller went to its safe stop reports plan time 0 from then on: the steps before
+    are still evaluated, each against its own touch-down sample."""
+    plan = make_plan(course_height_map("flat"), (0.0, 0.0, 0.0), (0.6, 0.0), default_planner_params())
+    ts = np.arange(0.0, 10.0, 0.01)
+    feet = np.array([plan.footholds_at(t) for t in ts]) + [0.001, 0.0, 0.0]  # 1 mm long everywhere
+    stopped = np.concatenate([ts, np.zeros(50)])
+    errs = foothold_errors(plan, stopped, np.concatenate([feet, np.repeat(feet[-1:], 50, axis=0)]))
+    done = [s for s in plan.steps if s.t_touchdown + TOUCHDOWN_SETTLE <= ts[-1]]
+    assert errs.error_3d.size == len(done) > 5
+    np.testing.assert_allclose(errs.error_3d, 0.001, atol=1e-9)

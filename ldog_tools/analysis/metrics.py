@@ -42,10 +42,14 @@ class FootholdErrors:
 def foothold_errors(plan: WalkPlan, t_plan: np.ndarray, feet_W: np.ndarray) -> FootholdErrors:
     """Foothold error of every step whose touch-down lies within the recorded times.
 
-    ``t_plan`` (n,) plan times of the samples, ``feet_W`` (n, 4, 3) measured foot centres.
+    ``t_plan`` (n,) plan times of the samples, ``feet_W`` (n, 4, 3) measured foot centres. Samples
+    after the plan clock's latest time are left out (a controller in its safe stop reports 0).
     """
     from msg_defs import contract
 
+    t_plan = np.asarray(t_plan, dtype=float)
+    if t_plan.size and np.any(np.isfinite(t_plan)):
+        t_plan = t_plan[:int(np.nanargmax(t_plan)) + 1]
     legs, e3, exy = [], [], []
     for step in plan.steps:
         t = step.t_touchdown + TOUCHDOWN_SETTLE
