@@ -558,7 +558,7 @@ def plan_cog_line(fplan: FootholdPlan, params: CogParams, geometry: LegGeometry)
             if not np.any(over):
                 break
             stretch[np.flatnonzero(keep[1:])[over]] *= np.sqrt(ratio[over])
-        # a switch point H short of the margin fails the sampled check below: adapt without assembling
+        # a switch point H short of the margin fails the sampled check below: adapt before checking it
         at_switch = np.minimum(triangle_margin(kn.h, geo.hind), triangle_margin(kn.h, geo.front))
         early = ~adapted & (at_switch < m - MARGIN_CHECK_TOL)
         if np.any(early):

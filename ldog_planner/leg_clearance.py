@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ldog_common.leg_ik import LegChain, leg_chains
 from msg_defs import contract
 from msg_defs.errors import ConfigError, check_range
 from msg_defs.height_map import HeightMap
@@ -59,17 +60,14 @@ class LegClearanceParams(FromParams):
 
 @dataclass(frozen=True)
 class LegShapes:
-    """Per leg (contract order): ``roll_B`` hip-roll joint in B, ``w`` the pitch joint's y offset in
-    the roll frame, ``thigh`` hip pitch to knee (m), ``b`` knee-to-foot (x, z) in the lower-leg frame,
+    """Per leg (contract order): ``chains`` the closed-form IK's chains (``leg_ik.LegChain``: the hip-roll
+    joint in B, the pitch joint's y offset ``w``, the thigh ``L1``, the knee-to-foot offset),
     ``thigh_axis`` (4, S_u, 3) the thigh cylinder's axis points in the hip-pitch frame, ``shank_axis``
     (4, S_l, 3) the lower leg's relative to the foot in the lower-leg frame, ``knee_side`` (4,) +1 or
     -1 (the knee's side of the hip-foot line, about the pitch axis), ``radii`` (S_u + S_l,) each
     point's cylinder radius."""
 
-    roll_B: np.ndarray
-    w: np.ndarray
-    thigh: np.ndarray
-    b: np.ndarray
+    chains: tuple[LegChain, ...]
     thigh_axis: np.ndarray
     shank_axis: np.ndarray
     knee_side: np.ndarray
@@ -89,8 +87,7 @@ def leg_shapes() -> LegShapes:
     q = robot.q_nominal.copy()
     pin.forwardKinematics(model, data, q)
     pin.updateFramePlacements(model, data)
-    base = data.oMi[1]
-    roll_B, w, thigh, b, upper, lower, side, radii = [], [], [], [], [], [], [], set()
+    upper, lower, side, radii = [], [], [], set()
     for i, leg in enumerate(contract.LEGS):
         roll = model.getJointId(f"{leg}_hip_roll")
         hip = model.getJointId(f"{leg}_hip_pitch")
@@ -108,18 +105,8 @@ def leg_shapes() -> LegShapes:
             ends = [c.placement.act(np.array([0.0, 0.0, s * c.geometry.halfLength])) for s in (-1.0, 1.0)]
             axes.append(np.linspace(ends[0], ends[1], n_pts))
             radii.add((n_pts, float(c.geometry.radius)))
-        knee_in_thigh = model.jointPlacements[knee].translation
-        if abs(knee_in_thigh[0]) + abs(knee_in_thigh[1]) > 1e-12:
-            raise ConfigError(f"{leg}: the knee must sit on the thigh frame's z axis, got {knee_in_thigh}")
         if model.parents[hip] != roll or model.parents[roll] != 1:
             raise ConfigError(f"{leg}: the leg must be body -> hip roll -> hip pitch -> knee")
-        offset = model.jointPlacements[hip].translation
-        if abs(offset[0]) + abs(offset[2]) > 1e-12:
-            raise ConfigError(f"{leg}: the hip pitch joint must sit on the roll frame's y axis, got {offset}")
-        roll_B.append(base.actInv(data.oMi[roll]).translation)
-        w.append(float(offset[1]))
-        thigh.append(float(np.linalg.norm(data.oMi[knee].translation - data.oMi[hip].translation)))
-        b.append((float(b_L[0]), float(b_L[2])))
         upper.append(axes[0])
         lower.append(axes[1] - b_L)
         H, K = data.oMi[hip].translation, data.oMi[knee].translation
@@ -129,8 +116,8 @@ def leg_shapes() -> LegShapes:
     if len(radii) != len(AXIS_SAMPLES):
         raise ConfigError(f"the legs' cylinders differ in radius: {sorted(radii)}")
     r = dict(radii)
-    return LegShapes(np.array(roll_B), np.array(w), np.array(thigh), np.array(b), np.array(upper), np.array(lower),
-                     np.array(side), np.concatenate([np.full(n, r[n]) for n in AXIS_SAMPLES]))
+    return LegShapes(leg_chains(robot), np.array(upper), np.array(lower), np.array(side),
+                     np.concatenate([np.full(n, r[n]) for n in AXIS_SAMPLES]))
 
 
 def leg_points(geometry: LegShapes, leg: int, p_W_body: np.ndarray, R_WB: np.ndarray,
@@ -139,9 +126,10 @@ def leg_points(geometry: LegShapes, leg: int, p_W_body: np.ndarray, R_WB: np.nda
     attitudes (..., 3, 3) and feet (..., 3) in W."""
     R = np.asarray(R_WB, dtype=float)
     F = np.asarray(p_W_foot, dtype=float)
-    roll_W = np.asarray(p_W_body, dtype=float) + R @ geometry.roll_B[leg]
+    chain = geometry.chains[leg]
+    roll_W = np.asarray(p_W_body, dtype=float) + R @ np.asarray(chain.r_roll)
     p = np.einsum("...ji,...j->...i", R, F - roll_W)  # the foot from the roll joint, in B
-    w = float(geometry.w[leg])
+    w = chain.w
     rho = np.maximum(np.hypot(p[..., 1], p[..., 2]), abs(w) * (1 + DISTANCE_EPS))
     phi = np.arctan2(p[..., 2], p[..., 1])
     roots = phi[..., None] + np.array([1.0, -1.0]) * np.arccos(w / rho)[..., None]
@@ -150,8 +138,7 @@ def leg_points(geometry: LegShapes, leg: int, p_W_body: np.ndarray, R_WB: np.nda
     c, s_ = np.cos(theta)[..., None], np.sin(theta)[..., None]
     n = c * R[..., :, 1] + s_ * R[..., :, 2]  # the pitch axis R R_x(theta) e_y
     H = roll_W + w * n
-    L1 = float(geometry.thigh[leg])
-    bx, bz = geometry.b[leg]
+    L1, bx, bz = chain.L1, chain.b_x, chain.b_z
     Lb = float(np.hypot(bx, bz))
     d = F - H
     dist = np.linalg.norm(d, axis=-1, keepdims=True)

@@ -79,7 +79,8 @@ class PlannerParams:  # the fields in the order of PARTS
 
     def to_dict(self) -> dict:
         out: dict = {}
-        for part in (self.footholds, self.cog, self.swing, self.body, self.legs):
+        for group in fields(self):
+            part = getattr(self, group.name)
             out.update({f.name: getattr(part, f.name) for f in fields(part)})
         return out
 
@@ -146,11 +147,10 @@ def make_plan(height_map: HeightMap, start, goal: tuple[float, float], params: P
 def unreachable_samples(plan: WalkPlan) -> int:
     """How many feet of ``plan`` (stance and swing), sampled every ``REACH_CHECK_PERIOD`` at the planned
     body pose, have no solution of the closed-form leg IK within the URDF's joint limits."""
-    from ldog_common.leg_ik import leg_chains, solve_leg
+    from ldog_common.leg_ik import solve_leg
     from ldog_common.robot_model import load_robot
 
-    robot = load_robot()
-    chains = leg_chains(robot)
+    chains = leg_shapes().chains
     ts = np.arange(0.0, plan.duration, REACH_CHECK_PERIOD)
     body, R = plan.body_at(ts)
     feet, _ = plan.contacts_at(ts)
@@ -158,7 +158,7 @@ def unreachable_samples(plan: WalkPlan) -> int:
         on = (ts > step.t_liftoff) & (ts < step.t_touchdown)
         feet[on, contract.LEGS.index(step.leg)] = step.swing.evaluate(ts[on])
     p_B = np.einsum("nji,nkj->nki", R, feet - body[:, None, :]).tolist()
-    guess = robot.q_nominal[7:].tolist()
+    guess = load_robot().q_nominal[7:].tolist()
     return sum(solve_leg(chains[i], p[i], guess[3 * i:3 * i + 3]) is None for p in p_B for i in range(4))
 
 

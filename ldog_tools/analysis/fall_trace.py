@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ldog_common.geometry import signed_distance_to_hull
-from ldog_tools.analysis.obstacle_contacts import first_contact, link_part, plan_time_at, tick_at
+from ldog_tools.analysis.obstacle_contacts import first_contact, tick_at
 from msg_defs import contract
 
 MISMATCH_TIME = 0.05
@@ -64,15 +64,11 @@ def first_mismatch(t: np.ndarray, plan_stance: np.ndarray, loaded: np.ndarray, k
 def first_leg_contact(leg_contacts: list, plan, t: np.ndarray, plan_t: np.ndarray) -> dict | None:
     """{"t", "what"} of the first touch of the terrain by a link other than a foot (``leg_contacts``:
     (t, ((link, normal z), ...)) in time order), e.g. "lf shank on the terrain in swing"; None if none."""
-    if not leg_contacts:
+    first = first_contact(leg_contacts, plan, t, plan_t)
+    if first is None:
         return None
-    t_contact, touching = leg_contacts[0]
-    leg, part = link_part(touching[0][0])
-    what = f"{leg} {part} on the terrain" if leg else f"{part} on the terrain"
-    if leg and plan is not None:
-        stance = plan.stance_at(plan_time_at(t, plan_t, t_contact))
-        what += " in stance" if stance[contract.LEGS.index(leg)] else " in swing"
-    return {"t": float(t_contact), "what": what}
+    what = f"{first.leg} {first.part}" if first.leg else first.part
+    return {"t": first.t, "what": f"{what} on the terrain" + (f" in {first.phase}" if first.phase else "")}
 
 
 def fall_trace(t: np.ndarray, plan_t: np.ndarray, plan, feet: np.ndarray, com: np.ndarray, forces: np.ndarray,
