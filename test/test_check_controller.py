@@ -70,6 +70,24 @@ def _with_stale_command(last_tick: int) -> Transform:
     return transform
 
 
+def _with_resent_plan(after_commands: int) -> Transform:
+    """Log the plan again after the ``after_commands``-th command, as the recorder does when the planner
+    sends it again to a subscriber that matched late (``msg_defs.latched``)."""
+    plans: list[BagMessage] = []
+    commands = 0
+
+    def transform(m: BagMessage) -> Iterator[BagMessage]:
+        nonlocal commands
+        yield m
+        if m.topic == T.plan:
+            plans.append(m)
+        elif m.topic == T.torque_command:
+            commands += 1
+            if commands == after_commands:
+                yield BagMessage(T.plan, plans[-1].type, plans[-1].data, m.log_time_ns + 1)
+    return transform
+
+
 def test_same_variant_is_bit_identical(walk_bag: Path, baseline: CheckResult,
                                        capsys: pytest.CaptureFixture[str]) -> None:
     assert baseline.variant == "LG-F/ID"
@@ -130,3 +148,17 @@ def test_without_diagnostics_needs_variant(walk_bag: Path, baseline: CheckResult
     assert "--variant" in capsys.readouterr().err
     result = check_controller(bag, variant=baseline.variant)
     assert result.identical and result.ticks_compared == baseline.ticks_compared and result.skipped_no_state == 1
+
+
+def test_a_plan_sent_again_keeps_the_running_one(walk_bag: Path, baseline: CheckResult, tmp_path: Path) -> None:
+    # the node keeps a plan equal to the running one (its clock and heading blend go on); a fresh
+    # set_plan would restart them, and the commands would differ in the last bits from then on
+    resent_at = baseline.ticks_compared // 2
+    bag = _copy(walk_bag, tmp_path / "resent", NEEDED, _with_resent_plan(resent_at))
+    def plans(path: Path) -> int:
+        return sum(1 for _ in BagReader(path, require_metadata=False).messages((T.plan,)))
+
+    assert plans(bag) == plans(walk_bag) + 1
+    result = check_controller(bag)
+    assert result.identical and result.ticks_compared == baseline.ticks_compared
+    assert result.resent_plans == baseline.resent_plans + 1

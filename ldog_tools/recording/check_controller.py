@@ -89,6 +89,8 @@ class CheckResult:
     servo_source: str = ""
     legacy_layout: bool = False
     """The bag's TorqueCommand has the pure-torque layout from before the servo fields (effort only)."""
+    resent_plans: int = 0
+    """Plans logged again unchanged (sent to a late subscriber): kept running, as the node does."""
 
     @property
     def worst_unit(self) -> str:
@@ -123,6 +125,9 @@ class CheckResult:
             lines.append(f"safety state       differs from the recorded one at {self.safety_mismatches} tick(s)")
         if self.refused_plans:
             lines.append(f"plans              {self.refused_plans} malformed plan(s) refused, as the node does")
+        if self.resent_plans:
+            lines.append(f"plans              {self.resent_plans} plan(s) sent again unchanged, the running one kept "
+                         f"as the node does")
         lines += [f"warning            {w}" for w in self.warnings]
         verdict = "PASS" if self.passed(tolerance) else "FAIL"
         lines.append(f"result             {verdict} (tolerance {tolerance:g} in each field's unit)")
@@ -250,12 +255,21 @@ class _PlanTimeline:
         self.times: list[int] = []
         self.plans: list[tuple[Any, float]] = []
         self.refused = 0
+        self.resent = 0
+        last = None
         for record in plans:
+            msg = _deserialize(record)
+            if last is not None and msg == last:
+                # the planner sends its plan again to each new subscriber (msg_defs.latched), and the
+                # recorder logs that copy too; the node keeps the plan running as it is, so do we
+                self.resent += 1
+                continue
             try:
-                converted = plan_from_msg(_deserialize(record))
+                converted = plan_from_msg(msg)
             except MessageError:
                 self.refused += 1  # the node keeps the previous plan
                 continue
+            last = msg
             self.times.append(record.log_time_ns)
             self.plans.append(converted)
 
@@ -393,4 +407,4 @@ def check_controller(bag_path: str | Path, variant: str | None = None,
     return CheckResult(Path(bag_path), variant, source, overrides, compared, first_tick, last_tick, worst[0],
                        worst[1], worst[2], worst[3], worst[4], worst[5], differing, differing == 0, skipped_no_state,
                        unmatched, safety_mismatches, plans.refused, time.monotonic() - started, warnings,
-                       servo, servo_source, legacy)
+                       servo, servo_source, legacy, plans.resent)
