@@ -182,10 +182,14 @@ class LittleDogSim:
         self._pb(pb.setPhysicsEngineParameter, deterministicOverlappingPairs=1)
         self.terrain_bodies: list[int] = []
         self.obstacle_bodies: list[int] = []
-        for prim in (floor_box(self.course), *self.course.primitives):
+        prims = (floor_box(self.course), *self.course.primitives)
+        for prim in prims:
             self.terrain_bodies.append(add_primitive(self.client, prim, TERRAIN_COLOR))
         for body in self.terrain_bodies:
             self._set_surface(body)
+        self._concave_ids = frozenset(body for body, prim in zip(self.terrain_bodies, prims, strict=True)
+                                      if isinstance(prim, Field))
+        """Height-field bodies: ``_add_foot_forces`` reads their friction as reported, whenever they were made."""
         self._obstacle_ids: frozenset[int] = frozenset()
         self._bodies_after_robot: set[int] = set()
         """Bodies created after the robot (an obstacle revealed on approach): ``_add_foot_forces`` reads
@@ -448,7 +452,7 @@ class LittleDogSim:
         and of each other link than a foot with the terrain to ``_leg_touching`` (this step's only)."""
         legs = self._leg_touching = []
         # One query for the whole robot (not one per foot), summed in plain floats.
-        after_robot = self._bodies_after_robot
+        after_robot, concave = self._bodies_after_robot, self._concave_ids
         for cp in pb.getContactPoints(bodyA=self.body, physicsClientId=self.client):
             if cp[2] in self._obstacle_ids:
                 touching.append((self._link_names[cp[3]], cp[7][2]))
@@ -459,12 +463,14 @@ class LittleDogSim:
                 continue
             # contactNormalOnB points from B (ground) towards A (the foot), so the normal force on
             # the foot is +n. PyBullet turns the pair so that A is the robot and flips the normal,
-            # but it reports the lateral friction in Bullet's own pair order, which follows the
-            # bodies' creation: against a body created before the robot (the floor, the course)
-            # the friction on the foot is -f d, against one created after it (a revealed obstacle)
-            # +f d. test_sim_core checks both with a steady push: the feet's horizontal forces sum
-            # to minus the push.
-            s = 1.0 if cp[2] in after_robot else -1.0
+            # but it reports the lateral friction in Bullet's own pair order. For convex shapes that
+            # order follows the bodies' creation: against a box or log created before the robot
+            # (the floor, the course) the friction on the foot is -f d, against one created after
+            # it (a revealed obstacle) +f d. A height field is concave, and Bullet's convex-concave
+            # pair always puts the convex foot first: +f d, whenever the field was made.
+            # test_sim_core checks all three with a steady push: the feet's forces sum to minus
+            # the push (and plus the weight).
+            s = 1.0 if cp[2] in after_robot or cp[2] in concave else -1.0
             fn, n, f1, d1, f2, d2 = cp[9], cp[7], s * cp[10], cp[11], s * cp[12], cp[13]
             acc = sums[i]
             if step is None:

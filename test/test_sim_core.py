@@ -82,6 +82,30 @@ def test_friction_on_a_body_created_after_the_robot_balances_a_steady_push():
         np.testing.assert_allclose(total, sign * mean_push + [0, 0, weight], atol=0.02)
 
 
+def test_friction_on_a_height_field_balances_a_steady_push():
+    """Newton on a height field made before the robot (the slope course's plateau, 7.9 cm up): Bullet
+    reports the friction against a concave shape in the other order than against a box made then."""
+    from msg_defs import contract
+
+    push = np.array([1.0, -0.7, 0.0])
+    with LittleDogSim(_torque_loop(course="slope")) as sim:
+        sim.reset()
+        q = sim.robot.q_nominal.copy()
+        q[0], q[2] = 1.1, q[2] + 0.079 + 0.002  # standing on the plateau (x 0.90-1.35)
+        sim.set_state(q, np.zeros(contract.NV))
+        state = sim.step(np.zeros(12))
+        states = []
+        for _ in range(round(3.0 / sim.config.control_period)):
+            sim.apply_push(push)
+            state = sim.step(-KP_HOLD * (state.q[7:] - sim.robot.q_nominal[7:]) - KD_HOLD * state.v[6:])
+            states.append(state)
+        weight = sim.robot.total_mass * GRAVITY
+        assert sim.course.height(1.1, 0.0) == pytest.approx(0.079)
+    assert all(s.contact.all() for s in states[-100:])
+    total = np.mean([s.foot_forces.sum(axis=0) for s in states[-100:]], axis=0)
+    np.testing.assert_allclose(total, -push / sim.config.substeps + [0, 0, weight], atol=0.02)
+
+
 def test_links_other_than_feet_on_the_terrain_are_reported():
     """Standing on its feet, no other link touches the ground; let go (zero torque), the robot sinks
     onto its legs or trunk and those contacts appear in ``leg_contacts``, never a foot."""
