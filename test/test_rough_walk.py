@@ -1,7 +1,8 @@
 """Closed loop on rough courses (the `make demo` setting: sensor noise, no jitter), in-process.
 
 LG-F/ID must cross `steps` (two 5 cm steps up to a 10 cm platform and down) with either servo
-setting: the planner keeps the legs off the steps' edges (docs/method.md#planner).
+setting: the planner keeps the legs off the steps' edges (docs/method.md#planner). It must walk
+up and down `slope` (a 10-degree ramp, 7.9 cm up) with the on-board servo.
 
 It walks `logs` (three perceived logs 3-4 cm high) with an unperceived 1 cm box under its left
 feet before the first log. It falls with both settings (docs/results.md#the-make-demo-walk): the
@@ -43,6 +44,15 @@ def test_lg_fid_crosses_steps(servo):
     rec, n = _walk(WalkOptions(course="steps", controller="LG-F/ID", servo=servo))
     assert rec.outcome == "goal", n
     assert n["distance_m"] > 1.6
+    assert n["foothold_error_mm_mean"] < MAX_FOOTHOLD_ERROR_MM
+
+
+def test_lg_fid_walks_up_and_down_the_slope():
+    # the 10-degree ramp is a height field: the feet's friction on it must be read with the sign
+    # Bullet reports for concave shapes (docs/method.md), or the force control pushes the feet off it
+    rec, n = _walk(WalkOptions(course="slope", controller="LG-F/ID"))
+    assert rec.outcome == "goal", n
+    assert n["distance_m"] > 1.7
     assert n["foothold_error_mm_mean"] < MAX_FOOTHOLD_ERROR_MM
 
 
