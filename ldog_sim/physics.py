@@ -466,8 +466,8 @@ class LittleDogSim:
             # but it reports the lateral friction in Bullet's own pair order. For convex shapes that
             # order follows the bodies' creation: against a box or log created before the robot
             # (the floor, the course) the friction on the foot is -f d, against one created after
-            # it (a revealed obstacle) +f d. A height field is concave, and Bullet's convex-concave
-            # pair always puts the convex foot first: +f d, whenever the field was made.
+            # it (a revealed obstacle) +f d. Against a height field (concave) it is +f d whichever
+            # was made first (measured both ways; Bullet's convex-concave pair keeps the foot first).
             # test_sim_core checks all three with a steady push: the feet's forces sum to minus
             # the push (and plus the weight).
             s = 1.0 if cp[2] in after_robot or cp[2] in concave else -1.0
