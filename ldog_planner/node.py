@@ -68,8 +68,6 @@ class PlannerNode(Node):
         self.create_service(Trigger, "~/replan", self._on_replan)
         self._map_request = self.create_client(Trigger, contract.HEIGHT_MAP_REQUEST_SERVICE)
         self._waiting_timer = self.create_timer(WAITING_LOG_PERIOD, self._log_waiting)
-        self._waits = 0
-        """Waiting periods so far without a plan (``_log_waiting``)."""
         self.get_logger().info(f"waiting for {t.height_map} and {t.robot_state}")
 
     def _log_waiting(self) -> None:
@@ -79,13 +77,9 @@ class PlannerNode(Node):
         missing = [name for name, got in (("height map", self.height_map), ("robot state", self.state)) if got is None]
         if missing:
             self.get_logger().info(f"still no {' and no '.join(missing)}")
-        self._waits += 1
-        if self.height_map is None and self._waits & (self._waits - 1) == 0:
+        if self.height_map is None:
             # a fresh reader: the sim's writer matches it anew, so the latched map is delivered to it again
-            # (transient local and the sim's re-send on match), whatever became of the old reader's copy.
-            # Only after 1, 2, 4, 8 ... waiting periods: the map is 155 kB (flat course), and on a loaded host its
-            # fragments can take longer than a period to be repaired; a new reader or a re-send (the
-            # writer keeps one sample) would abort that transfer every time.
+            # (transient local and the sim's re-send on match), whatever became of the old reader's copy
             self.destroy_subscription(self._map_sub)
             self._map_sub = self.create_subscription(HeightMap, contract.TOPICS.height_map, self._on_map,
                                                      contract.latched_qos())
