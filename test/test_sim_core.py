@@ -18,8 +18,8 @@ STAND_SECONDS = 5.0
 WEIGHT_TOL = 0.02
 
 
-def _hold(sim: LittleDogSim, seconds: float, push=None):
-    state = sim.reset()
+def _hold(sim: LittleDogSim, seconds: float, push=None, q0=None):
+    state = sim.reset(q0)
     q_nom = sim.robot.q_nominal[7:]
     states = []
     for _ in range(round(seconds / sim.config.control_period)):
@@ -85,20 +85,11 @@ def test_friction_on_a_body_created_after_the_robot_balances_a_steady_push():
 def test_friction_on_a_height_field_balances_a_steady_push():
     """Newton on a height field made before the robot (the slope course's plateau, 7.9 cm up): Bullet
     reports the friction against a concave shape in the other order than against a box made then."""
-    from msg_defs import contract
-
     push = np.array([1.0, -0.7, 0.0])
     with LittleDogSim(_torque_loop(course="slope")) as sim:
-        sim.reset()
         q = sim.robot.q_nominal.copy()
         q[0], q[2] = 1.1, q[2] + 0.079 + 0.002  # standing on the plateau (x 0.90-1.35)
-        sim.set_state(q, np.zeros(contract.NV))
-        state = sim.step(np.zeros(12))
-        states = []
-        for _ in range(round(3.0 / sim.config.control_period)):
-            sim.apply_push(push)
-            state = sim.step(-KP_HOLD * (state.q[7:] - sim.robot.q_nominal[7:]) - KD_HOLD * state.v[6:])
-            states.append(state)
+        states = _hold(sim, 3.0, push=push, q0=q)
         weight = sim.robot.total_mass * GRAVITY
         assert sim.course.height(1.1, 0.0) == pytest.approx(0.079)
     assert all(s.contact.all() for s in states[-100:])
