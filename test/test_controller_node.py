@@ -134,8 +134,10 @@ def test_controller_waits_for_its_subscribers_and_then_answers_the_held_tick(tmp
             rec.spin()
             listener.spin()
 
-        ros_util.wait_for(lambda: max(rec.truth, default=0) > 100, TIMEOUT, "the loop running", poll=spin_both,
-                          procs=(sim, ctrl))
+        # the listener's callbacks run one per spin, so it is still draining when the observer has
+        # seen 100 ticks: wait for both
+        ros_util.wait_for(lambda: max(rec.truth, default=0) > 100 and commands and diags, TIMEOUT,
+                          "the loop running and the listener receiving", poll=spin_both, procs=(sim, ctrl))
     finally:
         ros_util.stop(ctrl)
         ros_util.stop(sim)
