@@ -56,6 +56,7 @@ class PlannerNode(Node):
         self.robot = load_robot()
         self.data = self.robot.data()
         self.state = None
+        self._states_received = 0
         self.plan: WalkPlan | None = None
         self.plan_id = 0
         self.done = False
@@ -76,7 +77,11 @@ class PlannerNode(Node):
             return
         missing = [name for name, got in (("height map", self.height_map), ("robot state", self.state)) if got is None]
         if missing:
-            self.get_logger().info(f"still no {' and no '.join(missing)}")
+            # DDS-level matches of the map reader (0: this participant never matched the sim's map writer)
+            # and the robot states received so far: they separate a discovery failure from a lost delivery
+            self.get_logger().info(f"still no {' and no '.join(missing)} (map reader matched to "
+                                   f"{self._map_sub.get_publisher_count()} writers, {self._states_received} "
+                                   f"robot states received)")
         if self.height_map is None:
             # a fresh reader: the sim's writer matches it anew, so the latched map is delivered to it again
             # (transient local and the sim's re-send on match), whatever became of the old reader's copy
@@ -106,6 +111,7 @@ class PlannerNode(Node):
         self._plan_if_ready()
 
     def _on_state(self, msg: RobotState) -> None:
+        self._states_received += 1
         try:
             self.state = convert.state_from_msg(msg)
         except MessageError as exc:

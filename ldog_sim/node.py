@@ -177,7 +177,10 @@ class SimNode(Node):
 
     def _on_map_request(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self.pub_map.republish()
-        self.get_logger().info("height map sent again on request")
+        # DDS-level matched readers of the map writer: tells a reader the sim's writer never matched from a
+        # matched one whose copy went missing on the way
+        self.get_logger().info(f"height map sent again on request "
+                               f"({self.pub_map.publisher.get_subscription_count()} matched readers)")
         response.success, response.message = True, "height map sent again"
         return response
 

@@ -30,6 +30,15 @@ UDP_ONLY = "UDPv4"
 """Ticks of the new plan watched after the switch."""
 
 
+def _udp_counters() -> dict[str, int]:
+    """The kernel's UDP counters (/proc/net/snmp): RcvbufErrors counts datagrams dropped on a full socket buffer."""
+    try:
+        rows = [line.split() for line in open("/proc/net/snmp") if line.startswith("Udp:")]
+    except OSError:
+        return {}
+    return {k: int(v) for k, v in zip(rows[0][1:], rows[1][1:], strict=False)} if len(rows) >= 2 else {}
+
+
 def _planner(domain: int, log_dir, name: str) -> ros_util.NodeProcess:
     return ros_util.start(["ldog_planner", "--ros-args", "-p", f"goal_x:={GOAL_X}"], domain, log_dir, name)
 
@@ -61,12 +70,28 @@ def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path, monk
         def switched_plan() -> bool:
             return any(d.plan_time < before_restart - HELD_PLAN_TIME for d in diag[n_before:])
 
+        udp_before = _udp_counters()
         planner2 = _planner(domain, tmp_path, "planner2")
         try:
             ros_util.wait_for(switched_plan, TIMEOUT, "the controller switching to the restarted planner's plan",
                               poll=probe.spin, procs=(sim, ctrl, planner2))
         except AssertionError as exc:  # the planner logs which inputs it still lacks
-            raise AssertionError(f"{exc}; the restarted planner's log:\n{ros_util.log_text(planner2)}") from None
+            udp_after = _udp_counters()
+            udp = {k: udp_after[k] - udp_before.get(k, 0)
+                   for k in ("InDatagrams", "NoPorts", "RcvbufErrors", "InErrors") if k in udp_after}
+            seen = diag[n_before:]
+            probe_view = (f"the probe got {len(seen)} controller diagnostics since the restart "
+                          f"(plan times {seen[0].plan_time:.2f} .. {seen[-1].plan_time:.2f}, "
+                          f"lowest {min(d.plan_time for d in seen):.2f}, ticks {seen[0].tick} .. "
+                          f"{seen[-1].tick}, need < {before_restart - HELD_PLAN_TIME:.2f}), "
+                          f"latest robot state tick {max(probe.states, default=-1)}" if seen else
+                          f"the probe got no controller diagnostics since the restart "
+                          f"(latest robot state tick {max(probe.states, default=-1)})")
+            raise AssertionError(f"{exc}; {probe_view}; host UDP counters since the restart {udp}; "
+                                 f"the controller's log (tail):\n{ctrl.log(ros_util.LOG_TAIL_CHARS)}\n"
+                                 f"the restarted planner's log:\n"
+                                 f"{ros_util.log_text(planner2)}\nthe sim's log (tail):\n"
+                                 f"{sim.log(ros_util.LOG_TAIL_CHARS)}") from None
         switched = next(d for d in diag[n_before:] if d.plan_time < before_restart - HELD_PLAN_TIME)
         ros_util.wait_for(lambda: diag[-1].tick >= switched.tick + AFTER_REPLAN_TICKS, TIMEOUT,
                           "ticks of the new plan", poll=probe.spin, procs=(sim, ctrl, planner2))
