@@ -81,6 +81,10 @@ ldog_controller:
     # foothold at its own height until it is still again (ldog_control/foot_targets.py). false: the anchor
     # holds its height, and follow_foot_down acts only before a stance's first anchor.
     anchor_follow_down: true
+    # A still stance foot's anchor moves to where the foot is at most ANCHOR_MAX_SPEED fast (2 cm/s), so
+    # after a slip the leg's reference catches up over several ticks instead of in one step
+    # (ldog_control/foot_targets.py). false: the anchor jumps to the foot once it reads as still.
+    anchor_rate_limit: true
     # Late touch-down (ldog_control/touchdown.py, docs/method.md): a planned stance foot still
     # unloaded touchdown_grace_time (s) after its planned touch-down is left out of the contact
     # set and searches down at touchdown_search_speed (m/s, at most touchdown_max_depth m below

@@ -86,7 +86,8 @@ class WholeBodyController:
         self._last_desired: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.feet = FootTargets(len(robot.foot_frames), stumble=config.stumble_reflex,
                                 follow_down=config.follow_foot_down,
-                                anchor_follow_down=config.anchor_follow_down)
+                                anchor_follow_down=config.anchor_follow_down,
+                                anchor_rate_limit=config.anchor_rate_limit)
         self.heading = HeadingBlend(config.heading_blend_time)
         self.touchdown = TouchdownWait(config.touchdown, len(robot.foot_frames))
         self._clock_started = False

@@ -89,6 +89,16 @@ def _supports(f: list[float]) -> bool:
     return f[2] > ANCHOR_MIN_FORCE and f[2] * f[2] >= f[0] * f[0] + f[1] * f[1]
 
 
+def _toward(a: list[float], b: list[float], max_move: float) -> list[float]:
+    """The point from ``a`` towards ``b`` at most ``max_move`` away from ``a`` (``b`` itself if it is closer)."""
+    d = [b[j] - a[j] for j in range(3)]
+    n = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if n <= max_move:
+        return b
+    k = max_move / n
+    return [a[j] + k * d[j] for j in range(3)]
+
+
 def quintic_fade(s: float, duration: float) -> tuple[float, float, float]:
     """w(s) = 1 - (10 s^3 - 15 s^4 + 6 s^5) for s in [0, 1], and dw/dt, d2w/dt2 for s = t / duration."""
     if s >= 1.0:
@@ -108,7 +118,8 @@ class FootTargets:
     """
 
     def __init__(self, num_feet: int, early_touchdown: bool = True, stumble: bool = False,
-                 follow_down: bool = True, anchor_follow_down: bool = True) -> None:
+                 follow_down: bool = True, anchor_follow_down: bool = True,
+                 anchor_rate_limit: bool = True) -> None:
         self.early_touchdown = early_touchdown
         self.stumble = stumble
         self.follow_down = follow_down
@@ -118,6 +129,13 @@ class FootTargets:
         aims at the planned foothold at the foot's height, as for a foot not yet still, instead of holding
         the leg at the edge it left. Off: an anchor holds its height until the foot is still elsewhere
         (``follow_down`` then only acts before the first anchor of a stance)."""
+        self.anchor_rate_limit = anchor_rate_limit
+        """[choice] A re-anchored foot's anchor moves towards the measured foot at most ``ANCHOR_MAX_SPEED``
+        (the speed below which a foot counts as still): a foot that slipped reads as still again only
+        ``SPEED_WINDOW_TICKS`` later, and moving its anchor there in one step steps the leg's joint
+        reference (measured on a log's crest: 2-3 mm, 0.04 rad at the knee; the lightly loaded foot sprang
+        off and slid further down each time, every 0.1 s, until it fell off). Off: the anchor jumps."""
+        self._t_prev: float | None = None
         self.anchors = [[0.0, 0.0, 0.0] for _ in range(num_feet)]
         self.anchored = [False] * num_feet
         self._was_stance = [True] * num_feet
@@ -144,6 +162,9 @@ class FootTargets:
         measured = np.asarray(p_W_feet, dtype=float).tolist()
         t_sim = t if t_sim is None else t_sim
         speed = self._speeds(measured, t_sim)
+        max_move = (ANCHOR_MAX_SPEED * (t_sim - self._t_prev)
+                    if self.anchor_rate_limit and self._t_prev is not None and t_sim > self._t_prev else math.inf)
+        self._t_prev = t_sim
         stance = target.stance.tolist()
         feet = target.p_W_feet.tolist()
         v_feet = a_feet = None
@@ -198,7 +219,7 @@ class FootTargets:
                 if self._touch_z[i] is None:
                     self._touch_z[i] = p[2]
                 if speed[i] < ANCHOR_MAX_SPEED:
-                    self.anchors[i] = p
+                    self.anchors[i] = _toward(self.anchors[i], p, max_move) if self.anchored[i] else p
                     self.anchored[i] = True
             if self.anchored[i]:
                 feet[i] = list(self.anchors[i])

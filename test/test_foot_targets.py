@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from ldog_common.task_space import TaskTarget
-from ldog_control.foot_targets import ANCHOR_DROP, ANCHOR_MAX_SPEED, ANCHOR_MIN_FORCE, FootTargets, quintic_fade
+from ldog_control.foot_targets import (
+    ANCHOR_DROP,
+    ANCHOR_MAX_SPEED,
+    ANCHOR_MIN_FORCE,
+    SPEED_WINDOW_TICKS,
+    FootTargets,
+    quintic_fade,
+)
 
 DT = 0.002
 LOADED = 5.0 * ANCHOR_MIN_FORCE
@@ -92,6 +99,30 @@ def test_a_foot_sliding_off_an_edge_drops_its_anchor_only_with_anchor_follow_dow
     else:
         np.testing.assert_allclose(out.p_W_feet[0], anchor)
     np.testing.assert_allclose(out.p_W_feet[1:], PLANNED[1:])  # the other, still feet keep their anchors
+
+
+@pytest.mark.parametrize("limit", [False, True])
+def test_after_a_slip_the_anchor_catches_up_no_faster_than_a_still_foot(limit):
+    """A foot that slipped 3 mm in one tick and stands still again is re-anchored where it now is: with
+    ``anchor_rate_limit`` the target moves there at ANCHOR_MAX_SPEED (continuous joint references), without
+    it in one step once the foot reads as still."""
+    ft = FootTargets(4, anchor_rate_limit=limit)
+    feet = PLANNED.copy()
+    for k in range(3):
+        ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
+    slip = np.array([-0.003, 0.0, 0.0])
+    feet = feet.copy()
+    feet[0] += slip
+    targets = []
+    ticks = SPEED_WINDOW_TICKS + round(np.linalg.norm(slip) / (ANCHOR_MAX_SPEED * DT)) + 5
+    for k in range(3, 3 + ticks):
+        targets.append(ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None).p_W_feet[0])
+    steps = np.linalg.norm(np.diff(targets, axis=0), axis=1)
+    np.testing.assert_allclose(targets[-1], feet[0], atol=1e-12)  # re-anchored where the foot stands
+    if limit:
+        assert steps.max() <= ANCHOR_MAX_SPEED * DT * (1 + 1e-9)
+    else:
+        assert steps.max() == pytest.approx(np.linalg.norm(slip))
 
 
 def test_an_unloaded_stance_foot_aims_at_its_planned_foothold():

@@ -5,10 +5,11 @@ setting: the planner keeps the legs off the steps' edges (docs/method.md#planner
 up and down `slope` (a 10-degree ramp, 7.9 cm up) with the on-board servo.
 
 It walks `logs` (three perceived logs 3-4 cm high) with an unperceived 1 cm box under its left
-feet before the first log. It falls with both settings (docs/results.md#the-make-demo-walk): the
-plan puts a front foot on a log's top, 5 mm before its crest, and the foot slides off (the demo
-walk between processes, on-board servo: at the second log, 0.68 m; ``servo: host`` here: at the
-third, 0.99 m). Both are strict expected failures, so the test reports when one starts to pass.
+feet before the first log, with both settings (the `make demo` walk). The plan puts a front foot on
+the second log's top, 5 mm before its crest; there the anchor of the lightly loaded foot must
+catch up with it slowly after a slip (``anchor_rate_limit``), or each catch-up steps the leg's
+reference, the foot springs off and slides further down, and the robot falls at 0.70 m
+(docs/method.md#controller, the anchor catching up after a slip).
 """
 
 from __future__ import annotations
@@ -56,11 +57,7 @@ def test_lg_fid_walks_up_and_down_the_slope():
     assert n["foothold_error_mm_mean"] < MAX_FOOTHOLD_ERROR_MM
 
 
-LOGS_FALL = "a front foot planned on a log's top slides off (docs/results.md#the-make-demo-walk)"
-
-
-@pytest.mark.parametrize("servo", [pytest.param(s, marks=pytest.mark.xfail(strict=True, reason=LOGS_FALL))
-                                   for s in ("host", "onboard")])
+@pytest.mark.parametrize("servo", ["host", "onboard"])
 def test_lg_fid_crosses_logs_with_an_unperceived_obstacle(servo):
     rec, n = _walk(replace(DEMO, servo=servo))
     assert rec.outcome == "goal", n

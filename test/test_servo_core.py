@@ -168,7 +168,7 @@ MAIN_BEFORE_THE_SERVO = {"outcome": "fell", "ticks": 2579, "distance_m": 0.09718
 
 
 ROBUSTNESS_OFF = {"follow_foot_down": False, "anchor_follow_down": False, "touchdown_wait": False,
-                  "stumble_reflex": False}
+                  "stumble_reflex": False, "anchor_rate_limit": False}
 """The controller features added after that commit, switched off (config/controller.yaml)."""
 
 
