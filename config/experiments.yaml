@@ -56,7 +56,7 @@ ldog_experiment:
     swing_clearance: 0.06     # m
   quick:
     # `--quick` (tests, CI): 3 controllers x 3 heights x 1 trial; 0 cm (no obstacle) is the
-    # reference walk: LG-F/ID reaches the goal there, LG-PD cannot take a step
+    # reference walk: LG-F/ID reaches the goal there with a third of LG-PD's foothold error
     controllers: ["HG-PD", "LG-PD", "LG-F/ID"]
     heights_cm: [0, 1, 3]
     trials: 1

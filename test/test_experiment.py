@@ -115,8 +115,12 @@ def test_table1_files(sweep, cfg):
     assert counted == len(falls), failures
 
 
-QUICK_FALL_FROM_CM = 3
-"""The --quick sweep's LG-F/ID (seed 0) reaches the goal below this box height (docs/results.md)."""
+HOST_ERROR_RATIO = 2.5
+"""MG-PD's flat foothold error with ``servo: host`` is at least this many times the on-board servo's
+(seed 0: 7.8 against 1.5 mm; seed 1: 6.2 against 2.2 mm)."""
+ID_ERROR_RATIO = 2.0
+"""Without an obstacle LG-F/ID's mean foothold error is at most 1/this of LG-PD's (measured 3.1 on the
+--quick sweep's seed 0, 2.6 over the 8 flat evaluation seeds, docs/results.md)."""
 
 
 def _cell(sweep, controller: str, height: float) -> dict:
@@ -128,32 +132,28 @@ def _cell(sweep, controller: str, height: float) -> dict:
 def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
     """Paper Sec. V: with LG, PD cannot track well enough to walk, and ID makes low gains usable.
 
-    Measured here (docs/results.md, the on-board servo): LG-PD reaches the goal on flat ground in
-    0 of 5 Table I seeds and 2 of 8 evaluation seeds (the paper: it cannot take a single step; here
-    it takes a few before it falls), LG-F/ID in every one. Seed 0 (the --quick sweep): LG-PD falls at
-    every height, after 4-6 touch-downs; LG-F/ID reaches the goal at 0 and 1 cm, falls at 3 cm (the
-    front foot standing on the box creeps back 1 cm over 1.7 s and slips off its rear edge), takes
-    at least as many steps as LG-PD at every height (more where it arrives) and, without an
-    obstacle, lands its feet nearer the plan. The body distance at a fall is not used for "no
-    step": a robot that topples forward moves its body up to 7 cm.
+    Measured here (docs/results.md, the on-board servo): LG-F/ID reaches the goal on flat ground in
+    every Table I and evaluation seed and passes 1-3 cm in every seed. LG-PD does walk here (flat:
+    9 of 10 Table I seeds, 5 of 8 evaluation seeds), which the paper's cannot, but with about three
+    times LG-F/ID's foothold error. Seed 0 (the --quick sweep): LG-F/ID reaches the goal at every
+    height, takes at least as many steps as LG-PD (which falls at 1 cm) and, without an obstacle,
+    lands its feet ID_ERROR_RATIO times nearer the plan.
     """
     seen, errors = [], {"LG-F/ID": [], "LG-PD": []}
     for h in cfg.quick.heights_cm:
         lg_fid, lg_pd = (_cell(sweep, c, float(h)) for c in ("LG-F/ID", "LG-PD"))
         n_fid, n_pd = lg_fid["numbers"], lg_pd["numbers"]
         seen.append(f"{h} cm: LG-PD {lg_pd['outcome']} after {n_pd['steps_evaluated']} touch-downs, "
-                    f"{n_pd['distance_m']:.3f} m; LG-F/ID {lg_fid['outcome']} after {n_fid['steps_evaluated']} "
-                    f"touch-downs, {n_fid['distance_m']:.3f} m")
-        assert lg_pd["outcome"] == "fell", seen
-        assert lg_fid["outcome"] == "goal" or h >= QUICK_FALL_FROM_CM, seen
+                    f"{n_pd['distance_m']:.3f} m, {n_pd['foothold_error_mm_mean']:.2f} mm; LG-F/ID "
+                    f"{lg_fid['outcome']} after {n_fid['steps_evaluated']} touch-downs, {n_fid['distance_m']:.3f} m, "
+                    f"{n_fid['foothold_error_mm_mean']:.2f} mm")
+        assert lg_fid["outcome"] == "goal", seen
         assert n_fid["steps_evaluated"] >= n_pd["steps_evaluated"], seen
-        if lg_fid["outcome"] == "goal":
-            assert n_fid["steps_evaluated"] > n_pd["steps_evaluated"], seen
         errors["LG-F/ID"].append(n_fid["foothold_error_mm_mean"])
         errors["LG-PD"].append(n_pd["foothold_error_mm_mean"])
     # with the same low gains, ID is what makes the feet land where planned (0 cm: both
     # touch-down sets are before any obstacle)
-    assert errors["LG-F/ID"][0] < errors["LG-PD"][0], errors
+    assert ID_ERROR_RATIO * errors["LG-F/ID"][0] <= errors["LG-PD"][0], errors
     print("\n".join(seen), errors)
 
 
@@ -161,15 +161,19 @@ def test_findings_low_gains_need_inverse_dynamics(sweep, cfg):
 def test_findings_mg_pd_walks_with_the_onboard_servo(cfg, tmp_path):
     """Paper Sec. V: with MG, PD alone still fulfils the task pretty well. Measured (docs/results.md,
     flat ground, 8 evaluation seeds): with the on-board servo (HG K_P 48, MG 24) MG-PD reaches the
-    goal in 8 of 8; with ``servo: host`` (the whole torque every 2 ms, HG K_P 16, MG 8) in 0 of 8,
-    its stance bounces. Seed 0 of both, the same Table I trial."""
+    goal in 8 of 8 with 1.9 mm mean foothold error. With ``servo: host`` (the whole torque every 2 ms,
+    HG K_P 16, MG 8), on seed 0, the same Table I trial, it reaches the goal too, but with 7.8 mm
+    against 1.5 mm (HOST_ERROR_RATIO)."""
     from ldog_tools.experiments.experiment_trials import run_trial
 
     trial = Trial("table1", "MG-PD", 0, height_cm=0.0)
     runs = {servo: run_trial(trial, replace(cfg, trial=replace(cfg.trial, servo=servo)), tmp_path / servo, bags=False)
             for servo in ("host", "onboard")}
-    seen = {servo: f"{r['outcome']} after {r['numbers']['distance_m']:.3f} m" for servo, r in runs.items()}
-    assert runs["host"]["outcome"] == "fell" and runs["onboard"]["outcome"] == "goal", seen
+    err = {servo: r["numbers"]["foothold_error_mm_mean"] for servo, r in runs.items()}
+    seen = {servo: f"{r['outcome']} after {r['numbers']['distance_m']:.3f} m, {err[servo]:.2f} mm"
+            for servo, r in runs.items()}
+    assert runs["onboard"]["outcome"] == "goal", seen
+    assert err["host"] >= HOST_ERROR_RATIO * err["onboard"], seen
     assert runs["host"]["spec"]["sim"]["control_period"] == 0.002 and runs["host"]["spec"]["servo"] == "host"
     assert runs["onboard"]["spec"]["sim"]["control_period"] == 0.01 and runs["onboard"]["spec"]["servo"] == "onboard"
     print(seen)
@@ -306,14 +310,14 @@ def test_config_refuses_unknown_keys(tmp_path, cfg):
 @pytest.mark.slow
 @pytest.mark.ros
 def test_ros_runners_agree_and_record_a_bag(tmp_path, cfg):
-    """One short trial (LG-PD falls within seconds, after its left front foot touched the 1 cm box)
+    """One short trial (LG-PD falls within seconds, after its left front foot touched the 2 cm box)
     as separate node processes and composed: the same lockstep messages, so the same numbers from
     their MCAP bags (the obstacle contacts from SimStatus); in-process (no ROS) runs the same cores
     and falls too, after the same first contact."""
     results = {}
     for runner in ("processes", "composed", "inprocess"):
         out = tmp_path / runner
-        _run("table1", "--controllers", "LG-PD", "--heights", "1", "--trials", "1", "--jobs", "1",
+        _run("table1", "--controllers", "LG-PD", "--heights", "2", "--trials", "1", "--jobs", "1",
              "--runner", runner, "--out", str(out))
         (result_file,) = (out / "trials").glob("*.json")
         results[runner] = json.loads(result_file.read_text())

@@ -138,6 +138,12 @@ class MapServer(ros_util.GraphProbe):
         return response
 
 
+def _last_line(log: str) -> str:
+    """The message of a node log's last line (after the ``[level] [stamp] [node]: `` prefix)."""
+    lines = log.rstrip().splitlines()
+    return lines[-1].split("]: ", 1)[-1] if lines else ""
+
+
 @pytest.mark.slow
 def test_a_planner_without_a_height_map_asks_for_it_and_gets_it(tmp_path):
     domain = ros_util.fresh_domain_id()
@@ -147,7 +153,7 @@ def test_a_planner_without_a_height_map_asks_for_it_and_gets_it(tmp_path):
         ros_util.wait_for(lambda: server.requests >= 1, TIMEOUT, "the planner's request for the map",
                           poll=server.spin, procs=(planner,))
         # got it: from the next waiting period on it lacks only the robot state and asks no more
-        ros_util.wait_for(lambda: ros_util.log_text(planner).rstrip().endswith("still no robot state"),
+        ros_util.wait_for(lambda: _last_line(ros_util.log_text(planner)).startswith("still no robot state "),
                           TIMEOUT + 2 * WAITING_LOG_PERIOD, "the planner holding the map", poll=server.spin,
                           procs=(planner,))
     finally:
