@@ -135,7 +135,6 @@ class FootTargets:
         ``SPEED_WINDOW_TICKS`` later, and moving its anchor there in one step steps the leg's joint
         reference (measured on a log's crest: 2-3 mm, 0.04 rad at the knee; the lightly loaded foot sprang
         off and slid further down each time, every 0.1 s, until it fell off). Off: the anchor jumps."""
-        self._t_prev: float | None = None
         self.anchors = [[0.0, 0.0, 0.0] for _ in range(num_feet)]
         self.anchored = [False] * num_feet
         self._was_stance = [True] * num_feet
@@ -162,9 +161,9 @@ class FootTargets:
         measured = np.asarray(p_W_feet, dtype=float).tolist()
         t_sim = t if t_sim is None else t_sim
         speed = self._speeds(measured, t_sim)
-        max_move = (ANCHOR_MAX_SPEED * (t_sim - self._t_prev)
-                    if self.anchor_rate_limit and self._t_prev is not None and t_sim > self._t_prev else math.inf)
-        self._t_prev = t_sim
+        # the time since the last tick, from the speed window (a new run or a repeated tick starts it afresh)
+        max_move = (ANCHOR_MAX_SPEED * (t_sim - self._history[-2][0])
+                    if self.anchor_rate_limit and len(self._history) > 1 else math.inf)
         stance = target.stance.tolist()
         feet = target.p_W_feet.tolist()
         v_feet = a_feet = None
