@@ -60,3 +60,6 @@ ldog_planner:
                             # swing hull to the leg's shadow (ldog_planner/leg_clearance.py)
     leg_clearance: 0.005    # least clearance of a stance leg over terrain above its ground's plane (m)
     leg_replans: 8          # at most this many re-plans; the last plan that exists is kept
+    leg_repair: all         # all: each re-plan bars every touching step's foothold, the plan with the fewest
+                            # touching stances is kept | earliest: bars the first touching step's, the plan
+                            # touching latest is kept (with leg_replans 60: docs/method.md, not adopted)

@@ -49,7 +49,9 @@ class Footstep:
     t_touchdown: float
     start: np.ndarray
     target: np.ndarray
-    swing: PiecewisePolynomial
+    swing: PiecewisePolynomial | None
+    """The foot's spline; None only in the planner's stance layouts (``ldog_planner.plan._plan_once`` without
+    swings), never in a plan it returns."""
 
     def __post_init__(self) -> None:
         check_choice("leg", self.leg, contract.LEGS)

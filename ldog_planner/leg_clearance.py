@@ -31,12 +31,14 @@ import numpy as np
 
 from ldog_common.leg_ik import LegChain, leg_chains
 from msg_defs import contract
-from msg_defs.errors import ConfigError, check_range
+from msg_defs.errors import ConfigError, check_choice, check_range
 from msg_defs.height_map import HeightMap
 from msg_defs.params import FromParams
 
 AXIS_SAMPLES = (6, 8)
 """Points along the thigh's and the lower leg's collision cylinder axes, ends included."""
+LEG_REPAIRS = ("earliest", "all")
+"""The re-planning strategies of ``LegClearanceParams.leg_repair``."""
 DISTANCE_EPS = 1e-9
 """Hip-to-foot distances are kept this far (relative) inside the thigh/shank triangle's range."""
 
@@ -45,17 +47,21 @@ DISTANCE_EPS = 1e-9
 class LegClearanceParams(FromParams):
     """``leg_check``: keep the legs off the perceived terrain in the stances and the swings;
     ``leg_clearance``: the least clearance (m) of a stance leg (``stance_violations``);
-    ``leg_replans``: how many times a plan is re-planned without the footholds that violate it."""
+    ``leg_replans``: how many times a plan is re-planned without the footholds that violate it;
+    ``leg_repair``: which touching footholds each re-plan bars (``plan.make_plan``): ``all`` every touching
+    step's (the default), ``earliest`` the first touching step's only (measured, not adopted: docs/method.md)."""
 
     leg_check: bool = True
     leg_clearance: float = 0.005
     leg_replans: int = 8
+    leg_repair: str = "all"
 
     def __post_init__(self) -> None:
         if not isinstance(self.leg_check, bool):
             raise ConfigError(f"leg_check={self.leg_check!r} must be true or false")
         check_range("leg_clearance", self.leg_clearance, 0.0, 0.05)
-        check_range("leg_replans", self.leg_replans, 0, 100)
+        check_range("leg_replans", self.leg_replans, 0, 200)
+        check_choice("leg_repair", self.leg_repair, LEG_REPAIRS)
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,13 @@ COM by a few mm; the whole-body IK may correct for it).
 
 Legs off the terrain (``leg_check``, ``leg_clearance``): the swings fly above the legs' shadow
 (``swing``), and the finished plan's stances are checked at its own body poses
-(``leg_clearance.stance_violations``). [choice] A step whose leg touches is re-planned without
-footholds within ``footholds.FORBIDDEN_BAND`` of it along the heading (up to ``leg_replans`` times, the bars
-accumulating); a re-plan is kept only if fewer stances touch and it does not leave the joint limits
-more often (``unreachable_samples``, ``IK_SLACK_SAMPLES``), else the best plan so far stays.
+(``leg_clearance.stance_violations``). [choice] A touching step is re-planned without footholds within
+``footholds.FORBIDDEN_BAND`` of its foothold along the heading, up to ``leg_replans`` times, the bars
+accumulating: ``leg_repair: all`` (the default) bars every touching step's and keeps the plan with the
+fewest touching stances (``_repair_all``); ``earliest`` bars the earliest touching step's foothold each
+time and keeps the plan that touches latest (``_repair_earliest``; measured, not adopted). Either keeps
+only plans that do not leave the joint limits more often than the first (``unreachable_samples``,
+``IK_SLACK_SAMPLES``).
 
 Final check (``check_reach``): every stance foot within ``REACH_CHECK_FRACTION`` of the leg
 length (+ ``REACH_TOL``) of its hip-pitch joint, at the planned body pose, every
@@ -52,6 +55,7 @@ foot out of the joint limits for a tenth of a second, which the controller rides
 last trackable posture (``max_bad_target_ticks``)."""
 REACH_TOL = 0.006
 """Tolerance (m) of that check: the foothold search only estimates the body path."""
+
 
 
 @dataclass(frozen=True)
@@ -121,27 +125,77 @@ def make_plan(height_map: HeightMap, start, goal: tuple[float, float], params: P
     geometry = geometry or leg_geometry()
     feet0 = start_feet(height_map, start, geometry)
     plan = _plan_once(height_map, feet0, goal, params, planner, geometry, {})
-    best, best_bad = plan, stance_violations(plan, height_map, params.legs) if params.legs.leg_check else {}
-    bad, forbidden = best_bad, {}
-    allowed = unreachable_samples(plan) + IK_SLACK_SAMPLES if best_bad else 0
-    for _ in range(params.legs.leg_replans if best_bad else 0):
+    bad = stance_violations(plan, height_map, params.legs) if params.legs.leg_check else {}
+    if bad and params.legs.leg_replans:
+        repair = _repair_earliest if params.legs.leg_repair == "earliest" else _repair_all
+        plan = repair(lambda forbidden, swings=True: _plan_once(height_map, feet0, goal, params, planner, geometry,
+                                                                forbidden, swings),
+                      lambda p: stance_violations(p, height_map, params.legs), plan, bad, params.legs.leg_replans)
+    check_reach(plan, geometry)
+    return plan
+
+
+def _bar(forbidden: dict[int, np.ndarray], k: int, xy: np.ndarray) -> dict[int, np.ndarray]:
+    """``forbidden`` with one more barred foothold ``xy`` for step ``k`` (a new mapping)."""
+    return {**forbidden, k: np.vstack([forbidden[k], xy]) if k in forbidden else xy[None]}
+
+
+def _repair_all(replan, violations, plan: WalkPlan, bad: dict[int, np.ndarray], rounds: int) -> WalkPlan:
+    """``leg_repair: all``: each re-plan bars the footholds of every touching step of the last plan;
+    [choice] a re-plan is kept only if fewer of its stances touch and its feet leave the legs' joint
+    limits at most IK_SLACK_SAMPLES more often than the first plan's (a foothold pushed far from the
+    body otherwise squats the body until a swing over a barrier leaves them)."""
+    best, best_bad, forbidden = plan, bad, {}
+    allowed = unreachable_samples(plan) + IK_SLACK_SAMPLES
+    for _ in range(rounds):
         for k, xy in bad.items():
-            forbidden[k] = np.vstack([forbidden[k], xy]) if k in forbidden else xy[None]
+            forbidden = _bar(forbidden, k, xy)
         try:
-            plan = _plan_once(height_map, feet0, goal, params, planner, geometry, forbidden)
+            plan = replan(forbidden)
         except PlanningError:
             break  # no plan without those footholds: keep the best one so far
-        bad = stance_violations(plan, height_map, params.legs)
-        # [choice] a re-plan is kept only if fewer of its stances touch and its feet leave the legs' joint
-        # limits at most IK_SLACK_SAMPLES more often than the first plan's: a foothold pushed far from the
-        # body otherwise squats the body until a swing (over a barrier) leaves them
+        bad = violations(plan)
         if len(bad) < len(best_bad) and unreachable_samples(plan) <= allowed:
             best, best_bad = plan, bad
         if not bad:
             break
-    plan = best
-    check_reach(plan, geometry)
-    return plan
+    return best
+
+
+def touch_times(plan: WalkPlan, bad: dict[int, np.ndarray]) -> tuple[float, ...]:
+    """Touch-down times of the touching steps ``bad``, in order, then +inf: of two plans the one whose
+    tuple is larger (lexicographically) touches later (none touching: ``(inf,)``, the largest)."""
+    return (*sorted(plan.steps[k].t_touchdown for k in bad), np.inf)
+
+
+def _repair_earliest(replan, violations, plan: WalkPlan, bad: dict[int, np.ndarray], rounds: int) -> WalkPlan:
+    """``leg_repair: earliest``: each re-plan bars one more foothold, the earliest touching step's of the
+    last plan, keeping the bars before. The foothold search is sequential,
+    so the steps before it stay as they were and the walk is repaired in the order the robot meets it. A
+    step for which no plan exists with one more bar is left as it is (its bars stay) and the next touching
+    step is repaired. [choice] The plan kept is the one whose touching stances come latest
+    (``touch_times``) among those that leave the joint limits at most IK_SLACK_SAMPLES more often than
+    the first plan: the robot walks farthest before a leg meets the terrain."""
+    best, best_key, forbidden, given_up = plan, touch_times(plan, bad), {}, set()
+    allowed = unreachable_samples(plan) + IK_SLACK_SAMPLES
+    for _ in range(rounds):
+        todo = [k for k in sorted(bad) if k not in given_up]
+        if not todo:
+            break
+        k = todo[0]
+        barred = _bar(forbidden, k, bad[k])
+        try:
+            layout = replan(barred, swings=False)  # the stance check needs no swings: they follow if it is kept
+        except PlanningError:
+            given_up.add(k)
+            continue
+        forbidden, bad = barred, violations(layout)
+        key = touch_times(layout, bad)
+        if key > best_key:
+            plan = replan(barred)
+            if unreachable_samples(plan) <= allowed:
+                best, best_key = plan, key
+    return best
 
 
 def unreachable_samples(plan: WalkPlan) -> int:
@@ -177,8 +231,9 @@ def leg_postures(body: BodyPlan, heading: float, geometry: LegGeometry, leg: int
 
 
 def _plan_once(height_map: HeightMap, feet0: np.ndarray, goal, params: PlannerParams, planner: str,
-               geometry: LegGeometry, forbidden: dict[int, np.ndarray]) -> WalkPlan:
-    """One pass of ``make_plan``: footholds (without the ``forbidden`` ones), COG, body and swings."""
+               geometry: LegGeometry, forbidden: dict[int, np.ndarray], swings: bool = True) -> WalkPlan:
+    """One pass of ``make_plan``: footholds (without the ``forbidden`` ones), COG, body and swings (without
+    ``swings``: every step's ``swing`` is None, a layout for the stance checks only)."""
     fplan = plan_footholds(height_map, feet0, goal, geometry, params.footholds, body=params.body,
                            margin=params.cog.margin, forbidden=forbidden)
     cplan = plan_cog(fplan, params.cog, geometry, planner)
@@ -188,10 +243,12 @@ def _plan_once(height_map: HeightMap, feet0: np.ndarray, goal, params: PlannerPa
     steps = []
     for k, leg in enumerate(fplan.legs):
         t0, t1 = (float(x) for x in cplan.swing_times[k])
-        postures = (leg_postures(body, fplan.heading, geometry, int(leg), (t0, t1), (states[k, leg], fplan.targets[k]))
-                    if params.legs.leg_check else None)
-        traj = swing_trajectory(height_map, states[k, leg], fplan.targets[k], t0, t1, params.swing,
-                                geometry.foot_radius, postures)
+        traj = None
+        if swings:
+            postures = (leg_postures(body, fplan.heading, geometry, int(leg), (t0, t1),
+                                     (states[k, leg], fplan.targets[k])) if params.legs.leg_check else None)
+            traj = swing_trajectory(height_map, states[k, leg], fplan.targets[k], t0, t1, params.swing,
+                                    geometry.foot_radius, postures)
         steps.append(Footstep(contract.LEGS[leg], t0, t1, states[k, leg], fplan.targets[k], traj))
     return WalkPlan(planner, contract.LEGS, fplan.initial, steps, body.cog, cplan.dco, cplan.si, cplan.so,
                     params.to_dict(), body.cog.end, fplan.heading, geometry.com_B, body.attitude)

@@ -11,8 +11,15 @@ from ldog_common.robot_model import load_robot, urdf_path
 from ldog_common.terrain import course_height_map
 from ldog_planner.body_pose import BodyPlan
 from ldog_planner.kinematics import leg_geometry
-from ldog_planner.leg_clearance import LegClearanceParams, clearances, leg_points, leg_shapes, stance_violations
-from ldog_planner.plan import PlannerParams, leg_postures, make_plan
+from ldog_planner.leg_clearance import (
+    LEG_REPAIRS,
+    LegClearanceParams,
+    clearances,
+    leg_points,
+    leg_shapes,
+    stance_violations,
+)
+from ldog_planner.plan import PlannerParams, leg_postures, make_plan, touch_times
 from ldog_planner.swing import swing_trajectory
 from ldog_sim.conversions import pin_to_bullet
 from msg_defs import contract
@@ -141,6 +148,8 @@ def test_validation_names_the_value():
         LegClearanceParams(leg_check="yes")
     with pytest.raises(ConfigError, match="leg_replans"):
         LegClearanceParams(leg_replans=-1)
+    with pytest.raises(ConfigError, match="leg_repair"):
+        LegClearanceParams(leg_repair="latest")
 
 
 END_COLUMN = 0.02
@@ -198,12 +207,53 @@ def test_flat_plans_do_not_change():
         np.testing.assert_array_equal(a.swing.evaluate(ts), b.swing.evaluate(ts))
 
 
-def test_replanning_removes_stances_on_a_step_edge():
+@pytest.mark.parametrize("repair", LEG_REPAIRS)
+def test_replanning_removes_stances_on_a_step_edge(repair):
     """The `steps` course: the first plan stands legs against the steps' edges; the re-plans leave fewer."""
     hm = course_height_map("steps")
-    params = PlannerParams()
+    params = _plain(PlannerParams(), leg_repair=repair)
     once = make_plan(hm, (0.0, 0.0, 0.0), (1.7, 0.0), _plain(params, leg_replans=0))
     final = make_plan(hm, (0.0, 0.0, 0.0), (1.7, 0.0), params)
     before, after = stance_violations(once, hm, params.legs), stance_violations(final, hm, params.legs)
     assert len(before) >= 3, before
     assert len(after) < len(before), (before, after)
+
+
+def test_touch_times_order_plans_by_when_a_leg_first_touches():
+    """Of two plans, the one whose touching stances begin later (compared in time order) is the larger;
+    a plan that touches nowhere is larger than any that does."""
+    plan = make_plan(course_height_map("flat"), (0.0, 0.0, 0.0), (0.4, 0.0), PlannerParams())
+    downs = [s.t_touchdown for s in plan.steps]
+    xy = np.zeros(2)
+    early, late = {0: xy}, {3: xy}
+    assert touch_times(plan, late) > touch_times(plan, early)
+    assert touch_times(plan, {}) > touch_times(plan, late) == (downs[3], np.inf)
+    assert touch_times(plan, {0: xy, 5: xy}) > touch_times(plan, {0: xy, 4: xy})
+    assert touch_times(plan, {0: xy}) > touch_times(plan, {0: xy, 4: xy})  # fewer after the same first
+
+
+EARLIEST_ROUNDS = 60
+"""The re-plans ``leg_repair: earliest`` was measured with (docs/method.md)."""
+
+
+EARLIEST_ROUNDS = 60
+"""The re-plans ``leg_repair: earliest`` was measured with (docs/method.md)."""
+
+
+def test_earliest_repair_keeps_the_walk_before_the_first_touching_stance_and_touches_later():
+    """`barrier` from the origin: the first plan puts legs into the barrier. The earliest-first repair only
+    ever bars footholds of the first touching step and after it, so every foothold before it is the first
+    plan's (the search is sequential), and the plan kept touches later than the first plan and than the
+    default ``all``'s (measured with 60 rounds: the first touching stance at 27.3 s instead of 19.0 s)."""
+    hm = course_height_map("barrier")
+    params = _plain(PlannerParams(), leg_repair="earliest", leg_replans=EARLIEST_ROUNDS)
+    once = make_plan(hm, (0.0, 0.0, 0.0), (1.2, 0.0), _plain(params, leg_replans=0))
+    final = make_plan(hm, (0.0, 0.0, 0.0), (1.2, 0.0), params)
+    other = make_plan(hm, (0.0, 0.0, 0.0), (1.2, 0.0), PlannerParams())
+    before, after = stance_violations(once, hm, params.legs), stance_violations(final, hm, params.legs)
+    first = min(before)
+    for a, b in zip(once.steps[:first], final.steps[:first], strict=True):
+        assert a.leg == b.leg
+        np.testing.assert_array_equal(a.target, b.target)
+    assert touch_times(final, after) > touch_times(once, before)
+    assert touch_times(final, after) > touch_times(other, stance_violations(other, hm, params.legs))
