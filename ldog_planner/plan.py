@@ -57,7 +57,6 @@ REACH_TOL = 0.006
 """Tolerance (m) of that check: the foothold search only estimates the body path."""
 
 
-
 @dataclass(frozen=True)
 class PlannerParams:  # the fields in the order of PARTS
     """All planner parameters; ``from_params`` reads the flat ``ldog_planner`` ROS mapping."""
@@ -170,12 +169,12 @@ def touch_times(plan: WalkPlan, bad: dict[int, np.ndarray]) -> tuple[float, ...]
 
 def _repair_earliest(replan, violations, plan: WalkPlan, bad: dict[int, np.ndarray], rounds: int) -> WalkPlan:
     """``leg_repair: earliest``: each re-plan bars one more foothold, the earliest touching step's of the
-    last plan, keeping the bars before. The foothold search is sequential,
-    so the steps before it stay as they were and the walk is repaired in the order the robot meets it. A
-    step for which no plan exists with one more bar is left as it is (its bars stay) and the next touching
-    step is repaired. [choice] The plan kept is the one whose touching stances come latest
-    (``touch_times``) among those that leave the joint limits at most IK_SLACK_SAMPLES more often than
-    the first plan: the robot walks farthest before a leg meets the terrain."""
+    last plan, keeping the bars before. The foothold search is sequential, so the steps before it stay as
+    they were and the walk is repaired in the order the robot meets it. A step for which no plan exists
+    with one more bar is left as it is (its bars stay) and the next touching step is repaired. [choice]
+    The plan kept is the one whose touching stances come latest (``touch_times``) among those that leave
+    the joint limits at most IK_SLACK_SAMPLES more often than the first plan: the robot walks farthest
+    before a leg meets the terrain."""
     best, best_key, forbidden, given_up = plan, touch_times(plan, bad), {}, set()
     allowed = unreachable_samples(plan) + IK_SLACK_SAMPLES
     for _ in range(rounds):

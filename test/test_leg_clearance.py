@@ -236,10 +236,6 @@ EARLIEST_ROUNDS = 60
 """The re-plans ``leg_repair: earliest`` was measured with (docs/method.md)."""
 
 
-EARLIEST_ROUNDS = 60
-"""The re-plans ``leg_repair: earliest`` was measured with (docs/method.md)."""
-
-
 def test_earliest_repair_keeps_the_walk_before_the_first_touching_stance_and_touches_later():
     """`barrier` from the origin: the first plan puts legs into the barrier. The earliest-first repair only
     ever bars footholds of the first touching step and after it, so every foothold before it is the first
