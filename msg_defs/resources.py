@@ -34,8 +34,8 @@ def urdf_path() -> Path:
 
 
 def config_path(name: str) -> Path:
-    """Path of ``config/<name>`` (``name`` with or without ``.yaml``)."""
-    file = name if name.endswith(".yaml") else f"{name}.yaml"
+    """Path of ``config/<name>`` (``name`` without a suffix means ``<name>.yaml``)."""
+    file = name if Path(name).suffix else f"{name}.yaml"
     return package_root() / "config" / file
 
 

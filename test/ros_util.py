@@ -8,18 +8,28 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ldog_tools.bringup.processes import GRACE_SECONDS, MAX_DOMAIN_ID, VENV_BIN, NodeProcess, ros_env
+from ldog_tools.bringup.processes import GRACE_SECONDS, MAX_DOMAIN_ID, VENV_BIN, NodeProcess, ros_env, udp_localhost_env
 from ldog_tools.recording.bag import BagError, BagReader
 
 _domain_counter = itertools.count()
 LOG_TAIL_CHARS = 3000
 __all__ = ["GRACE_SECONDS", "VENV_BIN", "flushed", "flushed_count", "fresh_domain_id", "log_text", "ros_env", "start",
-           "stop", "wait_for"]
+           "stop", "use_udp_localhost", "wait_for"]
 
 
 def fresh_domain_id() -> int:
     """A ROS_DOMAIN_ID not used by another test of this pytest run (or, likely, process)."""
     return 1 + (os.getpid() * 7 + next(_domain_counter)) % (MAX_DOMAIN_ID - 1)
+
+
+def use_udp_localhost(monkeypatch) -> None:
+    """This test's probes and node processes talk UDP over loopback, without shared memory.
+
+    A SIGKILLed Fast DDS participant leaves shared-memory state in /dev/shm; a process restarted
+    beside it was seen in CI to never receive the sim's height map (eProsima/Fast-DDS#5053).
+    """
+    for key, value in udp_localhost_env().items():
+        monkeypatch.setenv(key, value)
 
 
 def start(argv: list[str], domain_id: int, log_dir: Path, name: str) -> NodeProcess:

@@ -9,6 +9,8 @@ new plan's start) and keep sending finite torques within the effort limit.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 import ros_util
@@ -25,9 +27,24 @@ WALKING_PLAN_TIME = 1.0
 HELD_PLAN_TIME = 1.0
 """Plan time the controller must track on its own while the planner is dead (s)."""
 AFTER_REPLAN_TICKS = 250
-FASTDDS_TRANSPORTS_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
-UDP_ONLY = "UDPv4"
 """Ticks of the new plan watched after the switch."""
+PROFILE_MESSAGES = 500
+"""Messages another process publishes in the UDP profile's check."""
+PROFILE_TIMEOUT = 30.0
+PUBLISHER = """
+import sys, time
+import rclpy
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node("udp_profile_publisher")
+pub = node.create_publisher(String, "/udp_profile_check", 10)
+while pub.get_subscription_count() == 0:
+    rclpy.spin_once(node, timeout_sec=0.05)
+for _ in range(int(sys.argv[1])):
+    pub.publish(String(data="x" * 100))
+    time.sleep(0.002)
+time.sleep(1.0)
+"""
 
 
 def _udp_counters() -> dict[str, int]:
@@ -43,12 +60,34 @@ def _planner(domain: int, log_dir, name: str) -> ros_util.NodeProcess:
     return ros_util.start(["ldog_planner", "--ros-args", "-p", f"goal_x:={GOAL_X}"], domain, log_dir, name)
 
 
+def test_udp_localhost_profile_carries_the_data_over_udp(tmp_path, monkeypatch):
+    """Under ``use_udp_localhost`` the messages of another process arrive as UDP datagrams: the
+    kernel's UDP counter rises by at least one per message (over shared memory it rises by the
+    discovery traffic only)."""
+    from std_msgs.msg import String
+
+    ros_util.use_udp_localhost(monkeypatch)
+    domain = ros_util.fresh_domain_id()
+    probe = ros_util.GraphProbe(domain)
+    got: list[int] = []
+    probe.subscribe(String, "/udp_profile_check", 10, lambda _msg: got.append(1))
+    udp_before = _udp_counters()
+    pub = ros_util.start([sys.executable, "-c", PUBLISHER, str(PROFILE_MESSAGES)], domain, tmp_path, "publisher")
+    try:
+        ros_util.wait_for(lambda: pub.poll() is not None, PROFILE_TIMEOUT, "the publisher to finish",
+                          poll=probe.spin)
+        for _ in range(20):
+            probe.spin()
+        datagrams = _udp_counters().get("InDatagrams", 0) - udp_before.get("InDatagrams", 0)
+    finally:
+        ros_util.stop(pub)
+        probe.close()
+    assert len(got) >= PROFILE_MESSAGES // 2, f"received {len(got)} of {PROFILE_MESSAGES}:\n{pub.log()}"
+    assert datagrams >= len(got), f"{datagrams} UDP datagrams for {len(got)} messages"
+
+
 def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path, monkeypatch):
-    # Fast DDS's shared-memory transport can leave a SIGKILLed participant's port state behind,
-    # and a restarted process then never hears the others (eProsima/Fast-DDS#5053, #2811): seen
-    # once in CI, the restarted planner silent for 120 s. Every participant here (the probe and
-    # the node processes, which inherit this environment) talks UDP over loopback instead.
-    monkeypatch.setenv(FASTDDS_TRANSPORTS_ENV, UDP_ONLY)
+    ros_util.use_udp_localhost(monkeypatch)
     domain = ros_util.fresh_domain_id()
     probe = LoopProbe(domain)
     diag = probe.ctrl_diag

@@ -28,7 +28,6 @@ import pytest
 import ros_util
 from ldog_msgs.msg import SimStatus
 from rclpy.serialization import deserialize_message
-from test_reliability_planner import FASTDDS_TRANSPORTS_ENV, UDP_ONLY
 
 from ldog_tools.faults.fault_report import record_row
 from ldog_tools.recording.bag import BagReader
@@ -86,9 +85,8 @@ def _replay(bag: Path, domain: int) -> subprocess.CompletedProcess:
 
 def test_killed_and_full_disk_recorders_keep_an_unbroken_prefix(tmp_path, monkeypatch):
     # A SIGKILLed Fast DDS participant can disturb the others' shared-memory transport
-    # (eProsima/Fast-DDS#5469; seen once in CI: the full-disk recorder's bag had no robot state at
-    # all). Every participant here talks UDP over loopback instead.
-    monkeypatch.setenv(FASTDDS_TRANSPORTS_ENV, UDP_ONLY)
+    # (eProsima/Fast-DDS#5469; seen once in CI: the full-disk recorder's bag had no robot state at all).
+    ros_util.use_udp_localhost(monkeypatch)
     domain = ros_util.fresh_domain_id()
     bags = {name: tmp_path / name for name in ("reference", "killed", "full")}
     rec_ref = ros_util.start(["ldog_record", *_recorder_argv(bags["reference"])], domain, tmp_path, "rec_ref")
@@ -152,7 +150,7 @@ AFTER_PAUSE_TICKS = 200
 def test_paused_recorder_loses_no_state(tmp_path, monkeypatch):
     """A recorder the host deschedules (SIGSTOP) for PAUSE_TICKS still gets every robot state
     (a CI run lost 70 states in a row while the publishers kept only 10)."""
-    monkeypatch.setenv(FASTDDS_TRANSPORTS_ENV, UDP_ONLY)
+    ros_util.use_udp_localhost(monkeypatch)
     assert contract.SENSOR_QOS_DEPTH < PAUSE_TICKS < contract.STREAM_PUBLISHER_DEPTH
     domain = ros_util.fresh_domain_id()
     bag_dir = tmp_path / "paused"

@@ -9,10 +9,25 @@ import subprocess
 import sys
 from pathlib import Path
 
+from msg_defs.resources import config_path
+
 VENV_BIN = Path(sys.executable).parent
 MAX_DOMAIN_ID = 101
 """Highest ROS_DOMAIN_ID whose DDS ports fit the default Linux port range."""
 GRACE_SECONDS = 5.0
+UDP_LOCALHOST_PROFILE = "fastdds_udp_localhost.xml"
+"""The Fast DDS profile in ``config/`` that keeps every participant on UDP over 127.0.0.1."""
+
+
+def udp_localhost_env() -> dict[str, str]:
+    """Environment under which Fast DDS talks UDP over loopback only, without shared memory.
+
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` makes rmw_fastrtps add its own shared-memory and UDP
+    transports whatever a profile or ``FASTDDS_BUILTIN_TRANSPORTS`` says; ``SYSTEM_DEFAULT`` leaves
+    the transports to the profile, which also keeps discovery on this host.
+    """
+    return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
+            "FASTRTPS_DEFAULT_PROFILES_FILE": str(config_path(UDP_LOCALHOST_PROFILE))}
 
 
 def private_domain_id(rng: random.Random | None = None) -> int:
