@@ -21,7 +21,8 @@ ldog_sim:
     obstacle_y: 0.06
     obstacle_reveal_distance: 0.0 # m; > 0: the obstacle enters the world when a robot link first comes this
                               # close to its footprint up to 10 cm (SimConfig; 0 = there from the start)
-    foot_friction: 0.8
+    foot_friction: 0.8        # friction coefficient of a foot on the terrain and the obstacles
+    leg_friction: 0.4         # the same for the trunk, thighs and lower legs (an assumption: docs/method.md)
     contact_model: rigid      # rigid (Bullet's default) | compliant (spring-damper feet, below)
     contact_stiffness: 26000.0 # N/m, compliant only: Hertz stiffness of a 1 cm rubber sphere at a quarter of the weight
     contact_damping: 58.0     # N s/m, compliant only: restitution 0.5 against a quarter of the robot's mass

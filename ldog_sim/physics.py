@@ -37,6 +37,10 @@ from msg_defs.servo_command import ServoCommand
 TERRAIN_COLOR = (0.55, 0.5, 0.45, 1.0)
 OBSTACLE_COLOR = (0.85, 0.2, 0.2, 1.0)
 FLOOR_HALF_THICKNESS = 0.05
+SURFACE_FRICTION = 1.0
+"""Lateral friction of the terrain and the obstacles. Bullet's coefficient for a pair of bodies is the
+product of theirs, so with 1 here a robot link's own coefficient (``foot_friction``, ``leg_friction``)
+is the pair's."""
 RESET_CLEARANCE = 0.0005
 """Gap between the feet and the terrain at reset (m), so nothing starts interpenetrating."""
 ZERO_JOINTS = np.zeros(contract.NUM_JOINTS)
@@ -212,7 +216,7 @@ class LittleDogSim:
         self._load_robot()
 
     def _set_surface(self, body: int) -> None:
-        self._pb(pb.changeDynamics, body, -1, lateralFriction=self.config.foot_friction, restitution=0.0)
+        self._pb(pb.changeDynamics, body, -1, lateralFriction=SURFACE_FRICTION, restitution=0.0)
 
     def _add_obstacles(self) -> None:
         for box in self.course.obstacle_boxes:
@@ -257,9 +261,9 @@ class LittleDogSim:
         self.r_B_com = np.asarray(self._pb(pb.getDynamicsInfo, self.body, -1)[3])
         self.effort_limit = self.robot.effort_limit.copy()
         self._effort_limits = self.effort_limit.tolist()
-        for link in [-1, *range(self._pb(pb.getNumJoints, self.body))]:
+        for link in [-1, *range(self._pb(pb.getNumJoints, self.body))]:  # the feet get foot_friction below
             self._pb(pb.changeDynamics, self.body, link, linearDamping=0.0, angularDamping=0.0,
-                     jointDamping=c.joint_damping)
+                     jointDamping=c.joint_damping, lateralFriction=c.leg_friction)
         for link in self.foot_links:
             self._pb(pb.changeDynamics, self.body, link, lateralFriction=c.foot_friction, restitution=0.0)
             if c.contact_model == "compliant":

@@ -28,6 +28,7 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "start_y": (-10.0, 10.0, False),
     "start_yaw": (-math.pi, math.pi, False),
     "foot_friction": (0.0, 5.0, False),
+    "leg_friction": (0.0, 5.0, False),
     "contact_stiffness": (0.0, 1e7, True),
     "contact_damping": (0.0, 1e5, False),
     "joint_damping": (0.0, 1.0, False),
@@ -93,6 +94,7 @@ class SimConfig:
     obstacle_y: float = 0.06
     obstacle_reveal_distance: float = 0.0
     foot_friction: float = 0.8
+    leg_friction: float = 0.4
     contact_model: str = "rigid"
     contact_stiffness: float = 2.6e4
     contact_damping: float = 58.0

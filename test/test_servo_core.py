@@ -167,6 +167,22 @@ MAIN_BEFORE_THE_SERVO = {"outcome": "fell", "ticks": 2579, "distance_m": 0.09718
 (``ldog_experiment table1 --heights 0 --controllers HG-PD --seeds 105``)."""
 
 
+URDF_DEFAULT_FRICTION = 0.5
+"""Lateral friction PyBullet gives a URDF link without its own: the trunk's and legs' at that commit."""
+
+
+def _friction_as_then(spec_of):
+    """``trial_spec`` with the friction of that commit: the terrain then had the feet's coefficient f too,
+    and Bullet multiplies the two (a foot's pair f², a leg's 0.5 f); with the terrain's at 1 the same
+    pairs are foot_friction f² and leg_friction 0.5 f."""
+    def spec(trial, cfg):
+        out = spec_of(trial, cfg)
+        f = out["sim"]["foot_friction"]
+        out["sim"] = {**out["sim"], "foot_friction": f * f, "leg_friction": URDF_DEFAULT_FRICTION * f}
+        return out
+    return spec
+
+
 ROBUSTNESS_OFF = {"follow_foot_down": False, "anchor_follow_down": False, "touchdown_wait": False,
                   "stumble_reflex": False, "anchor_rate_limit": False}
 """The controller features added after that commit, switched off (config/controller.yaml)."""
@@ -177,11 +193,13 @@ def test_servo_host_walks_a_table1_trial_as_main_did_before_the_servo(tmp_path, 
     from dataclasses import replace
 
     from ldog_tools.bringup import batch
+    from ldog_tools.experiments import experiment_trials
     from ldog_tools.experiments.experiment_config import ExperimentConfig
     from ldog_tools.experiments.experiment_trials import Trial, run_trial
 
     defaults = batch.default_controller_params
     monkeypatch.setattr(batch, "default_controller_params", lambda: defaults() | ROBUSTNESS_OFF)
+    monkeypatch.setattr(experiment_trials, "trial_spec", _friction_as_then(experiment_trials.trial_spec))
 
     cfg = ExperimentConfig.load()
     cfg = replace(cfg, trial=replace(cfg.trial, servo="host"))

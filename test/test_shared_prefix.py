@@ -24,7 +24,8 @@ from ldog_tools.experiments.shared_prefix import group_key, run_trial_group, sha
 from msg_defs.errors import SimulationError
 
 CONTROLLER = "MG-PD"
-"""Seed 0: reaches the goal over the 1 cm box and falls over the 3 and 5 cm boxes, at different ticks."""
+GROUP_HEIGHTS = (1.0, 5.0, 7.0)
+"""cm: seed 0 reaches the goal over the 1 cm box and falls over the 5 and 7 cm boxes, at different ticks."""
 TIME_LIMIT = 2.7
 """s of sim time: past the first contact with the 5 cm box (2.48 s) in seed 0."""
 REVEAL_DISTANCE = 0.03
@@ -115,7 +116,7 @@ def test_a_group_gives_each_trial_the_result_it_has_alone(tmp_path, fall_height)
     cfg = ExperimentConfig.load()
     if fall_height is not None:
         cfg = replace(cfg, sim=cfg.sim.with_params({"fall_height": fall_height}))
-    group = [Trial("table1", CONTROLLER, 0, height_cm=h) for h in (1.0, 3.0, 5.0)]
+    group = [Trial("table1", CONTROLLER, 0, height_cm=h) for h in GROUP_HEIGHTS]
     shared = run_trial_group(group, cfg, tmp_path / "group", bags=True)
     for trial in group:
         alone = run_trial(trial, cfg, tmp_path / "alone", bags=True)

@@ -47,6 +47,28 @@ def test_stands_five_seconds_and_feet_carry_the_weight():
     np.testing.assert_allclose(states[-1].imu_accel, [0, 0, GRAVITY], atol=0.05)
 
 
+SLIDE_FRICTION = 0.3
+"""foot_friction of the sliding test: low enough that the pushed robot slides before it tips."""
+SLIDE_SECONDS = 1.5
+
+
+def _speed_under_push(fraction: float) -> float:
+    """Mean forward speed (m/s) over the last third of SLIDE_SECONDS of the standing robot pushed forward
+    at its trunk every physics step by ``fraction`` of mu m g (mu = SLIDE_FRICTION)."""
+    config = SimConfig(control_period=0.001, physics_period=0.001, servo_period=0.001, foot_friction=SLIDE_FRICTION)
+    with LittleDogSim(config) as sim:
+        push = np.array([fraction * SLIDE_FRICTION * sim.robot.total_mass * GRAVITY, 0.0, 0.0])
+        states = _hold(sim, SLIDE_SECONDS, push=push)
+    return float(np.mean([s.truth_v[0] for s in states[-len(states) // 3:]]))
+
+
+def test_a_push_slides_the_robot_at_its_feet_friction_coefficient():
+    """Coulomb: pushed at 0.8 of mu m g the standing robot stays, at 1.25 of it its feet slide, with mu the
+    configured foot_friction (Bullet multiplies the two bodies' coefficients: the terrain's is 1)."""
+    assert abs(_speed_under_push(0.8)) < 0.002
+    assert _speed_under_push(1.25) > 0.1
+
+
 def test_friction_forces_balance_a_steady_push():
     """Newton: at rest, the feet's forces sum to minus (push + gravity)."""
     push = np.array([1.0, -0.7, 0.0])
