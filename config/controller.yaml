@@ -85,6 +85,10 @@ ldog_controller:
     # after a slip the leg's reference catches up over several ticks instead of in one step
     # (ldog_control/foot_targets.py). false: the anchor jumps to the foot once it reads as still.
     anchor_rate_limit: true
+    # A descending swing foot measured 1.5 cm (BLOCKED_GAP) above its target is held up by its lower leg
+    # (on a box's edge): its target stops descending there, as for a foot that touched down early
+    # (ldog_control/foot_targets.py). false: the swing goes on down to the planned foothold.
+    blocked_touchdown: true
     # Late touch-down (ldog_control/touchdown.py, docs/method.md): a planned stance foot still
     # unloaded touchdown_grace_time (s) after its planned touch-down is left out of the contact
     # set and searches down at touchdown_search_speed (m/s, at most touchdown_max_depth m below

@@ -87,7 +87,8 @@ class WholeBodyController:
         self.feet = FootTargets(len(robot.foot_frames), stumble=config.stumble_reflex,
                                 follow_down=config.follow_foot_down,
                                 anchor_follow_down=config.anchor_follow_down,
-                                anchor_rate_limit=config.anchor_rate_limit)
+                                anchor_rate_limit=config.anchor_rate_limit,
+                                blocked_touchdown=config.blocked_touchdown)
         self.heading = HeadingBlend(config.heading_blend_time)
         self.touchdown = TouchdownWait(config.touchdown, len(robot.foot_frames))
         self._clock_started = False

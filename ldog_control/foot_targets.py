@@ -31,6 +31,13 @@ keep that consistent with a robot whose feet do not land exactly on the plan:
   the box and slid off its edge.) A foot pressed against a box's side (mostly horizontal
   force) or hit while not descending follows its plan as before; ``early_touchdown=False``
   restores the old behaviour.
+- **Blocked descent** [choice]: a descending swing foot measured more than ``BLOCKED_GAP``
+  above its target is held up by its leg: no foot force, but its lower leg rests on something
+  the map does not show. It is treated as an early touch-down at the foot's height. (Without it,
+  LG-F/ID stepping over a 5-6 cm box: the front lower leg, a 1.2 cm cylinder leaning back from
+  the foot, landed on the box's top 3-4 cm behind the foot; the target went on down to the ground,
+  the leg pressed the body up and rolled it 0.09 rad in 40 ms, and the diagonal feet lifted off.)
+  ``blocked_touchdown=False`` restores the old behaviour.
 - **Stumble reflex** [choice]: a swing foot pushed back against its direction of travel, more
   horizontally than vertically (``STUMBLE_FORCE``), has struck the side of something the map does
   not show. It is lifted ``STUMBLE_LIFT`` higher while held ``STUMBLE_RETRACT`` back, carried forward
@@ -75,6 +82,10 @@ ANCHOR_DROP = 0.002
 Well above the height jitter of a foot standing still (joint-angle noise 0.0005 rad over the ~0.2 m leg
 is 0.1 mm; a compliant contact sinks 0.26 mm) and a fifth of the foot radius (1.03 cm): a foot rolling
 off a box's edge drops past it before its centre is over the edge."""
+BLOCKED_GAP = 0.015
+"""m: a descending swing foot this far above its target is blocked (``blocked_touchdown``). A free swing
+lags its target by at most 11.6 mm while it descends (flat ground, all twelve controllers, on-board servo,
+docs/method.md "Robustness"); the gap adds 3.4 mm to that and is a little above the foot's radius (1.03 cm)."""
 ANCHOR_MAX_SPEED = 0.02
 """A loaded stance foot re-anchors only while it moves slower than this (m/s)."""
 SPEED_WINDOW_TICKS = 10
@@ -119,8 +130,9 @@ class FootTargets:
 
     def __init__(self, num_feet: int, early_touchdown: bool = True, stumble: bool = False,
                  follow_down: bool = True, anchor_follow_down: bool = True,
-                 anchor_rate_limit: bool = True) -> None:
+                 anchor_rate_limit: bool = True, blocked_touchdown: bool = True) -> None:
         self.early_touchdown = early_touchdown
+        self.blocked_touchdown = blocked_touchdown
         self.stumble = stumble
         self.follow_down = follow_down
         self.anchor_follow_down = anchor_follow_down
@@ -206,8 +218,9 @@ class FootTargets:
                         self._reflex(i, t_sim, feet, v_feet, a_feet)
                 if self.early_touchdown:
                     vz = target.v_W_feet[i, 2] if v_feet is None else v_feet[i, 2]
-                    if self._touch_z[i] is None and vz < 0.0 and _supports(f):
-                        self._touch_z[i] = p[2]  # an early touch-down on its way down
+                    if self._touch_z[i] is None and vz < 0.0 and (
+                            _supports(f) or (self.blocked_touchdown and feet[i][2] < p[2] - BLOCKED_GAP)):
+                        self._touch_z[i] = p[2]  # an early touch-down on its way down, on the foot or its leg
                     if self._touch_z[i] is not None and feet[i][2] < self._touch_z[i]:
                         if v_feet is None:
                             v_feet, a_feet = target.v_W_feet.copy(), target.a_W_feet.copy()

@@ -241,6 +241,36 @@ def test_early_touch_down_can_be_switched_off():
     assert out.p_W_feet[0, 2] == pytest.approx(box_top - 0.008)
 
 
+@pytest.mark.parametrize("blocked", [True, False])
+def test_a_swing_foot_held_up_by_its_leg_stops_descending_where_it_hangs(blocked):
+    """A descending swing foot with no force on it that stays put while its target goes on down
+    (its lower leg rests on a box's edge) is held where it hangs once the target is BLOCKED_GAP
+    below it, and its stance keeps that height (unblocked, the unloaded stance foot is sent down to its
+    planned foothold); a smaller lag is a free swing's and is followed;
+    ``blocked_touchdown=False`` follows the plan down."""
+    from ldog_control.foot_targets import BLOCKED_GAP
+
+    ft = FootTargets(4, blocked_touchdown=blocked)
+    window = lambda i, t: (0.0, 10.0)  # noqa: E731  (no lift-off offset to blend)
+    ft.adapt(_target(-DT, [1, 1, 1, 1]), PLANNED, _forces(), -DT, window)
+    hang = PLANNED[0, 2] + 0.05
+    feet = PLANNED.copy()
+    feet[0, 2] = hang
+    free = _forces((False, True, True, True))
+    drop = 0.004  # m per tick the target descends
+    for k in range(8):
+        z = hang - drop * k
+        out = ft.adapt(_descending_swing(k * DT, z), feet, free, k * DT, window)
+        if hang - z <= BLOCKED_GAP or not blocked:
+            assert out.p_W_feet[0, 2] == pytest.approx(z) and out.v_W_feet[0, 2] == -0.3
+        else:
+            assert out.p_W_feet[0, 2] == pytest.approx(hang)
+            assert out.v_W_feet[0, 2] == 0.0 and out.a_W_feet[0, 2] == 0.0
+    assert hang - z > BLOCKED_GAP  # the loop reached a blocked lag
+    stance = ft.adapt(_target(8 * DT, [1, 1, 1, 1]), feet, free, 8 * DT, None)  # still no force on the foot
+    assert stance.p_W_feet[0, 2] == pytest.approx(hang if blocked else PLANNED[0, 2])
+
+
 def test_stumble_reflex_lifts_a_struck_swing_foot_backs_it_off_and_returns_it_to_the_plan():
     """``stumble=True``: lf swings forward at 0.2 m/s at 5 cm; pushed back (2 N, horizontal) it rises
     STUMBLE_LIFT while held STUMBLE_RETRACT behind where it was struck, then comes back onto its
