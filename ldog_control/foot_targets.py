@@ -34,7 +34,7 @@ keep that consistent with a robot whose feet do not land exactly on the plan:
 - **Blocked descent** [choice]: a descending swing foot measured more than ``BLOCKED_GAP``
   above its target is held up by its leg: no foot force, but its lower leg rests on something
   the map does not show. It is treated as an early touch-down at the foot's height. (Without it,
-  LG-F/ID stepping over a 5-6 cm box: the front lower leg, a 1.2 cm cylinder leaning back from
+  LG-F/ID coming down past a 5-6 cm box: the front lower leg, a 1.2 cm cylinder leaning back from
   the foot, landed on the box's top 3-4 cm behind the foot; the target went on down to the ground,
   the leg pressed the body up and rolled it 0.09 rad in 40 ms, and the diagonal feet lifted off.)
   ``blocked_touchdown=False`` restores the old behaviour.

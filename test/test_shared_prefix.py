@@ -24,8 +24,8 @@ from ldog_tools.experiments.shared_prefix import group_key, run_trial_group, sha
 from msg_defs.errors import SimulationError
 
 CONTROLLER = "MG-PD"
-GROUP_HEIGHTS = (1.0, 5.0, 7.0)
-"""cm: seed 0 reaches the goal over the 1 cm box and falls over the 5 and 7 cm boxes, at different ticks."""
+GROUP_HEIGHTS = (1.0, 6.0, 7.0)
+"""cm: seed 0 reaches the goal over the 1 cm box and falls over the 6 and 7 cm boxes, at different ticks."""
 TIME_LIMIT = 2.7
 """s of sim time: past the first contact with the 5 cm box (2.48 s) in seed 0."""
 REVEAL_DISTANCE = 0.03

@@ -100,9 +100,10 @@ def test_params_are_checked():
 
 @pytest.mark.slow
 def test_a_step_down_from_an_unperceived_box_waits_for_the_foot():
-    """Table I, LG-F/ID, 5 cm, seed 0: the front foot that stood on the box steps down after it and
-    is still in the air at its planned touch-down. The plan's clock waits (it lags sim time by the
-    time lost) and the foot, left out of the contact set, comes down to the ground."""
+    """Table I, LG-F/ID, 5 cm, seed 0, with ``blocked_touchdown`` off: the front foot comes down past the
+    box, its lower leg on the box's far edge, and is still in the air at its planned touch-down. The plan's
+    clock waits (it lags sim time by the time lost) and the foot, left out of the contact set, comes down to
+    the ground. (With ``blocked_touchdown`` on, the default, the hanging foot counts as touched down.)"""
     from ldog_sim.sim_config import SimConfig
     from ldog_tools.bringup.batch import planner_params_with, run_walk
     from ldog_tools.experiments.experiment_config import ExperimentConfig
@@ -111,7 +112,8 @@ def test_a_step_down_from_an_unperceived_box_waits_for_the_foot():
     spec = trial_spec(Trial("table1", "LG-F/ID", 0, height_cm=5.0), ExperimentConfig.load())
     rec = run_walk(SimConfig(**spec["sim"]), "LG-F/ID", goal=tuple(spec["goal"]),
                    planner_params=planner_params_with(spec["planner"]), time_limit=7.0,
-                   controller_overrides={"touchdown_wait": True})  # off by default (config/controller.yaml)
+                   controller_overrides={"touchdown_wait": True,  # off by default (config/controller.yaml)
+                                         "blocked_touchdown": False})
     lost = (rec.t - rec.plan_start) - rec.plan_t
     assert np.all(np.diff(lost) >= -1e-9)  # the plan never runs ahead of sim time
     assert lost[-1] > 0.05, lost[-1]
