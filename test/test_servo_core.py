@@ -164,7 +164,17 @@ def test_servo_command_validation_names_the_field():
 MAIN_BEFORE_THE_SERVO = {"outcome": "fell", "ticks": 2579, "distance_m": 0.09718659788227707,
                          "foothold_error_mm_mean": 2.8715482004343302, "sim_time_s": 5.156}
 """Table I trial HG-PD, flat, seed 105, as commit ee4d3ef (before the two-rate architecture) ran it
-(``ldog_experiment table1 --heights 0 --controllers HG-PD --seeds 105``)."""
+(``ldog_experiment table1 --heights 0 --controllers HG-PD --seeds 105``).
+
+On the machine of that commit the walk repeats these numbers to the last bit. Another CPU takes other
+floating-point code paths in the maths libraries (the same commit on an AMD EPYC with AVX-512: the
+foothold error equal to 13 digits, the distance after the fall 1.2 mm longer), so the walk is compared
+to rounding: the same outcome and tick count, the foothold error over every touch-down to
+FOOTHOLD_RTOL, and the distance, which the fall amplifies, to FALL_DISTANCE_TOL."""
+FOOTHOLD_RTOL = 1e-9
+"""Relative: rounding of the same walk; a changed control law moves it in the first digits."""
+FALL_DISTANCE_TOL = 0.003
+"""m: the distance at the last tick of a fall, where rounding differences have grown for a second."""
 
 
 URDF_DEFAULT_FRICTION = 0.5
@@ -204,6 +214,8 @@ def test_servo_host_walks_a_table1_trial_as_main_did_before_the_servo(tmp_path, 
     cfg = ExperimentConfig.load()
     cfg = replace(cfg, trial=replace(cfg.trial, servo="host"))
     got = run_trial(Trial("table1", "HG-PD", 105, height_cm=0.0), cfg, tmp_path, bags=False)
-    seen = {"outcome": got["outcome"], "ticks": got["ticks"],
-            **{k: got["numbers"][k] for k in ("distance_m", "foothold_error_mm_mean", "sim_time_s")}}
-    assert seen == MAIN_BEFORE_THE_SERVO  # to the last bit
+    numbers, want = got["numbers"], MAIN_BEFORE_THE_SERVO
+    seen = {"outcome": got["outcome"], "ticks": got["ticks"], "sim_time_s": numbers["sim_time_s"]}
+    assert seen == {k: want[k] for k in seen}
+    assert numbers["foothold_error_mm_mean"] == pytest.approx(want["foothold_error_mm_mean"], rel=FOOTHOLD_RTOL)
+    assert numbers["distance_m"] == pytest.approx(want["distance_m"], abs=FALL_DISTANCE_TOL)
