@@ -18,6 +18,7 @@ from geometry_msgs.msg import PoseStamped
 from ldog_msgs.msg import HeightMap, RobotState
 from ldog_msgs.msg import WalkPlan as WalkPlanMsg
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -56,6 +57,8 @@ class PlannerNode(Node):
         self.robot = load_robot()
         self.data = self.robot.data()
         self.state = None
+        self._state_raw: bytes | None = None
+        """The latest RobotState as received (serialized), read only when a plan is made (``_read_state``)."""
         self._states_received = 0
         self.plan: WalkPlan | None = None
         self.plan_id = 0
@@ -64,7 +67,7 @@ class PlannerNode(Node):
         self.pub_plan = LatchedPublisher(self, WalkPlanMsg, t.plan)  # sent again to each new subscriber
         self.pub_markers = LatchedPublisher(self, MarkerArray, t.plan_markers)
         self._map_sub = self.create_subscription(HeightMap, t.height_map, self._on_map, latched)
-        self.create_subscription(RobotState, t.robot_state, self._on_state, qos)
+        self.create_subscription(RobotState, t.robot_state, self._on_state, qos, raw=True)
         self.create_subscription(PoseStamped, t.goal, self._on_goal, qos)
         self.create_service(Trigger, "~/replan", self._on_replan)
         self._map_request = self.create_client(Trigger, contract.HEIGHT_MAP_REQUEST_SERVICE)
@@ -110,14 +113,24 @@ class PlannerNode(Node):
             return
         self._plan_if_ready()
 
-    def _on_state(self, msg: RobotState) -> None:
+    def _on_state(self, data: bytes) -> None:
+        """Keep the latest state serialized. A plan needs only the state it starts from, so once the walk is
+        planned a state costs this node no deserialization and no checks (in the lockstep walk it
+        arrives with each host tick, while the controller computes its answer on the same cores)."""
         self._states_received += 1
-        try:
-            self.state = convert.state_from_msg(msg)
-        except MessageError as exc:
-            self.get_logger().error(f"refused robot state: {exc}", throttle_duration_sec=1.0)
-            return
+        self._state_raw = data
         self._plan_if_ready()
+
+    def _read_state(self) -> bool:
+        """Take the latest received state into ``state`` (a refused one is logged and the last good one
+        kept); whether there is a state."""
+        if self._state_raw is not None:
+            data, self._state_raw = self._state_raw, None
+            try:
+                self.state = convert.state_from_msg(deserialize_message(data, RobotState))
+            except MessageError as exc:
+                self.get_logger().error(f"refused robot state: {exc}", throttle_duration_sec=1.0)
+        return self.state is not None
 
     def _on_goal(self, msg: PoseStamped) -> None:
         self.goal = (msg.pose.position.x, msg.pose.position.y)
@@ -126,7 +139,7 @@ class PlannerNode(Node):
         self._plan_if_ready()
 
     def _on_replan(self, _request, response):
-        if self.height_map is None or self.state is None:
+        if not self._read_state() or self.height_map is None:
             response.success, response.message = False, "no height map or robot state yet"
             return response
         self.plan = None
@@ -135,7 +148,7 @@ class PlannerNode(Node):
         return response
 
     def _plan_if_ready(self) -> None:
-        if self.plan is None and self.height_map is not None and self.state is not None:
+        if self.plan is None and self._read_state() and self.height_map is not None:
             self._make_plan()
 
     def _make_plan(self) -> tuple[bool, str]:

@@ -185,3 +185,43 @@ def test_the_sim_sends_its_height_map_again_on_request(tmp_path):
     again, first = maps[-1], maps[0]
     assert (again.nx, again.ny) == (first.nx, first.ny) and np.array_equal(again.heights, first.heights)
     assert "height map sent again on request" in ros_util.log_text(sim)
+
+
+def _state_bytes(robot, t: float) -> bytes:
+    """A RobotState at sim time ``t``, standing nominally at the origin, serialized as on the wire."""
+    from rclpy.serialization import serialize_message
+
+    q, v = robot.q_nominal.copy(), np.zeros(contract.NV)
+    q[2] = 0.16
+    tau, forces = np.zeros(contract.NUM_JOINTS), np.zeros((len(contract.LEGS), 3))
+    msg = convert.robot_state_msg(round(t / 0.01), t, q, v, tau, forces, [True] * 4, q[3:7], np.zeros(3),
+                                  np.zeros(3), q[:3], q[3:7])
+    return serialize_message(msg)
+
+
+def test_a_replan_starts_from_the_latest_state_though_states_after_the_plan_are_kept_serialized():
+    import rclpy
+    from rclpy.context import Context
+
+    from ldog_common.robot_model import load_robot
+    from ldog_planner.node import PlannerNode
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_util.fresh_domain_id())
+    try:
+        node = PlannerNode(context=context)
+        try:
+            robot = load_robot()
+            node.height_map = CoreHeightMap(-0.5, -0.5, 0.01, np.zeros((260, 100)))
+            node._on_state(_state_bytes(robot, 0.0))
+            assert node.plan_id == 1 and node.state.t == 0.0
+            node._on_state(_state_bytes(robot, 3.0))  # kept as it came: the plan needs no newer state
+            assert node.state.t == 0.0
+            response = node._on_replan(Trigger.Request(), Trigger.Response())
+            assert response.success, response.message
+            assert node.plan_id == 2 and node.state.t == 3.0
+            assert "starts at t=3.500 s" in response.message  # start_delay 0.5 s after the latest state
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
