@@ -33,7 +33,9 @@ from msg_defs.resources import node_parameters, urdf_path
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 T = contract.TOPICS
 WALK_LIMIT = 60.0
-"""Sim seconds the walk may run: the test stops it (SIGINT) once both viewers have what they wait for."""
+"""Sim seconds the walk may run: the test stops it (SIGINT) once both viewers have what they wait for.
+The walk runs in real time, as a robot a viewer watches does: in lockstep a fast host walked the
+whole flat course (50 s of sim time) in 9 s of wall time, before the second viewer had joined."""
 TF_FRAMES_WANTED = 100
 """/tf frames the first viewer waits for (2 s of sim time at 50 Hz)."""
 WALK_TIMEOUT = 120.0
@@ -121,8 +123,9 @@ def viewed_walk(tmp_path_factory):
     port, domain = _free_port(), ros_util.fresh_domain_id()
     log = open(out.parent / "walk.log", "w")
     walk = subprocess.Popen([str(ros_util.VENV_BIN / "ldog_walk"), "--course", "flat", "--duration",
-                             str(WALK_LIMIT), "--no-report", "--foxglove", str(port), "--domain-id", str(domain),
-                             "--out", str(out)], env=ros_util.ros_env(domain), stdout=log, stderr=subprocess.STDOUT)
+                             str(WALK_LIMIT), "--mode", "realtime", "--no-report", "--foxglove", str(port),
+                             "--domain-id", str(domain), "--out", str(out)],
+                            env=ros_util.ros_env(domain), stdout=log, stderr=subprocess.STDOUT)
     try:
         seen = asyncio.run(_watch(port, walk, {T.tf: TF_FRAMES_WANTED, T.robot_description: 1}))
         # a second viewer joins while the walk goes on, long after the latched topics were published
