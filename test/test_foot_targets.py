@@ -195,18 +195,28 @@ def _descending_swing(t: float, z: float, vz: float = -0.3) -> TaskTarget:
     return _target(t, [0, 1, 1, 1], feet, v, a)
 
 
+def _window(_i: int, _t: float) -> tuple[float, float]:
+    """A swing window without a lift-off offset to blend."""
+    return 0.0, 10.0
+
+
+def _lf_held_at(ft: FootTargets, above: float) -> tuple[np.ndarray, np.ndarray]:
+    """All four feet standing, then lf measured ``above`` its planned foothold with no force on it:
+    (measured feet, foot forces) for the ticks of its swing."""
+    ft.adapt(_target(-DT, [1, 1, 1, 1]), PLANNED, _forces(), -DT, _window)
+    feet = PLANNED.copy()
+    feet[0, 2] += above
+    return feet, _forces((False, True, True, True))
+
+
 def _swing_until_contact(ft: FootTargets, contact_force, vz: float = -0.3):
     """Lower lf onto something 2 cm above its planned foothold; the target two ticks after contact."""
-    window = lambda i, t: (0.0, 10.0)  # noqa: E731  (no lift-off offset to blend)
-    ft.adapt(_target(-DT, [1, 1, 1, 1]), PLANNED, _forces(), -DT, window)
-    box_top = PLANNED[0, 2] + 0.02
-    feet = PLANNED.copy()
-    feet[0, 2] = box_top
-    forces = _forces((False, True, True, True))
+    feet, forces = _lf_held_at(ft, 0.02)
+    box_top = feet[0, 2]
     forces[0] = contact_force
     out = None
     for k in range(3):
-        out = ft.adapt(_descending_swing(k * DT, box_top - 0.004 * k, vz), feet, forces, k * DT, window)
+        out = ft.adapt(_descending_swing(k * DT, box_top - 0.004 * k, vz), feet, forces, k * DT, _window)
     return out, box_top
 
 
@@ -251,16 +261,12 @@ def test_a_swing_foot_held_up_by_its_leg_stops_descending_where_it_hangs(blocked
     from ldog_control.foot_targets import BLOCKED_GAP
 
     ft = FootTargets(4, blocked_touchdown=blocked)
-    window = lambda i, t: (0.0, 10.0)  # noqa: E731  (no lift-off offset to blend)
-    ft.adapt(_target(-DT, [1, 1, 1, 1]), PLANNED, _forces(), -DT, window)
-    hang = PLANNED[0, 2] + 0.05
-    feet = PLANNED.copy()
-    feet[0, 2] = hang
-    free = _forces((False, True, True, True))
+    feet, free = _lf_held_at(ft, 0.05)
+    hang = feet[0, 2]
     drop = 0.004  # m per tick the target descends
     for k in range(8):
         z = hang - drop * k
-        out = ft.adapt(_descending_swing(k * DT, z), feet, free, k * DT, window)
+        out = ft.adapt(_descending_swing(k * DT, z), feet, free, k * DT, _window)
         if hang - z <= BLOCKED_GAP or not blocked:
             assert out.p_W_feet[0, 2] == pytest.approx(z) and out.v_W_feet[0, 2] == -0.3
         else:

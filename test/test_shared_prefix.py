@@ -27,7 +27,7 @@ CONTROLLER = "MG-PD"
 GROUP_HEIGHTS = (1.0, 6.0, 7.0)
 """cm: seed 0 reaches the goal over the 1 cm box and falls over the 6 and 7 cm boxes, at different ticks."""
 TIME_LIMIT = 2.7
-"""s of sim time: past the first contact with the 5 cm box (2.48 s) in seed 0."""
+"""s of sim time: past the first contact with the 6 and 7 cm boxes (2.43 and 2.41 s) in seed 0."""
 REVEAL_DISTANCE = 0.03
 
 
