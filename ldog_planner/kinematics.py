@@ -6,11 +6,15 @@ simple model: a foot is reachable from its hip-pitch joint if their distance lie
 0.1020 m), with the body at its planned pose (yaw, pitch, roll; ZYX Euler angles). Numbers
 come from the URDF through ``load_robot()``.
 
-[choice] The hip-pitch joint is taken at its zero-roll position in B (the hip-roll joint moves
-it by < 1 mm for the roll angles a crawl needs), so the reach set of a leg is a spherical shell
-about a body-fixed point. ``height_bounds`` turns that shell into the interval of body heights
-that keeps every stance foot inside it (the body height solver in ``body_pose`` and the foothold
-search use it); joint limits are checked against the whole-body IK in the course tests.
+[choice] The hip-pitch joint is taken at its zero-roll position in B, so the reach set of a leg
+is a spherical shell about a body-fixed point. The hip roll moves that joint: the leg's real
+extension (hip-pitch joint to foot) is E² = |d|² − w², d the foot from the hip-roll joint and w
+the pitch joint's 2.36 cm offset from the roll axis, so a foot far out to the side stretches the
+leg more than this model says (6.4 cm out and 14 cm below the hip: 0.950 of the leg by this
+model, 0.9996 by E). The exact E was measured in the planner and not adopted (docs/method.md,
+Planner). ``height_bounds`` turns the shell into the interval of body heights that keeps every
+stance foot inside it (the body height solver in ``body_pose`` and the foothold search use it);
+joint limits are checked against the whole-body IK in the course tests.
 """
 
 from __future__ import annotations
