@@ -26,7 +26,8 @@ ldog_planner:
     attitude_gain: 1.0      # body pitch/roll = gain * slope angles of the plane through the four feet
     max_pitch: 0.4          # pitch limit (rad)
     max_roll: 0.1           # roll limit (rad): one raised foot should not roll the body much
-    height_reach_fraction: 0.95  # body low enough that every stance foot is within this fraction of the leg
+    height_reach_fraction: 0.97  # body low enough that every stance leg's extension is within this fraction
+                                 # of the leg (docs/method.md, Planner: 0.95 and 0.97 measured)
     min_body_height: 0.09   # body origin at least this high above the ground under it (m)
     # --- footholds (footholds.FootholdParams, method 4.1) ---
     step_length: 0.08       # nominal step length L of every foot per 4-step cycle (m)
@@ -41,8 +42,8 @@ ldog_planner:
     min_edge_distance: 0.02 # admissible footholds are at least this far from an edge or unknown cell (m)
     edge_preferred: 0.04    # closer than this to an edge costs w_edge per metre (m)
     max_height_diff: 0.09   # foothold height within this of the other stance feet (m)
-    reach_min_fraction: 0.4   # hip-to-foot distance range, as fractions of the leg length
-    reach_max_fraction: 0.97
+    reach_min_fraction: 0.4   # leg extension range (hip-pitch joint to foot, at the hip roll that places
+    reach_max_fraction: 1.0   # the foot: planner kinematics), as fractions of the leg length
     final_fraction: 0.5     # within this many step lengths of the goal the feet square up
     max_steps: 400          # give up (PlanningError) after this many steps
     w_slope: 0.02           # cost per rad of slope

@@ -50,7 +50,7 @@ class BodyParams(FromParams):
     attitude_gain: float = 1.0
     max_pitch: float = 0.4
     max_roll: float = 0.1
-    height_reach_fraction: float = 0.95
+    height_reach_fraction: float = 0.97
     min_body_height: float = 0.09
 
     def __post_init__(self) -> None:

@@ -100,7 +100,7 @@ class FootholdParams(FromParams):
     edge_preferred: float = 0.04
     max_height_diff: float = 0.09
     reach_min_fraction: float = 0.4
-    reach_max_fraction: float = 0.97
+    reach_max_fraction: float = 1.0
     final_fraction: float = 0.5
     max_steps: int = 400
     w_slope: float = 0.02

@@ -21,7 +21,7 @@ only plans that do not leave the joint limits more often than the first (``unrea
 ``IK_SLACK_SAMPLES``).
 
 Final check (``check_reach``): every stance foot within ``REACH_CHECK_FRACTION`` of the leg
-length (+ ``REACH_TOL``) of its hip-pitch joint, at the planned body pose, every
+length (+ ``REACH_TOL``) from its hip-pitch joint (``LegGeometry.leg_extension``), at the planned body pose, every
 ``REACH_CHECK_PERIOD``; PlanningError otherwise.
 """
 
@@ -257,9 +257,8 @@ def check_reach(plan: WalkPlan, geometry: LegGeometry, fraction: float = REACH_C
     """PlanningError if a stance foot leaves its hip's reach (at the planned body pose) along the plan."""
     ts = np.arange(0.0, plan.duration, REACH_CHECK_PERIOD)
     body, R = plan.body_at(ts)
-    hips = body[:, None, :] + np.einsum("nij,kj->nki", R, geometry.hip_B)
     feet, stance = plan.contacts_at(ts)
-    viol = geometry.reach_violation(feet, hips, 0.0, fraction) * stance
+    viol = geometry.reach_violation(feet, body, R, 0.0, fraction) * stance
     bad = np.flatnonzero(np.any(viol > REACH_TOL, axis=1))
     if bad.size:
         n = int(bad[0])

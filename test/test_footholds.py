@@ -1,11 +1,15 @@
 """Foothold search (method §4.1) on synthetic maps: reach, edges, cracks, gaps, errors."""
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
+from ldog_common.leg_ik import leg_chains, solve_leg
+from ldog_common.robot_model import load_robot
 from ldog_planner.footholds import FootholdParams, plan_footholds, terrain_features
 from ldog_planner.kinematics import leg_geometry
 from ldog_planner.plan import start_feet
+from msg_defs import contract
 from msg_defs.errors import ConfigError, PlanningError
 from msg_defs.height_map import HeightMap
 
@@ -104,3 +108,54 @@ def test_terrain_features_match_a_brute_force_window():
     np.testing.assert_array_equal(np.isnan(feat.patch_range), np.isnan(brute))
     np.testing.assert_allclose(feat.patch_range[~np.isnan(brute)], brute[~np.isnan(brute)], atol=1e-15)
     assert np.isnan(brute[0, 0]) and np.isnan(brute[5, 7])  # border and unknown neighbourhoods stay unknown
+
+
+def _pinocchio_extensions(robot, q: np.ndarray) -> np.ndarray:
+    """Hip-pitch joint to foot centre distances (4,) of configuration ``q``, by pinocchio."""
+    model, data = robot.model, robot.data()
+    pin.forwardKinematics(model, data, q)
+    pin.updateFramePlacements(model, data)
+    return np.array([np.linalg.norm(data.oMf[robot.foot_frames[i]].translation
+                                    - data.oMi[model.getJointId(f"{leg}_hip_pitch")].translation)
+                     for i, leg in enumerate(contract.LEGS)])
+
+
+def test_leg_extension_is_the_hip_pitch_to_foot_distance_at_any_hip_roll():
+    robot, geo = load_robot(), leg_geometry()
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    for _ in range(100):
+        q = robot.q_nominal.copy()
+        q[7:] = rng.uniform(robot.lower_limit, robot.upper_limit)
+        q[:3] = rng.uniform(-0.2, 0.2, 3)
+        R = pin.rpy.rpyToMatrix(*rng.uniform(-0.4, 0.4, 3))
+        q[3:7] = pin.Quaternion(R).coeffs()
+        model, data = robot.model, robot.data()
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        feet = np.array([data.oMf[f].translation for f in robot.foot_frames])
+        e = geo.leg_extension(feet, q[:3], R)
+        worst = max(worst, float(np.max(np.abs(e - _pinocchio_extensions(robot, q)))))
+    assert worst < 1e-12
+
+
+def test_the_highest_body_puts_a_stance_leg_at_its_reach_fraction():
+    """height_bounds' z_hi, the body placed there and the leg solved by the closed-form IK: pinocchio
+    measures that leg extended to exactly max_fraction of its length (a foot out to the side too)."""
+    robot, geo = load_robot(), leg_geometry()
+    chains = leg_chains(robot)
+    fraction = 0.95
+    for i, side in ((0, 0.0), (2, -0.04), (1, 0.04), (3, 0.0)):
+        foot = geo.foot_B[i] + np.array([0.04, side, 0.0])
+        R = pin.rpy.rpyToMatrix(0.05, -0.1, 0.1)
+        stance = np.arange(4) == i
+        feet = np.tile(foot, (4, 1))
+        _, z_hi = geo.height_bounds(feet, stance, np.zeros(2), R, 0.0, fraction)
+        body = np.array([0.0, 0.0, float(z_hi)])
+        q = robot.q_nominal.copy()
+        q[:3], q[3:7] = body, pin.Quaternion(R).coeffs()
+        s = robot.leg_q_slices[i]
+        angles = solve_leg(chains[i], (R.T @ (foot - body)).tolist(), q[s].tolist())
+        assert angles is not None
+        q[s] = angles
+        np.testing.assert_allclose(_pinocchio_extensions(robot, q)[i], fraction * LEG, atol=1e-9)

@@ -2,14 +2,18 @@
 
 Independent checks, with robot figures written here (littledog_model.md / URDF), not the
 planner's: stance feet within the leg length of their hip-pitch joints at the sampled body
-pose; joint targets inside the URDF limits (whole-body IK of ``desired_state``); COG inside
+pose, and within ``height_reach_fraction`` of it where pinocchio places the hip-pitch joints of
+the whole-body IK's posture; joint targets inside the URDF limits (whole-body IK of
+``desired_state``); COG inside
 the support triangle with the design margin during every single-leg swing; swing feet above
 the perceived terrain by the clearance; body orientation consistent with its rates.
 """
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
+from ldog_common.leg_ik import leg_chains, solve_leg
 from ldog_common.terrain import course_height_map, load_course
 from ldog_common.walk_plan import WalkPlan
 from ldog_control.desired_state import whole_body_desired
@@ -26,6 +30,7 @@ LEG = 0.0751 + np.hypot(0.0265, 0.0985)  # thigh + shank-to-foot (URDF)
 R_FOOT = 0.0103
 REACH_PERIOD = 0.02  # s
 IK_PERIOD = 0.25  # s
+EXTENSION_TOL = 1e-3  # m: the planner bounds the body height at samples 0.02 s apart
 SAMPLES_PER_SWING = 40
 MARGIN_TOL = 2e-3  # m: SI/SO are on the shifted diagonals; stretched swings may bulge by < 2 mm
 CLEARANCE_TOL = 2e-3  # m: the planner's 5 mm profile vs the 1 cm map cells
@@ -78,6 +83,30 @@ def _triangle_margin(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return best
 
 
+def _worst_stance_extension(robot, plan: WalkPlan) -> float:
+    """The largest hip-pitch-to-foot distance (m) of a stance leg along ``plan``, every REACH_PERIOD."""
+    model, data = robot.model, robot.data()
+    chains = leg_chains(robot)
+    pitch_ids = [model.getJointId(f"{leg}_hip_pitch") for leg in contract.LEGS]
+    q = robot.q_nominal.copy()
+    q[:7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    worst = 0.0
+    for t in np.arange(0.0, plan.duration, REACH_PERIOD):
+        s = plan.sample(t)
+        p_B = (s.p_W_feet - s.p_W_body) @ _rot(s.quat_WB)
+        for i in np.flatnonzero(s.stance):
+            angles = solve_leg(chains[i], p_B[i].tolist(), robot.q_nominal[7 + 3 * i:10 + 3 * i].tolist())
+            assert angles is not None, (t, contract.LEGS[i], p_B[i])
+            q[7 + 3 * i:10 + 3 * i] = angles
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        for i in np.flatnonzero(s.stance):
+            foot = data.oMf[robot.foot_frames[i]].translation
+            np.testing.assert_allclose(foot, p_B[i], atol=1e-9)
+            worst = max(worst, float(np.linalg.norm(foot - data.oMi[pitch_ids[i]].translation)))
+    return worst
+
+
 @pytest.mark.parametrize("name", COURSES)
 def test_course_plan_is_valid(name, robot):
     plan, hm = _planned(name)
@@ -99,6 +128,12 @@ def test_course_plan_is_valid(name, robot):
         q_d, _, _ = whole_body_desired(robot, data, plan.sample(t), q)
         q = q_d[7:]
         assert np.all(q >= robot.lower_limit - 1e-9) and np.all(q <= robot.upper_limit + 1e-9)
+    # extension: each stance leg's hip-pitch joint to foot distance within the planner's
+    # height_reach_fraction of the leg, measured by pinocchio at a posture (closed-form leg IK,
+    # base at identity) that puts the foot where the plan has it relative to the body
+    worst_extension = _worst_stance_extension(robot, plan)
+    assert worst_extension <= float(plan.params["height_reach_fraction"]) * LEG + EXTENSION_TOL, \
+        (name, worst_extension / LEG)
     # static stability: the COG inside the support triangle with the design margin in every swing
     m = CogParams.from_params(plan.params).margin
     worst_margin = np.inf
