@@ -8,12 +8,16 @@ import pytest
 from ldog_common.terrain import course_height_map
 from ldog_planner.plan import make_plan
 from ldog_tools.analysis.metrics import (
+    LANDING_WINDOW,
     TOUCHDOWN_SETTLE,
     foothold_errors,
+    landing_errors,
+    plan_tracking_numbers,
     signed_distances_to_triangles,
     stability_margins,
 )
 from ldog_tools.bringup.batch import default_planner_params
+from msg_defs import contract
 
 EDGE_SAMPLES = 20001
 
@@ -91,3 +95,31 @@ def test_foothold_errors_survive_a_safe_stop_at_the_end():
     done = [s for s in plan.steps if s.t_touchdown + TOUCHDOWN_SETTLE <= ts[-1]]
     assert errs.error_3d.size == len(done) > 5
     np.testing.assert_allclose(errs.error_3d, 0.001, atol=1e-9)
+
+
+def test_landing_errors_find_where_and_when_each_foot_is_first_loaded():
+    """Feet that stand 2 mm long of every foothold and are loaded 35 ms after each planned touch-down,
+    built from the plan's contacts shifted in time; the rh foot never loaded."""
+    plan = make_plan(course_height_map("flat"), (0.0, 0.0, 0.0), (0.6, 0.0), default_planner_params())
+    delay, dt = 0.035, 0.01
+    ts = np.arange(-0.5, plan.duration + 0.5, dt)
+    late = np.clip(ts - delay, 0.0, plan.duration)
+    feet = np.array([plan.footholds_at(t) for t in late]) + [0.002, 0.0, 0.0]
+    _, stance = plan.contacts_at(late)
+    forces = np.zeros((ts.size, 4, 3))
+    forces[..., 2] = np.where(stance, 6.0, 0.0)
+    rh = contract.LEGS.index("rh")
+    forces[:, rh, 2] = 0.0
+    land = landing_errors(plan, ts, feet, forces, 0.5)
+    inside = [s for s in plan.steps if s.t_touchdown + LANDING_WINDOW[0] >= ts[0]
+              and s.t_touchdown + LANDING_WINDOW[1] <= ts[-1]]
+    assert land.missed == sum(s.leg == "rh" for s in inside) > 0
+    assert land.error_3d.size == len(inside) - land.missed > 5 and "rh" not in land.legs
+    np.testing.assert_allclose(land.error_3d, 0.002, atol=1e-9)
+    assert np.all(land.delay >= delay - 1e-9) and np.all(land.delay < delay + dt + 1e-9)
+    numbers = plan_tracking_numbers(plan, ts, feet, np.zeros((ts.size, 3)), forces, 0.5)
+    assert numbers["landing_error_mm_mean"] == pytest.approx(2.0)
+    assert numbers["steps_not_landed"] == land.missed
+    # the error at the planned touch-down time sees the stepping foot where it still hangs
+    at_planned = foothold_errors(plan, ts, feet)
+    assert at_planned.error_3d.max() > 0.01

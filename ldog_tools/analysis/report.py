@@ -192,7 +192,7 @@ def compute_numbers(run: RunData) -> dict:
     }
     plan_t = run.t - run.plan_start if run.plan_t is None else run.plan_t
     if run.plan is not None:
-        out.update(plan_tracking_numbers(run.plan, plan_t, feet, com))
+        out.update(plan_tracking_numbers(run.plan, plan_t, feet, com, run.forces, SimConfig().contact_threshold))
     if len(run.t) and run.obstacle_contacts is not None:
         out.update(obstacle_numbers(run.obstacle_contacts, run.plan, run.t, plan_t, run.fallen, float(run.t[-1])))
     if run.fallen and len(run.t):

@@ -191,13 +191,13 @@ def walk_numbers(rec: WalkRecord, robot: RobotModel, contact_threshold: float | 
         return out
     feet, com = kinematics(robot, rec.q)
     plan_t = rec.plan_times()
-    out.update(plan_tracking_numbers(rec.plan, plan_t, feet, com))
+    threshold = SimConfig().contact_threshold if contact_threshold is None else contact_threshold
+    out.update(plan_tracking_numbers(rec.plan, plan_t, feet, com, rec.forces, threshold))
     out["feedforward_share"] = feedforward_share(rec.tau_ff, rec.tau - rec.tau_ff)
     out.update(obstacle_numbers(rec.obstacle_contacts, rec.plan, rec.t, plan_t, rec.outcome == "fell",
                                 out["sim_time_s"]))
     out["leg_contact_ticks"] = len(rec.leg_contacts)
     if rec.outcome == "fell":
-        threshold = SimConfig().contact_threshold if contact_threshold is None else contact_threshold
         out["fall_trace"] = fall_trace(rec.t, plan_t, rec.plan, feet, com, rec.forces,
                                        rec.obstacle_contacts, threshold, rec.leg_contacts)
     return out
