@@ -36,8 +36,8 @@ class LegGeometry:
     """Body-frame geometry of the nominal posture (contract leg order, rows lf, lh, rf, rh).
 
     ``roll_B`` hip-roll joint positions; ``pitch_offset`` (4,) each leg's w (module docstring);
-    ``foot_B`` nominal foot centres;
-    ``com_B`` whole-body COM in B at the nominal posture; ``leg_length`` thigh + shank-to-foot (m).
+    ``foot_B`` nominal foot centres; ``com_B`` whole-body COM in B at the nominal posture;
+    ``leg_length`` thigh + shank-to-foot (m).
     """
 
     roll_B: np.ndarray

@@ -110,14 +110,14 @@ def test_terrain_features_match_a_brute_force_window():
     assert np.isnan(brute[0, 0]) and np.isnan(brute[5, 7])  # border and unknown neighbourhoods stay unknown
 
 
-def _pinocchio_extensions(robot, q: np.ndarray) -> np.ndarray:
-    """Hip-pitch joint to foot centre distances (4,) of configuration ``q``, by pinocchio."""
+def _pinocchio_extensions(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Foot centres (4, 3) and hip-pitch joint to foot centre distances (4,) of ``q``, by pinocchio."""
     model, data = robot.model, robot.data()
     pin.forwardKinematics(model, data, q)
     pin.updateFramePlacements(model, data)
-    return np.array([np.linalg.norm(data.oMf[robot.foot_frames[i]].translation
-                                    - data.oMi[model.getJointId(f"{leg}_hip_pitch")].translation)
-                     for i, leg in enumerate(contract.LEGS)])
+    feet = np.array([data.oMf[f].translation for f in robot.foot_frames])
+    hips = np.array([data.oMi[model.getJointId(f"{leg}_hip_pitch")].translation for leg in contract.LEGS])
+    return feet, np.linalg.norm(feet - hips, axis=1)
 
 
 def test_leg_extension_is_the_hip_pitch_to_foot_distance_at_any_hip_roll():
@@ -130,12 +130,8 @@ def test_leg_extension_is_the_hip_pitch_to_foot_distance_at_any_hip_roll():
         q[:3] = rng.uniform(-0.2, 0.2, 3)
         R = pin.rpy.rpyToMatrix(*rng.uniform(-0.4, 0.4, 3))
         q[3:7] = pin.Quaternion(R).coeffs()
-        model, data = robot.model, robot.data()
-        pin.forwardKinematics(model, data, q)
-        pin.updateFramePlacements(model, data)
-        feet = np.array([data.oMf[f].translation for f in robot.foot_frames])
-        e = geo.leg_extension(feet, q[:3], R)
-        worst = max(worst, float(np.max(np.abs(e - _pinocchio_extensions(robot, q)))))
+        feet, extensions = _pinocchio_extensions(robot, q)
+        worst = max(worst, float(np.max(np.abs(geo.leg_extension(feet, q[:3], R) - extensions))))
     assert worst < 1e-12
 
 
@@ -158,4 +154,4 @@ def test_the_highest_body_puts_a_stance_leg_at_its_reach_fraction():
         angles = solve_leg(chains[i], (R.T @ (foot - body)).tolist(), q[s].tolist())
         assert angles is not None
         q[s] = angles
-        np.testing.assert_allclose(_pinocchio_extensions(robot, q)[i], fraction * LEG, atol=1e-9)
+        np.testing.assert_allclose(_pinocchio_extensions(robot, q)[1][i], fraction * LEG, atol=1e-9)

@@ -3,9 +3,9 @@
 Independent checks, with robot figures written here (littledog_model.md / URDF), not the
 planner's: stance feet within the leg length of their hip-pitch joints at the sampled body
 pose, and within ``height_reach_fraction`` of it where pinocchio places the hip-pitch joints of
-the whole-body IK's posture; joint targets inside the URDF limits (whole-body IK of
-``desired_state``); COG inside
-the support triangle with the design margin during every single-leg swing; swing feet above
+a posture that reaches each foot (closed-form leg IK); joint targets inside the URDF limits
+(whole-body IK of ``desired_state``); COG inside the support triangle with the design margin
+during every single-leg swing; swing feet above
 the perceived terrain by the clearance; body orientation consistent with its rates.
 """
 

@@ -31,6 +31,14 @@ LANDING_WINDOW = (-0.1, 0.3)
 its landing: from the last third of a 0.35 s swing to about a swing's length after."""
 
 
+def _until_clock_end(t_plan: np.ndarray) -> np.ndarray:
+    """``t_plan`` up to the plan clock's latest time (a controller in its safe stop reports 0 after it)."""
+    t_plan = np.asarray(t_plan, dtype=float)
+    if t_plan.size and np.any(np.isfinite(t_plan)):
+        t_plan = t_plan[:int(np.nanargmax(t_plan)) + 1]
+    return t_plan
+
+
 @dataclass(frozen=True)
 class FootholdErrors:
     legs: tuple[str, ...]
@@ -54,9 +62,7 @@ def foothold_errors(plan: WalkPlan, t_plan: np.ndarray, feet_W: np.ndarray) -> F
     """
     from msg_defs import contract
 
-    t_plan = np.asarray(t_plan, dtype=float)
-    if t_plan.size and np.any(np.isfinite(t_plan)):
-        t_plan = t_plan[:int(np.nanargmax(t_plan)) + 1]
+    t_plan = _until_clock_end(t_plan)
     legs, e3, exy = [], [], []
     for step in plan.steps:
         t = step.t_touchdown + TOUCHDOWN_SETTLE
@@ -89,9 +95,7 @@ def landing_errors(plan: WalkPlan, t_plan: np.ndarray, feet_W: np.ndarray, force
     plan clock's latest time are left out, and steps whose window is not wholly recorded."""
     from msg_defs import contract
 
-    t_plan = np.asarray(t_plan, dtype=float)
-    if t_plan.size and np.any(np.isfinite(t_plan)):
-        t_plan = t_plan[:int(np.nanargmax(t_plan)) + 1]
+    t_plan = _until_clock_end(t_plan)
     loaded = np.linalg.norm(np.asarray(forces_W, dtype=float)[:t_plan.size], axis=-1) > threshold
     legs, e3, delay, missed = [], [], [], 0
     for step in plan.steps:
