@@ -65,9 +65,13 @@ class LegGeometry:
     def leg_extension(self, p_W_feet: np.ndarray, p_W_body: np.ndarray, R: np.ndarray) -> np.ndarray:
         """E (..., 4): each foot's distance from its hip-pitch joint, feet ``p_W_feet`` (..., 4, 3), the
         body at ``p_W_body`` (..., 3) with attitude ``R`` (..., 3, 3); NaN where no hip roll places it."""
-        rolls = np.asarray(p_W_body, dtype=float)[..., None, :] + np.einsum("...ij,kj->...ki", R, self.roll_B)
-        e2 = np.sum((np.asarray(p_W_feet, dtype=float) - rolls) ** 2, axis=-1) - self.pitch_offset**2
+        e2 = self._extension_squared(p_W_feet, p_W_body, R)
         return np.sqrt(np.where(e2 >= 0.0, e2, np.nan))
+
+    def _extension_squared(self, p_W_feet: np.ndarray, p_W_body: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """E² = |d|² - w² (..., 4), d each foot from its hip-roll joint; negative where no hip roll places it."""
+        rolls = np.asarray(p_W_body, dtype=float)[..., None, :] + np.einsum("...ij,kj->...ki", R, self.roll_B)
+        return np.sum((np.asarray(p_W_feet, dtype=float) - rolls) ** 2, axis=-1) - self.pitch_offset**2
 
     def height_bounds(self, p_W_feet: np.ndarray, stance: np.ndarray, body_xy: np.ndarray, R: np.ndarray,
                       min_fraction: float, max_fraction: float) -> tuple[np.ndarray, np.ndarray]:
@@ -94,8 +98,13 @@ class LegGeometry:
 
     def reach_violation(self, p_W_feet: np.ndarray, p_W_body: np.ndarray, R: np.ndarray, min_fraction: float,
                         max_fraction: float) -> np.ndarray:
-        """How far (m) each foot's extension (``leg_extension``) lies outside its reach; 0 where reachable."""
-        e = np.nan_to_num(self.leg_extension(p_W_feet, p_W_body, R), nan=0.0)
+        """How far (m) each foot's extension (``leg_extension``) lies outside its reach; 0 where reachable.
+
+        A foot that no hip roll places (nearer its hip-roll joint than the pitch offset w, |d| < w) has
+        the signed extension -sqrt(w² - |d|²): it counts as short, by more the nearer it is (w at the joint).
+        """
+        e2 = self._extension_squared(p_W_feet, p_W_body, R)
+        e = np.sign(e2) * np.sqrt(np.abs(e2))
         return np.maximum(0.0, np.maximum(e - max_fraction * self.leg_length, min_fraction * self.leg_length - e))
 
 

@@ -3,13 +3,13 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from leg_util import pinocchio_extensions
 
 from ldog_common.leg_ik import leg_chains, solve_leg
 from ldog_common.robot_model import load_robot
 from ldog_planner.footholds import FootholdParams, plan_footholds, terrain_features
 from ldog_planner.kinematics import leg_geometry
 from ldog_planner.plan import start_feet
-from msg_defs import contract
 from msg_defs.errors import ConfigError, PlanningError
 from msg_defs.height_map import HeightMap
 
@@ -110,16 +110,6 @@ def test_terrain_features_match_a_brute_force_window():
     assert np.isnan(brute[0, 0]) and np.isnan(brute[5, 7])  # border and unknown neighbourhoods stay unknown
 
 
-def _pinocchio_extensions(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Foot centres (4, 3) and hip-pitch joint to foot centre distances (4,) of ``q``, by pinocchio."""
-    model, data = robot.model, robot.data()
-    pin.forwardKinematics(model, data, q)
-    pin.updateFramePlacements(model, data)
-    feet = np.array([data.oMf[f].translation for f in robot.foot_frames])
-    hips = np.array([data.oMi[model.getJointId(f"{leg}_hip_pitch")].translation for leg in contract.LEGS])
-    return feet, np.linalg.norm(feet - hips, axis=1)
-
-
 def test_leg_extension_is_the_hip_pitch_to_foot_distance_at_any_hip_roll():
     robot, geo = load_robot(), leg_geometry()
     rng = np.random.default_rng(7)
@@ -130,9 +120,25 @@ def test_leg_extension_is_the_hip_pitch_to_foot_distance_at_any_hip_roll():
         q[:3] = rng.uniform(-0.2, 0.2, 3)
         R = pin.rpy.rpyToMatrix(*rng.uniform(-0.4, 0.4, 3))
         q[3:7] = pin.Quaternion(R).coeffs()
-        feet, extensions = _pinocchio_extensions(robot, q)
+        feet, extensions = pinocchio_extensions(robot, q)
         worst = max(worst, float(np.max(np.abs(geo.leg_extension(feet, q[:3], R) - extensions))))
     assert worst < 1e-12
+
+
+def test_a_foot_no_hip_roll_places_is_out_of_reach():
+    """A foot nearer its hip-roll joint than the pitch offset w (0.0236 m, littledog_model.md) cannot be
+    placed; reach_violation counts it short by sqrt(w² - |d|²), w at the joint itself, and a reachable
+    foot beside it by nothing."""
+    geo = leg_geometry()
+    w = 0.0236
+    roll_lf = np.array([0.101, 0.03625, 0.0])  # lf hip-roll joint in the body frame (littledog_model.md)
+    feet = geo.foot_B.copy()  # the nominal posture's feet
+    for near in (0.0, 0.5 * w, 0.9 * w):
+        feet[0] = roll_lf + np.array([0.0, 0.0, -near])
+        viol = geo.reach_violation(feet, np.zeros(3), np.eye(3), 0.0, 1.0)
+        assert viol[0] == pytest.approx(np.sqrt(w**2 - near**2), abs=1e-4)
+        assert np.all(viol[1:] == 0.0)  # the other legs stand nominally
+    assert np.isnan(geo.leg_extension(feet, np.zeros(3), np.eye(3))[0])
 
 
 def test_the_highest_body_puts_a_stance_leg_at_its_reach_fraction():
@@ -154,4 +160,4 @@ def test_the_highest_body_puts_a_stance_leg_at_its_reach_fraction():
         angles = solve_leg(chains[i], (R.T @ (foot - body)).tolist(), q[s].tolist())
         assert angles is not None
         q[s] = angles
-        np.testing.assert_allclose(_pinocchio_extensions(robot, q)[1][i], fraction * LEG, atol=1e-9)
+        np.testing.assert_allclose(pinocchio_extensions(robot, q)[1][i], fraction * LEG, atol=1e-9)

@@ -10,8 +10,8 @@ the perceived terrain by the clearance; body orientation consistent with its rat
 """
 
 import numpy as np
-import pinocchio as pin
 import pytest
+from leg_util import pinocchio_extensions
 
 from ldog_common.leg_ik import leg_chains, solve_leg
 from ldog_common.terrain import course_height_map, load_course
@@ -85,9 +85,7 @@ def _triangle_margin(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
 
 def _worst_stance_extension(robot, plan: WalkPlan) -> float:
     """The largest hip-pitch-to-foot distance (m) of a stance leg along ``plan``, every REACH_PERIOD."""
-    model, data = robot.model, robot.data()
     chains = leg_chains(robot)
-    pitch_ids = [model.getJointId(f"{leg}_hip_pitch") for leg in contract.LEGS]
     q = robot.q_nominal.copy()
     q[:7] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
     worst = 0.0
@@ -98,12 +96,10 @@ def _worst_stance_extension(robot, plan: WalkPlan) -> float:
             angles = solve_leg(chains[i], p_B[i].tolist(), robot.q_nominal[7 + 3 * i:10 + 3 * i].tolist())
             assert angles is not None, (t, contract.LEGS[i], p_B[i])
             q[7 + 3 * i:10 + 3 * i] = angles
-        pin.forwardKinematics(model, data, q)
-        pin.updateFramePlacements(model, data)
+        feet, extensions = pinocchio_extensions(robot, q)
         for i in np.flatnonzero(s.stance):
-            foot = data.oMf[robot.foot_frames[i]].translation
-            np.testing.assert_allclose(foot, p_B[i], atol=1e-9)
-            worst = max(worst, float(np.linalg.norm(foot - data.oMi[pitch_ids[i]].translation)))
+            np.testing.assert_allclose(feet[i], p_B[i], atol=1e-9)
+            worst = max(worst, float(extensions[i]))
     return worst
 
 
