@@ -54,16 +54,23 @@ def walk(servo: str, *flags: str) -> float:
         return float(json.loads((out / "result.json").read_text())["real_time_factor"])
 
 
-def inprocess(servo: str) -> float:
-    """Sim seconds per wall second of the sim and controller cores in one loop (no ROS, no planner)."""
+def inprocess(servo: str, follow_plan: bool = False) -> float:
+    """Sim seconds per wall second of the sim and controller cores in one loop (no ROS).
+
+    The controller sways in place, or with ``follow_plan`` walks the plan of the ``flat`` walk that
+    ``walk`` runs (planned before the clock starts, started after the planner node's start delay),
+    which is the controller's work per tick between processes.
+    """
     from dataclasses import replace
 
     from ldog_common.robot_model import load_robot
+    from ldog_common.terrain import load_course
     from ldog_control.control_law import ControllerConfig
     from ldog_control.controller import WholeBodyController
+    from ldog_planner.node_keys import default_start_delay
     from ldog_sim.physics import LittleDogSim
     from ldog_sim.sim_config import SimConfig
-    from ldog_tools.bringup.batch import default_controller_params
+    from ldog_tools.bringup.batch import default_controller_params, initial_plan
 
     config = ControllerConfig.from_params(default_controller_params() | {"servo": servo})
     robot = load_robot()
@@ -71,6 +78,9 @@ def inprocess(servo: str) -> float:
     ctrl = WholeBodyController(robot, config, sway_amplitude=0.02, sway_period=1.0)
     try:
         s = sim.reset()
+        if follow_plan:
+            goal = (load_course(sim.config.course).goal_x, 0.0)
+            ctrl.set_plan(initial_plan(sim, s.q, goal, robot), s.t + default_start_delay())
         t0 = time.perf_counter()
         while s.t < INPROCESS_SECONDS:
             s = sim.step(ctrl.step(s.t, s.q, s.v, s.foot_forces).command)
@@ -86,6 +96,7 @@ def main() -> None:
         rows[f"{servo}: walk, separate processes, recorder on"] = [walk(servo) for _ in range(REPEATS)]
         rows[f"{servo}: walk, separate processes, no recorder"] = [walk(servo, "--no-record") for _ in range(REPEATS)]
         rows[f"{servo}: bare in-process loop (cores, no ROS)"] = [inprocess(servo) for _ in range(REPEATS)]
+        rows[f"{servo}: bare in-process loop, walking the plan"] = [inprocess(servo, True) for _ in range(REPEATS)]
     med = {k: statistics.median(v) for k, v in rows.items()}
     print(f"bare ping-pong, 2 processes: {statistics.median(ping):.0f} round trips/s "
           f"({', '.join(f'{x:.0f}' for x in ping)})")
@@ -95,8 +106,10 @@ def main() -> None:
     for servo in SERVO_SETTINGS:
         rec, bare = med[f"{servo}: walk, separate processes, recorder on"], \
             med[f"{servo}: bare in-process loop (cores, no ROS)"]
+        walking = med[f"{servo}: bare in-process loop, walking the plan"]
         print(f"{servo}: processes+recorder {rec:.2f}x real time (goal >= {GOAL_REAL_TIME:g} for onboard), "
-              f"{rec / bare:.2f} of the bare in-process loop (goal >= {GOAL_SHARE_OF_INPROCESS:g})")
+              f"{rec / bare:.2f} of the bare in-process loop (goal >= {GOAL_SHARE_OF_INPROCESS:g}), "
+              f"{rec / walking:.2f} of it walking the plan")
 
 
 if __name__ == "__main__":
