@@ -76,10 +76,12 @@ ldog_controller:
     # A stance foot's held touch-down height follows the foot down when it is measured lower (it
     # slid off the edge it first touched; ldog_control/foot_targets.py). false: held where it touched.
     follow_foot_down: true
-    # An anchored stance foot measured 2 mm (ANCHOR_DROP) below its anchor has slid off what it stood on
-    # (a box's edge): its anchor is released and its held height follows it down, so it aims at the planned
-    # foothold at its own height until it is still again (ldog_control/foot_targets.py). false: the anchor
-    # holds its height, and follow_foot_down acts only before a stance's first anchor.
+    # An anchored stance foot standing more than 5 mm (ANCHOR_RELEASE_HEIGHT) above its planned foothold, on
+    # something the map does not show, and measured 2 mm (ANCHOR_DROP) below its anchor has slid off it (a
+    # box's edge): its anchor is released and its held height follows it down, so it aims at the planned
+    # foothold at its own height until it is still again. A foot on its planned ground keeps its anchor
+    # (ldog_control/foot_targets.py). false: the anchor holds its height, and follow_foot_down acts only
+    # before a stance's first anchor.
     anchor_follow_down: true
     # A still stance foot's anchor moves to where the foot is at most ANCHOR_MAX_SPEED fast (2 cm/s), so
     # after a slip the leg's reference catches up over several ticks instead of in one step

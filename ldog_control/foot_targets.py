@@ -82,6 +82,11 @@ ANCHOR_DROP = 0.002
 Well above the height jitter of a foot standing still (joint-angle noise 0.0005 rad over the ~0.2 m leg
 is 0.1 mm; a compliant contact sinks 0.26 mm) and a fifth of the foot radius (1.03 cm): a foot rolling
 off a box's edge drops past it before its centre is over the edge."""
+ANCHOR_RELEASE_HEIGHT = 0.005
+"""m: ``anchor_follow_down`` releases only an anchor this far above the stance's planned foothold: the foot
+stood on something the planner's map does not show (an unperceived box), and sliding lower it has slid off
+it. On the perceived terrain a stance foot stands within a few millimetres of its foothold, and one that
+slides down an incline there keeps its anchor, which holds it (docs/method.md "Robustness")."""
 BLOCKED_GAP = 0.015
 """m: a descending swing foot this far above its target is blocked (``blocked_touchdown``). A free swing
 lags its target by at most 11.6 mm while it descends (flat ground, all twelve controllers, on-board servo,
@@ -192,7 +197,8 @@ class FootTargets:
             if self.follow_down and self._touch_z[i] is not None and p[2] < self._touch_z[i]:
                 self._touch_z[i] = p[2]  # the foot is below where it touched: the surface is lower
             if (self.anchor_follow_down and on and self.anchored[i]
-                    and p[2] < self.anchors[i][2] - ANCHOR_DROP):
+                    and p[2] < self.anchors[i][2] - ANCHOR_DROP
+                    and self.anchors[i][2] > feet[i][2] + ANCHOR_RELEASE_HEIGHT):
                 self.anchored[i] = False  # slid off its support: aim as a foot that is not still yet
                 self._touch_z[i] = p[2]
             if not on:

@@ -10,6 +10,7 @@ from ldog_control.foot_targets import (
     ANCHOR_DROP,
     ANCHOR_MAX_SPEED,
     ANCHOR_MIN_FORCE,
+    ANCHOR_RELEASE_HEIGHT,
     SPEED_WINDOW_TICKS,
     FootTargets,
     quintic_fade,
@@ -99,6 +100,30 @@ def test_a_foot_sliding_off_an_edge_drops_its_anchor_only_with_anchor_follow_dow
     else:
         np.testing.assert_allclose(out.p_W_feet[0], anchor)
     np.testing.assert_allclose(out.p_W_feet[1:], PLANNED[1:])  # the other, still feet keep their anchors
+
+
+@pytest.mark.parametrize("above", [0.0, 0.5 * ANCHOR_RELEASE_HEIGHT, 2.0 * ANCHOR_RELEASE_HEIGHT])
+def test_only_a_foot_above_its_planned_foothold_is_followed_down(above):
+    """A foot anchored ``above`` its planned foothold slides down an incline (back and down, as the
+    edge test's): ``anchor_follow_down`` releases it only if it stood more than ANCHOR_RELEASE_HEIGHT up, on
+    something the plan did not know; on its own planned ground the anchor holds it where it stood."""
+    ft = FootTargets(4, anchor_follow_down=True)
+    feet = PLANNED.copy()
+    feet[0, 2] += above
+    for k in range(3):
+        ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
+    anchor = feet[0].copy()
+    for k in range(3, 12):
+        feet = feet.copy()
+        feet[0] += [-0.001, 0.0, -0.0015]
+        out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
+    assert feet[0, 2] < anchor[2] - ANCHOR_DROP
+    if above > ANCHOR_RELEASE_HEIGHT:
+        assert not ft.anchored[0]
+        np.testing.assert_allclose(out.p_W_feet[0, :2], PLANNED[0, :2])
+    else:
+        assert ft.anchored[0]
+        np.testing.assert_allclose(out.p_W_feet[0], anchor)
 
 
 @pytest.mark.parametrize("limit", [False, True])
