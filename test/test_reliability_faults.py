@@ -8,6 +8,7 @@ own counts bound the misses the sim and controller report.
 
 from __future__ import annotations
 
+import itertools
 import json
 import re
 import signal
@@ -50,10 +51,13 @@ WARMUP_TICKS = 250
 SAFE_TICKS_SEEN = 150
 """Ticks of safe stop watched before the controller is restarted."""
 RESUMED_TICKS = 250
-RESUME_STALL_MISSES = 2
-"""Missed commands allowed over RESUMED_TICKS after a restarted controller took over: a host stall of the
-new process longer than COMMAND_TIMEOUT costs one safe tick (a clean-clone run with a build
-running beside it saw 1); a lockstep loop that did not resume would miss every one of RESUMED_TICKS."""
+RESUME_STALLS = 2
+"""Stalls (runs of missed commands) allowed over RESUMED_TICKS after a restarted controller took over. A
+host stall of the new process longer than COMMAND_TIMEOUT costs one missed tick per timeout, and after the
+sim's FREE_RUN_AFTER_MISSES a tick per control period until the controller answers again, so one stall
+of a second misses tens of ticks. A lockstep loop that did not resume would miss every one of
+RESUMED_TICKS; RESUMED_MISSES_LIMIT keeps that apart from a few stalls."""
+RESUMED_MISSES_LIMIT = RESUMED_TICKS // 2
 STAND_DRIFT = 0.01
 """A restarted controller holds the posture it finds within this body height (m) over RESUMED_TICKS. Under the
 sim's damping-only safe stop LittleDog sits down: body 0.159 -> 0.048 m in ~0.45 s, joints up to 5 rad/s
@@ -276,6 +280,13 @@ def _check_stop(probe: LoopProbe, servo: str, since: int, n: int, params: SafeSt
     return _check_servo_fade(probe.statuses, since, n, params, SIM_PERIOD)
 
 
+def _stalls(statuses: dict[int, SimStatus], first: int, last: int) -> int:
+    """Runs of consecutive ticks after ``first`` up to ``last`` whose SimStatus counts a newly missed command."""
+    ticks = [k for k in sorted(statuses) if first <= k <= last]
+    missing = [statuses[b].missed_commands > statuses[a].missed_commands for a, b in itertools.pairwise(ticks)]
+    return sum(1 for k, m in enumerate(missing) if m and (k == 0 or not missing[k - 1]))
+
+
 def _z_at(states: dict[int, RobotState], tick: int) -> float:
     """Body height (motion capture) at ``tick`` or the first later tick the probe received."""
     return states[min(k for k in states if k >= tick)].mocap_pose[2]
@@ -309,13 +320,15 @@ def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_takes_o
                           and probe.ctrl_diag[-1].tick > since + SAFE_TICKS_SEEN, STARTUP_TIMEOUT,
                           "the restarted controller to take over", poll=probe.spin, procs=(sim, ctrl2, rec))
         resumed = probe.ctrl_diag[-1].tick
-        missed_at_resume = probe.status.missed_commands
+        missed_at_resume, counted_from = probe.status.missed_commands, probe.status.tick
         # the states themselves, not only the status: a SimStatus of a tick can arrive before its RobotState
         ros_util.wait_for(lambda: max(probe.states, default=-1) >= resumed + RESUMED_TICKS, STARTUP_TIMEOUT,
                           "ticks after the restart",
                           poll=probe.spin, procs=(sim, ctrl2, rec))
         missed_after = probe.status.missed_commands - missed_at_resume
-        assert missed_after <= RESUME_STALL_MISSES, f"lockstep did not resume cleanly: {missed_after} missed"
+        stalls = _stalls(probe.statuses, counted_from, resumed + RESUMED_TICKS)
+        assert missed_after < RESUMED_MISSES_LIMIT and stalls <= RESUME_STALLS, \
+            f"lockstep did not resume cleanly: {missed_after} missed in {stalls} stalls"
         assert rec.stop() == 0
     finally:
         probe.close()
@@ -330,7 +343,8 @@ def test_controller_sigkill_gives_a_safe_stop_and_a_restarted_controller_takes_o
     print(f"servo {servo}: controller kill: noticed after {noticed:.2f} s (timeout {COMMAND_TIMEOUT} s), "
           f"safe stop from tick {since}, max |dtau|/tick {worst_step:.3f} N m, "
           f"max |tau| after ramp {worst_after_ramp:.3f} N m; "
-          f"resumed at tick {resumed}, body z {z[resumed]:.4f} -> {z[resumed + RESUMED_TICKS]:.4f} m")
+          f"resumed at tick {resumed} ({missed_after} missed in {stalls} stalls over {RESUMED_TICKS} ticks), "
+          f"body z {z[resumed]:.4f} -> {z[resumed + RESUMED_TICKS]:.4f} m")
     # how soon the loss is noticed is reported, not asserted (a timing goal on a shared machine); asserted:
     # the sim waited its full command timeout before it stopped safely
     age = float(re.search(r"controller lost: no command for tick \d+ for ([0-9.]+) s", log).group(1))
