@@ -78,21 +78,28 @@ def test_a_sliding_foot_keeps_its_anchor():
     assert feet[3, 0] - anchor[0] == pytest.approx(27 * slide)
 
 
+def _anchored_then_sliding(ft: FootTargets, offset) -> tuple[TaskTarget, np.ndarray, np.ndarray]:
+    """lf anchored at ``offset`` from its planned foothold, then sliding back and down (fast, lightly
+    loaded) until it is more than ANCHOR_DROP below its anchor: (last target, measured feet, anchor)."""
+    feet = PLANNED.copy()
+    feet[0] += offset
+    for k in range(3):
+        ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
+    anchor = feet[0].copy()
+    for k in range(3, 12):
+        feet = feet.copy()
+        feet[0] += [-0.001, 0.0, -0.0015]
+        out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
+    assert feet[0, 2] < anchor[2] - ANCHOR_DROP
+    return out, feet, anchor
+
+
 @pytest.mark.parametrize("follow", [False, True])
 def test_a_foot_sliding_off_an_edge_drops_its_anchor_only_with_anchor_follow_down(follow):
     """A foot anchored on a box's edge 3 cm up that slides back and down off it: with ``anchor_follow_down``
     the target leaves the edge (planned x, y at the foot's own height, followed down); without, it stays."""
     ft = FootTargets(4, anchor_follow_down=follow)
-    feet = PLANNED.copy()
-    feet[0] += [0.005, 0.0, 0.03]  # on the edge, 5 mm ahead of the plan
-    for k in range(3):
-        ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
-    anchor = feet[0].copy()
-    for k in range(3, 12):  # slides off: back and down, fast, lightly loaded
-        feet = feet.copy()
-        feet[0] += [-0.001, 0.0, -0.0015]
-        out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
-    assert feet[0, 2] < anchor[2] - ANCHOR_DROP
+    out, feet, anchor = _anchored_then_sliding(ft, [0.005, 0.0, 0.03])  # on the edge, 5 mm ahead of the plan
     if follow:
         np.testing.assert_allclose(out.p_W_feet[0, :2], PLANNED[0, :2])
         assert out.p_W_feet[0, 2] == pytest.approx(feet[0, 2])
@@ -108,16 +115,7 @@ def test_only_a_foot_above_its_planned_foothold_is_followed_down(above):
     edge test's): ``anchor_follow_down`` releases it only if it stood more than ANCHOR_RELEASE_HEIGHT up, on
     something the plan did not know; on its own planned ground the anchor holds it where it stood."""
     ft = FootTargets(4, anchor_follow_down=True)
-    feet = PLANNED.copy()
-    feet[0, 2] += above
-    for k in range(3):
-        ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
-    anchor = feet[0].copy()
-    for k in range(3, 12):
-        feet = feet.copy()
-        feet[0] += [-0.001, 0.0, -0.0015]
-        out = ft.adapt(_target(k * DT, [1, 1, 1, 1]), feet, _forces(), k * DT, None)
-    assert feet[0, 2] < anchor[2] - ANCHOR_DROP
+    out, _, anchor = _anchored_then_sliding(ft, [0.0, 0.0, above])
     if above > ANCHOR_RELEASE_HEIGHT:
         assert not ft.anchored[0]
         np.testing.assert_allclose(out.p_W_feet[0, :2], PLANNED[0, :2])

@@ -93,9 +93,10 @@ def _worst_stance_extension(robot, plan: WalkPlan) -> float:
         s = plan.sample(t)
         p_B = (s.p_W_feet - s.p_W_body) @ _rot(s.quat_WB)
         for i in np.flatnonzero(s.stance):
-            angles = solve_leg(chains[i], p_B[i].tolist(), robot.q_nominal[7 + 3 * i:10 + 3 * i].tolist())
+            leg = robot.leg_q_slices[i]
+            angles = solve_leg(chains[i], p_B[i].tolist(), robot.q_nominal[leg].tolist())
             assert angles is not None, (t, contract.LEGS[i], p_B[i])
-            q[7 + 3 * i:10 + 3 * i] = angles
+            q[leg] = angles
         feet, extensions = pinocchio_extensions(robot, q)
         for i in np.flatnonzero(s.stance):
             np.testing.assert_allclose(feet[i], p_B[i], atol=1e-9)
