@@ -47,6 +47,10 @@ CONNECT_RETRY = 0.2
 """s between attempts to connect while the walk starts the bridge."""
 SUBPROTOCOL = "foxglove.sdk.v1"
 """What the foxglove-sdk server speaks (its test suite connects with it)."""
+STATUS_ERROR = 2
+"""Foxglove status level of an error (0 info, 1 warning)."""
+MAX_RESUBSCRIBES = 3
+"""Times a viewer subscribes again after the server reported an error for its subscription."""
 MESSAGE_DATA_OPCODE = 0x01
 TIME_OPCODE = 0x02
 MESSAGE_DATA_HEADER = struct.Struct("<BIQ")
@@ -65,8 +69,9 @@ def _free_port() -> int:
 
 
 async def _watch(port: int, walk: subprocess.Popen, wanted: dict[str, int]) -> dict:
-    """Connect (retrying while the walk starts), subscribe to the topics of ``wanted``, count their
-    message-data frames until each has its wanted number (or the walk ends, or the deadline)."""
+    """Connect (retrying while the walk starts), subscribe to the topics of ``wanted`` (again if the
+    server reports an error for the subscription), count their message-data frames until each has
+    its wanted number (or the walk ends, or the deadline)."""
     from websockets.asyncio.client import connect
     from websockets.exceptions import ConnectionClosed
 
@@ -79,9 +84,19 @@ async def _watch(port: int, walk: subprocess.Popen, wanted: dict[str, int]) -> d
             if time.monotonic() > deadline or walk.poll() is not None:
                 raise
             await asyncio.sleep(CONNECT_RETRY)
-    seen = {"subprotocol": ws.subprotocol, "ops": [], "frames": {}, "payloads": {}, "binary_opcodes": set()}
+    seen = {"subprotocol": ws.subprotocol, "ops": [], "frames": {}, "payloads": {}, "binary_opcodes": set(),
+            "errors": []}
     channels: dict[str, dict] = {}
-    subscriptions = dict(enumerate(wanted, start=1))
+    subscriptions: dict[int, str] = {}
+
+    async def subscribe() -> None:
+        """Subscribe to every wanted topic under fresh subscription ids (the server drops a subscription
+        it reports an error for, and a client asks again)."""
+        first = max(subscriptions, default=0) + 1
+        new = dict(enumerate(wanted, start=first))
+        subscriptions.update(new)
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": sid, "channelId": channels[t]["id"]} for sid, t in new.items()]}))
     async with ws:
         while time.monotonic() < deadline:
             try:
@@ -101,8 +116,12 @@ async def _watch(port: int, walk: subprocess.Popen, wanted: dict[str, int]) -> d
                                         for t, c in channels.items()}
                     if all(t in channels for t in wanted) and not seen["frames"]:
                         seen["frames"] = {t: 0 for t in wanted}
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                            {"id": sid, "channelId": channels[t]["id"]} for sid, t in subscriptions.items()]}))
+                        await subscribe()
+                elif op["op"] == "status" and op.get("level") == STATUS_ERROR and seen["frames"]:
+                    seen["errors"].append(op.get("message"))
+                    print(f"bridge status error: {op.get('message')}; subscribing again")
+                    if len(seen["errors"]) <= MAX_RESUBSCRIBES:
+                        await subscribe()
                 continue
             if msg[0] != MESSAGE_DATA_OPCODE:
                 seen["binary_opcodes"].add(msg[0])  # e.g. the server's time (the sim clock)

@@ -82,12 +82,6 @@ class FoxgloveBridge(Node):
         """Sim time (ns) of the latest /clock: the log time of what arrives now."""
         self._last: dict[str, bytes] = {}
         """The last message of each latched topic, sent again to newly subscribed clients."""
-        try:
-            self.server = foxglove.start_server(name=SERVER_NAME, host=host, port=port,
-                                                capabilities=[Capability.Time], server_listener=self._listener)
-        except (RuntimeError, OSError, ValueError) as exc:
-            raise LdogError(f"cannot serve Foxglove WebSocket on {host}:{port}: {exc}") from exc
-        self.port = self.server.port
         self.channels: dict[str, Any] = {}
         for topic in topics:
             type_name = contract.TOPIC_TYPES[topic]
@@ -97,6 +91,14 @@ class FoxgloveBridge(Node):
             qos = contract.latched_qos() if topic in latched else contract.sensor_qos()
             self.create_subscription(message_class(type_name), topic, self._forward(topic, topic in latched), qos,
                                      raw=True)
+        # the server starts once every channel exists, so a client that connects gets them all in
+        # its first advertise, never a channel that is still being added
+        try:
+            self.server = foxglove.start_server(name=SERVER_NAME, host=host, port=port,
+                                                capabilities=[Capability.Time], server_listener=self._listener)
+        except (RuntimeError, OSError, ValueError) as exc:
+            raise LdogError(f"cannot serve Foxglove WebSocket on {host}:{port}: {exc}") from exc
+        self.port = self.server.port
         self.create_subscription(Clock, _T.clock, self._on_clock, contract.clock_qos())
         self.create_timer(LATCHED_RESEND_PERIOD, self._resend_latched)
         self.get_logger().info(f"Foxglove WebSocket on ws://{host}:{self.port} serving {len(topics)} topics")
