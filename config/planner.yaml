@@ -64,3 +64,6 @@ ldog_planner:
     leg_repair: all         # all: each re-plan bars every touching step's foothold, the plan with the fewest
                             # touching stances is kept | earliest: bars the first touching step's, the plan
                             # touching latest is kept (with leg_replans 60: docs/method.md, not adopted)
+    leg_check_footholds: false  # true: the foothold search prefers candidates whose leg keeps leg_clearance
+                            # at the estimated touch-down and end of their stance (footholds.StanceLegCheck;
+                            # LG-F/ID gains rocks, HG-PD loses slope and logs: docs/method.md, not adopted)

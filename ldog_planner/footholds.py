@@ -53,6 +53,7 @@ from ldog_common.geometry import incircle
 from ldog_common.rotations import rotation_zyx, yaw_matrix
 from ldog_planner.body_pose import BodyParams, attitude_of, feet_plane, plane_height_of
 from ldog_planner.kinematics import LegGeometry
+from ldog_planner.leg_clearance import leg_shapes, leg_touches
 from msg_defs import contract
 from msg_defs.errors import ConfigError, PlanningError, check_range
 from msg_defs.height_map import HeightMap
@@ -212,16 +213,31 @@ def nominal_footholds(hm: HeightMap, geometry: LegGeometry, x: float, y: float, 
     return feet
 
 
+@dataclass(frozen=True)
+class StanceLegCheck:
+    """[choice] The foothold search's own leg test (``leg_clearance.LegClearanceParams.leg_check_footholds``):
+    of the candidates that pass the reach tests, the cheapest whose leg keeps ``clearance`` (m) over the
+    terrain at both ends of its stance is taken, the cheapest of them all if none does. The body is
+    estimated as in the reach tests: at touch-down at the step's body reference, at the end of the stance
+    at the estimated end-of-stance body xy; its attitude from the four feet, its height ``body_height``
+    (m) above the feet plane's ground, lowered to the own foot's reach bound."""
+
+    clearance: float
+    body_height: float
+
+
 def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, float], geometry: LegGeometry,
                    params: FootholdParams, features: TerrainFeatures | None = None,
                    body: BodyParams | None = None, margin: float = 0.0,
-                   forbidden: dict[int, np.ndarray] | None = None) -> FootholdPlan:
+                   forbidden: dict[int, np.ndarray] | None = None,
+                   leg_check: StanceLegCheck | None = None) -> FootholdPlan:
     """Footholds from ``start_feet`` (4, 3) to the goal, whole 4-step cycles in swing order.
 
     ``body`` gives the body-pose parameters the reach test assumes (default ``BodyParams()``);
     ``margin`` the COG planner's design stability margin (``CogParams.margin``) the support-reach
     tests shrink the support triangles by; ``forbidden`` maps a step's index to footholds (m, 2) whose
-    ``FORBIDDEN_BAND`` that step may not use (the legs' clearance check of ``make_plan``).
+    ``FORBIDDEN_BAND`` that step may not use (the legs' clearance check of ``make_plan``); ``leg_check``
+    the search's own leg test (``StanceLegCheck``; None: none).
     """
     pose = body if body is not None else BodyParams()
     feet = np.asarray(start_feet, dtype=float).reshape(4, 3).copy()
@@ -263,7 +279,7 @@ def plan_footholds(hm: HeightMap, start_feet: np.ndarray, goal: tuple[float, flo
             nominal = body + foot_B_W[leg, :2] + LEAD_OF_PLACEMENT * L * e
             p = _choose(hm, feat, feet, leg, nominal, nominal + offsets, body + L * e, geometry,
                         params, pose, e, len(legs), margin, STALL_FRACTION * L if stalled >= STALL_CYCLES else -np.inf,
-                        None if forbidden is None else forbidden.get(len(legs)))
+                        None if forbidden is None else forbidden.get(len(legs)), leg_check)
             feet[leg] = p
             legs.append(leg)
             targets.append(p)
@@ -288,8 +304,9 @@ def shrunk_triangle_points(tri: np.ndarray, margin: float) -> np.ndarray:
 
 def _reach_tests(state: np.ndarray, leg: int, b_own: np.ndarray, next_leg: int, heading: float,
                  geometry: LegGeometry, params: FootholdParams, body: BodyParams,
-                 margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The three reach tests of candidate foot sets ``state`` (n, 4, 3) (``leg`` the new foot), each (n,) bool.
+                 margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The three reach tests of candidate foot sets ``state`` (n, 4, 3) (``leg`` the new foot), each (n,) bool,
+    and the highest body (n,) from which the new foot alone is in reach at ``b_own``.
 
     A body in the pose of ``body_pose`` (attitude from the four feet, any height between the
     reach bounds of ``LegGeometry.height_bounds`` and above ``min_body_height``) reaches:
@@ -314,16 +331,38 @@ def _reach_tests(state: np.ndarray, leg: int, b_own: np.ndarray, next_leg: int, 
         + body.min_body_height
     ok = np.maximum(z_lo, lowest) <= z_hi  # NaN points (empty shrunk triangle) compare False
     P = BARYCENTRIC.shape[0]
-    return ok[:, -1], np.any(ok[:, :P], axis=1), np.any(ok[:, P:2 * P], axis=1)
+    return ok[:, -1], np.any(ok[:, :P], axis=1), np.any(ok[:, P:2 * P], axis=1), z_hi[:, -1]
+
+
+def _leg_touches_in_stance(hm: HeightMap, state: np.ndarray, leg: int, b_down: np.ndarray, b_end: np.ndarray,
+                           z_end: np.ndarray, heading: float, geometry: LegGeometry, body: BodyParams,
+                           check: StanceLegCheck) -> np.ndarray:
+    """Whether the new foot's leg (n,) bool of candidate foot sets ``state`` (n, 4, 3) touches the terrain at
+    touch-down (body xy ``b_down`` (2,)) or at the end of its stance (body xy ``b_end`` (n, 2), at most
+    ``z_end`` (n,) high): ``StanceLegCheck``."""
+    plane = feet_plane(state, heading)
+    R = rotation_zyx(heading, *attitude_of(plane, body))  # (n, 3, 3)
+    n = state.shape[0]
+    shapes = leg_shapes()
+    foot = state[:, leg]
+    touching = np.zeros(n, dtype=bool)
+    for xy, z_max in ((np.broadcast_to(b_down, (n, 2)), np.inf), (b_end, z_end)):
+        z = plane_height_of(tuple(x[:, None] for x in plane), heading, xy[:, None, :])[:, 0] \
+            - geometry.foot_radius + check.body_height
+        p_body = np.column_stack([xy, np.minimum(z, z_max)])
+        touching |= leg_touches(hm, shapes, leg, p_body, R, foot, check.clearance)
+    return touching
 
 
 def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k, margin: float,
-            min_advance: float = -np.inf, forbidden: np.ndarray | None = None) -> np.ndarray:
+            min_advance: float = -np.inf, forbidden: np.ndarray | None = None,
+            leg_check: StanceLegCheck | None = None) -> np.ndarray:
     """Cheapest admissible candidate for one step; PlanningError with the rejection counts.
 
     The reach tests (end of stance, touch-down in this swing's support triangle, next lift-off
     in the next swing's) are the costly ones: they run on the cells that pass the ground and
-    progress checks, in cost order, ``REACH_CHUNK`` at a time, until one passes.
+    progress checks, in cost order, ``REACH_CHUNK`` at a time, until one passes (with ``leg_check``,
+    until one also keeps its leg off the terrain, or all were tried).
     """
     z = np.asarray(hm.height(cand[:, 0], cand[:, 1]), dtype=float)
     res = hm.resolution
@@ -364,6 +403,7 @@ def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k
     heading = float(np.arctan2(e[1], e[0]))
     nxt = contract.LEGS.index(contract.SWING_ORDER[(contract.SWING_ORDER.index(contract.LEGS[leg]) + 1) % 4])
     fails = dict.fromkeys(REACH_CHECKS, 0)
+    first = None
     # [choice] a foot placed du off nominal (along psi) shifts the body's advance over its stance by du
     du = np.maximum((cand - nominal) @ e, -params.step_length)
     bounds = np.minimum(order.size, np.r_[0, REACH_FIRST_CHUNK:order.size + REACH_CHUNK:REACH_CHUNK])
@@ -371,13 +411,21 @@ def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k
         idx = order[c0:c1]
         state = np.repeat(feet[None], idx.size, axis=0)
         state[:, leg] = p3[idx]
-        own, touch, lift = _reach_tests(state, leg, b1[None, :] + du[idx, None] * e, nxt, heading, geometry,
-                                        params, body, margin)
+        b_end = b1[None, :] + du[idx, None] * e
+        own, touch, lift, z_end = _reach_tests(state, leg, b_end, nxt, heading, geometry, params, body, margin)
         for name, passed, before in zip(REACH_CHECKS, (own, touch, lift), (True, own, own & touch), strict=True):
             fails[name] += int(np.sum(before & ~passed))
         good = np.flatnonzero(own & touch & lift)
-        if good.size:
+        if good.size and leg_check is None:
             return p3[idx[good[0]]]
+        if good.size:
+            first = p3[idx[good[0]]] if first is None else first
+            touching = _leg_touches_in_stance(hm, state[good], leg, b1 - params.step_length * e, b_end[good],
+                                              z_end[good], heading, geometry, body, leg_check)
+            if not np.all(touching):
+                return p3[idx[good[int(np.argmin(touching))]]]
+    if first is not None:
+        return first  # every reachable candidate's leg touches: the cheapest, for the plan's own check
     counts = ", ".join([f"{name}: {int(np.sum(~mask))}" for name, mask in checks.items()]
                        + [f"{name}: {n} of the {order.size} left" if n else f"{name}: 0" for name, n in fails.items()])
     raise PlanningError(f"step {k} ({contract.LEGS[leg]}): no admissible foothold among {len(cand)} cells "

@@ -49,16 +49,21 @@ class LegClearanceParams(FromParams):
     ``leg_clearance``: the least clearance (m) of a stance leg (``stance_violations``);
     ``leg_replans``: how many times a plan is re-planned without the footholds that violate it;
     ``leg_repair``: which touching footholds each re-plan bars (``plan.make_plan``): ``all`` every touching
-    step's (the default), ``earliest`` the first touching step's only (measured, not adopted: docs/method.md)."""
+    step's (the default), ``earliest`` the first touching step's only (measured, not adopted: docs/method.md);
+    ``leg_check_footholds``: with ``leg_check``, the foothold search also prefers candidates whose leg keeps
+    ``leg_clearance`` at the estimated ends of their stance (``footholds.StanceLegCheck``; measured, not
+    adopted: docs/method.md)."""
 
     leg_check: bool = True
     leg_clearance: float = 0.005
     leg_replans: int = 8
     leg_repair: str = "all"
+    leg_check_footholds: bool = False
 
     def __post_init__(self) -> None:
-        if not isinstance(self.leg_check, bool):
-            raise ConfigError(f"leg_check={self.leg_check!r} must be true or false")
+        for name in ("leg_check", "leg_check_footholds"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name}={getattr(self, name)!r} must be true or false")
         check_range("leg_clearance", self.leg_clearance, 0.0, 0.05)
         check_range("leg_replans", self.leg_replans, 0, 200)
         check_choice("leg_repair", self.leg_repair, LEG_REPAIRS)
@@ -213,6 +218,15 @@ def tangent_plane(hm: HeightMap, p_foot: np.ndarray, points: np.ndarray) -> np.n
     return z0[:, None] + gx[:, None] * (points[..., 0] - x[:, None]) + gy[:, None] * (points[..., 1] - y[:, None])
 
 
+def leg_touches(hm: HeightMap, shapes: LegShapes, leg: int, p_W_body: np.ndarray, R_WB: np.ndarray,
+                p_W_foot: np.ndarray, leg_clearance: float) -> np.ndarray:
+    """Whether ``leg`` (n,) bool, at body poses (n, 3), (n, 3, 3) on feet (n, 3), has an axis point nearer the
+    terrain than ``leg_clearance``, or than to the ground's tangent plane at the foot if that is less."""
+    pts = leg_points(shapes, leg, p_W_body, R_WB, p_W_foot)
+    need = np.minimum(leg_clearance, pts[..., 2] - shapes.radii - tangent_plane(hm, p_W_foot, pts))
+    return np.any(clearances(hm, pts, shapes.radii) < need - CLEARANCE_TOL, axis=-1)
+
+
 def stance_violations(plan, hm: HeightMap, params: LegClearanceParams) -> dict[int, np.ndarray]:
     """Footholds (step index -> foothold xy) whose leg comes too near the terrain in its stance.
 
@@ -232,9 +246,7 @@ def stance_violations(plan, hm: HeightMap, params: LegClearanceParams) -> dict[i
         if not mine:
             continue
         downs = np.array([plan.steps[k].t_touchdown for k in mine])
-        pts = leg_points(shapes, i, body, R, feet[:, i])
-        need = np.minimum(params.leg_clearance, pts[..., 2] - shapes.radii - tangent_plane(hm, feet[:, i], pts))
-        bad = stance[:, i] & np.any(clearances(hm, pts, shapes.radii) < need - CLEARANCE_TOL, axis=1)
+        bad = stance[:, i] & leg_touches(hm, shapes, i, body, R, feet[:, i], params.leg_clearance)
         for n in np.flatnonzero(bad):
             j = int(np.searchsorted(downs, ts[n], side="right")) - 1
             if j >= 0:

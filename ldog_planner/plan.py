@@ -35,7 +35,7 @@ from ldog_common.rotations import rotation_zyx
 from ldog_common.walk_plan import Footstep, WalkPlan
 from ldog_planner.body_pose import BodyParams, BodyPlan, plan_body
 from ldog_planner.cog_planner import CogParams, CogPlan, plan_cog_line
-from ldog_planner.footholds import FootholdParams, FootholdPlan, nominal_footholds, plan_footholds
+from ldog_planner.footholds import FootholdParams, FootholdPlan, StanceLegCheck, nominal_footholds, plan_footholds
 from ldog_planner.kinematics import LegGeometry, leg_geometry
 from ldog_planner.leg_clearance import LegClearanceParams, leg_points, leg_shapes, stance_violations
 from ldog_planner.polygon_planner import plan_cog_polygon
@@ -233,8 +233,11 @@ def _plan_once(height_map: HeightMap, feet0: np.ndarray, goal, params: PlannerPa
                geometry: LegGeometry, forbidden: dict[int, np.ndarray], swings: bool = True) -> WalkPlan:
     """One pass of ``make_plan``: footholds (without the ``forbidden`` ones), COG, body and swings (without
     ``swings``: every step's ``swing`` is None, a layout for the stance checks only)."""
+    legs = params.legs
+    leg_check = StanceLegCheck(legs.leg_clearance, params.cog.body_height) \
+        if legs.leg_check and legs.leg_check_footholds else None
     fplan = plan_footholds(height_map, feet0, goal, geometry, params.footholds, body=params.body,
-                           margin=params.cog.margin, forbidden=forbidden)
+                           margin=params.cog.margin, forbidden=forbidden, leg_check=leg_check)
     cplan = plan_cog(fplan, params.cog, geometry, planner)
     states = fplan.states()
     body = plan_body(cplan.cog, states, fplan.legs, cplan.swing_times, fplan.heading, params.body,

@@ -148,6 +148,8 @@ def test_validation_names_the_value():
         LegClearanceParams(leg_check="yes")
     with pytest.raises(ConfigError, match="leg_replans"):
         LegClearanceParams(leg_replans=-1)
+    with pytest.raises(ConfigError, match="leg_check_footholds"):
+        LegClearanceParams(leg_check_footholds="yes")
     with pytest.raises(ConfigError, match="leg_repair"):
         LegClearanceParams(leg_repair="latest")
 
@@ -195,9 +197,10 @@ def _plain(params: PlannerParams, **legs) -> PlannerParams:
 
 
 def test_flat_plans_do_not_change():
-    """On flat ground no leg comes near the terrain: the plan is the same with and without the check."""
+    """On flat ground no leg comes near the terrain: the plan is the same with the checks (the foothold
+    search's leg test included) and without them."""
     hm = course_height_map("flat")
-    params = PlannerParams()
+    params = _plain(PlannerParams(), leg_check_footholds=True)
     on = make_plan(hm, (0.0, 0.0, 0.0), (0.6, 0.0), params)
     off = make_plan(hm, (0.0, 0.0, 0.0), (0.6, 0.0), _plain(params, leg_check=False))
     assert stance_violations(on, hm, params.legs) == {}
@@ -217,6 +220,21 @@ def test_replanning_removes_stances_on_a_step_edge(repair):
     before, after = stance_violations(once, hm, params.legs), stance_violations(final, hm, params.legs)
     assert len(before) >= 3, before
     assert len(after) < len(before), (before, after)
+
+
+@pytest.mark.parametrize("course", ["rocks", "round_rocks", "slope"])
+def test_the_foothold_search_leaves_fewer_stances_touching_in_the_first_plan(course):
+    """The foothold search's own leg test estimates the body at both ends of each stance; the plan's check,
+    at the body path the COG planner then makes, finds fewer touching stances in the first plan (no re-plans)
+    than without that test."""
+    hm = course_height_map(course)
+    params = _plain(PlannerParams(), leg_replans=0)
+    goal = (1.6, 0.0)
+    with_test = make_plan(hm, (0.0, 0.0, 0.0), goal, _plain(params, leg_check_footholds=True))
+    without = make_plan(hm, (0.0, 0.0, 0.0), goal, _plain(params, leg_check_footholds=False))
+    on, off = stance_violations(with_test, hm, params.legs), stance_violations(without, hm, params.legs)
+    print(f"{course}: touching stances {len(on)} with the search's leg test, {len(off)} without")
+    assert len(on) < len(off), (on, off)
 
 
 def test_touch_times_order_plans_by_when_a_leg_first_touches():
