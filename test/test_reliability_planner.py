@@ -17,6 +17,7 @@ import ros_util
 from test_reliability_faults import LoopProbe, check_controller_torques
 
 from ldog_tools.faults.fault_report import record_row
+from msg_defs.resources import node_parameters
 
 pytestmark = [pytest.mark.ros, pytest.mark.reliability, pytest.mark.slow]
 TIMEOUT = 120.0
@@ -28,6 +29,8 @@ HELD_PLAN_TIME = 1.0
 """Plan time the controller must track on its own while the planner is dead (s)."""
 AFTER_REPLAN_TICKS = 250
 """Ticks of the new plan watched after the switch."""
+CONTROL_PERIOD = node_parameters("sim", "ldog_sim")["control_period"]
+"""s per tick: a diagnostics message's sim time is its tick times this."""
 PROFILE_MESSAGES = 500
 """Messages another process publishes in the UDP profile's check."""
 PROFILE_TIMEOUT = 30.0
@@ -86,6 +89,12 @@ def test_udp_localhost_profile_carries_the_data_over_udp(tmp_path, monkeypatch):
     assert datagrams >= len(got), f"{datagrams} UDP datagrams for {len(got)} messages"
 
 
+def _plan_start(d) -> float:
+    """Sim time (s) at which the plan of diagnostics ``d`` started: its tick's time less its plan time
+    (the plan clock runs with the sim's: ``touchdown_wait`` is off)."""
+    return d.tick * CONTROL_PERIOD - d.plan_time
+
+
 def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path, monkeypatch):
     ros_util.use_udp_localhost(monkeypatch)
     domain = ros_util.fresh_domain_id()
@@ -105,9 +114,16 @@ def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path, monk
         held = [d for d in diag if d.plan_time > killed_at]
         assert all(d.safety_state == "ok" for d in held), {d.safety_state for d in held}
         before_restart = diag[-1].plan_time
+        start_before = _plan_start(diag[-1])
         n_before = len(diag)
+
+        def on_new_plan(d) -> bool:
+            """The new plan starts after the restart, later than the old one by more than the held time:
+            told by any one message, also when the probe, lagging under load, drops the first ones."""
+            return _plan_start(d) > start_before + HELD_PLAN_TIME
+
         def switched_plan() -> bool:
-            return any(d.plan_time < before_restart - HELD_PLAN_TIME for d in diag[n_before:])
+            return any(on_new_plan(d) for d in diag[n_before:])
 
         udp_before = _udp_counters()
         planner2 = _planner(domain, tmp_path, "planner2")
@@ -121,8 +137,9 @@ def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path, monk
             seen = diag[n_before:]
             probe_view = (f"the probe got {len(seen)} controller diagnostics since the restart "
                           f"(plan times {seen[0].plan_time:.2f} .. {seen[-1].plan_time:.2f}, "
-                          f"lowest {min(d.plan_time for d in seen):.2f}, ticks {seen[0].tick} .. "
-                          f"{seen[-1].tick}, need < {before_restart - HELD_PLAN_TIME:.2f}), "
+                          f"plan starts {min(map(_plan_start, seen)):.2f} .. {max(map(_plan_start, seen)):.2f} s, "
+                          f"ticks {seen[0].tick} .. {seen[-1].tick}, "
+                          f"need a start > {start_before + HELD_PLAN_TIME:.2f} s), "
                           f"latest robot state tick {max(probe.states, default=-1)}" if seen else
                           f"the probe got no controller diagnostics since the restart "
                           f"(latest robot state tick {max(probe.states, default=-1)})")
@@ -131,7 +148,7 @@ def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path, monk
                                  f"the restarted planner's log:\n"
                                  f"{ros_util.log_text(planner2)}\nthe sim's log (tail):\n"
                                  f"{sim.log(ros_util.LOG_TAIL_CHARS)}") from None
-        switched = next(d for d in diag[n_before:] if d.plan_time < before_restart - HELD_PLAN_TIME)
+        switched = next(d for d in diag[n_before:] if on_new_plan(d))
         ros_util.wait_for(lambda: diag[-1].tick >= switched.tick + AFTER_REPLAN_TICKS, TIMEOUT,
                           "ticks of the new plan", poll=probe.spin, procs=(sim, ctrl, planner2))
     finally:
