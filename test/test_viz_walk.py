@@ -88,13 +88,17 @@ async def _watch(port: int, walk: subprocess.Popen, wanted: dict[str, int]) -> d
             "errors": []}
     channels: dict[str, dict] = {}
     subscriptions: dict[int, str] = {}
+    """Every subscription id sent, with its topic; a frame counts only under its topic's ``latest`` id, so a
+    topic subscribed again is never counted twice."""
+    latest: dict[str, int] = {}
 
-    async def subscribe() -> None:
-        """Subscribe to every wanted topic under fresh subscription ids (the server drops a subscription
-        it reports an error for, and a client asks again)."""
+    async def subscribe(topics) -> None:
+        """Subscribe to ``topics`` under fresh subscription ids (the server drops a subscription it reports
+        an error for, and a client asks again)."""
         first = max(subscriptions, default=0) + 1
-        new = dict(enumerate(wanted, start=first))
+        new = dict(enumerate(topics, start=first))
         subscriptions.update(new)
+        latest.update({t: sid for sid, t in new.items()})
         await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
             {"id": sid, "channelId": channels[t]["id"]} for sid, t in new.items()]}))
     async with ws:
@@ -116,18 +120,19 @@ async def _watch(port: int, walk: subprocess.Popen, wanted: dict[str, int]) -> d
                                         for t, c in channels.items()}
                     if all(t in channels for t in wanted) and not seen["frames"]:
                         seen["frames"] = {t: 0 for t in wanted}
-                        await subscribe()
+                        await subscribe(wanted)
                 elif op["op"] == "status" and op.get("level") == STATUS_ERROR and seen["frames"]:
                     seen["errors"].append(op.get("message"))
                     print(f"bridge status error: {op.get('message')}; subscribing again")
-                    if len(seen["errors"]) <= MAX_RESUBSCRIBES:
-                        await subscribe()
+                    missing = [t for t in wanted if not seen["frames"][t]]  # no frame has come for these yet
+                    if missing and len(seen["errors"]) <= MAX_RESUBSCRIBES:
+                        await subscribe(missing)
                 continue
             if msg[0] != MESSAGE_DATA_OPCODE:
                 seen["binary_opcodes"].add(msg[0])  # e.g. the server's time (the sim clock)
                 continue
             _, sid, _log_time = MESSAGE_DATA_HEADER.unpack_from(msg)
-            if sid in subscriptions:
+            if sid in subscriptions and latest[subscriptions[sid]] == sid:
                 topic = subscriptions[sid]
                 seen["frames"][topic] += 1
                 seen["payloads"][topic] = msg[MESSAGE_DATA_HEADER.size:]
