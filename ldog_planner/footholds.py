@@ -302,11 +302,12 @@ def shrunk_triangle_points(tri: np.ndarray, margin: float) -> np.ndarray:
     return np.einsum("pk,...kj->...pj", BARYCENTRIC, shrunk)
 
 
-def _reach_tests(state: np.ndarray, leg: int, b_own: np.ndarray, next_leg: int, heading: float,
-                 geometry: LegGeometry, params: FootholdParams, body: BodyParams,
+def _reach_tests(state: np.ndarray, plane: tuple, R: np.ndarray, leg: int, b_own: np.ndarray, next_leg: int,
+                 heading: float, geometry: LegGeometry, params: FootholdParams, body: BodyParams,
                  margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The three reach tests of candidate foot sets ``state`` (n, 4, 3) (``leg`` the new foot), each (n,) bool,
-    and the highest body (n,) from which the new foot alone is in reach at ``b_own``.
+    and the highest body (n,) from which the new foot alone is in reach at ``b_own``; ``plane`` is the feet
+    plane of ``state`` (``feet_plane``), ``R`` (n, 3, 3) the body attitude on it.
 
     A body in the pose of ``body_pose`` (attitude from the four feet, any height between the
     reach bounds of ``LegGeometry.height_bounds`` and above ``min_body_height``) reaches:
@@ -316,8 +317,7 @@ def _reach_tests(state: np.ndarray, leg: int, b_own: np.ndarray, next_leg: int, 
     3. all four feet from some COG point of the next swing's (``next_leg`` lifts off) likewise.
     The COG planner keeps the COG in those regions during the swings; COG xy = body xy + (R com_B)xy.
     """
-    plane = feet_plane(state, heading)
-    R = rotation_zyx(heading, *attitude_of(plane, body))[:, None]  # (n, 1, 3, 3)
+    R = R[:, None]  # (n, 1, 3, 3)
     n = state.shape[0]
     touch = shrunk_triangle_points(state[0, np.delete(np.arange(4), leg), :2], margin)  # the candidate is not in it
     lift = shrunk_triangle_points(state[:, np.delete(np.arange(4), next_leg), :2], margin)
@@ -334,17 +334,14 @@ def _reach_tests(state: np.ndarray, leg: int, b_own: np.ndarray, next_leg: int, 
     return ok[:, -1], np.any(ok[:, :P], axis=1), np.any(ok[:, P:2 * P], axis=1), z_hi[:, -1]
 
 
-def _leg_touches_in_stance(hm: HeightMap, state: np.ndarray, leg: int, b_down: np.ndarray, b_end: np.ndarray,
-                           z_end: np.ndarray, heading: float, geometry: LegGeometry, body: BodyParams,
-                           check: StanceLegCheck) -> np.ndarray:
-    """Whether the new foot's leg (n,) bool of candidate foot sets ``state`` (n, 4, 3) touches the terrain at
-    touch-down (body xy ``b_down`` (2,)) or at the end of its stance (body xy ``b_end`` (n, 2), at most
-    ``z_end`` (n,) high): ``StanceLegCheck``."""
-    plane = feet_plane(state, heading)
-    R = rotation_zyx(heading, *attitude_of(plane, body))  # (n, 3, 3)
-    n = state.shape[0]
+def _leg_touches_in_stance(hm: HeightMap, foot: np.ndarray, plane: tuple, R: np.ndarray, leg: int,
+                           b_down: np.ndarray, b_end: np.ndarray, z_end: np.ndarray, heading: float,
+                           geometry: LegGeometry, check: StanceLegCheck) -> np.ndarray:
+    """Whether ``leg`` (n,) bool, its new foot at ``foot`` (n, 3) of candidate foot sets with feet planes
+    ``plane`` and body attitudes ``R`` (n, 3, 3), touches the terrain at touch-down (body xy ``b_down`` (2,))
+    or at the end of its stance (body xy ``b_end`` (n, 2), at most ``z_end`` (n,) high): ``StanceLegCheck``."""
+    n = foot.shape[0]
     shapes = leg_shapes()
-    foot = state[:, leg]
     touching = np.zeros(n, dtype=bool)
     for xy, z_max in ((np.broadcast_to(b_down, (n, 2)), np.inf), (b_end, z_end)):
         z = plane_height_of(tuple(x[:, None] for x in plane), heading, xy[:, None, :])[:, 0] \
@@ -412,7 +409,10 @@ def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k
         state = np.repeat(feet[None], idx.size, axis=0)
         state[:, leg] = p3[idx]
         b_end = b1[None, :] + du[idx, None] * e
-        own, touch, lift, z_end = _reach_tests(state, leg, b_end, nxt, heading, geometry, params, body, margin)
+        plane = feet_plane(state, heading)
+        R = rotation_zyx(heading, *attitude_of(plane, body))  # the body's attitude on the four feet (n, 3, 3)
+        own, touch, lift, z_end = _reach_tests(state, plane, R, leg, b_end, nxt, heading, geometry, params, body,
+                                               margin)
         for name, passed, before in zip(REACH_CHECKS, (own, touch, lift), (True, own, own & touch), strict=True):
             fails[name] += int(np.sum(before & ~passed))
         good = np.flatnonzero(own & touch & lift)
@@ -420,8 +420,9 @@ def _choose(hm, feat, feet, leg, nominal, cand, b1, geometry, params, body, e, k
             return p3[idx[good[0]]]
         if good.size:
             first = p3[idx[good[0]]] if first is None else first
-            touching = _leg_touches_in_stance(hm, state[good], leg, b1 - params.step_length * e, b_end[good],
-                                              z_end[good], heading, geometry, body, leg_check)
+            touching = _leg_touches_in_stance(hm, p3[idx[good]], tuple(x[good] for x in plane), R[good], leg,
+                                              b1 - params.step_length * e, b_end[good], z_end[good], heading,
+                                              geometry, leg_check)
             if not np.all(touching):
                 return p3[idx[good[int(np.argmin(touching))]]]
     if first is not None:
