@@ -14,6 +14,17 @@ from v_W_foot = J v (J the LOCAL_WORLD_ALIGNED foot Jacobian), and joint acceler
 a_W_foot = J a + J̇ v, where J̇ v is pinocchio's classical foot acceleration computed with
 (q_d, v_d, a = 0). Only the leg's own 3×3 block is inverted, so a stretched (singular)
 leg also raises ``UnreachableTargetError``.
+
+[choice] Near a stretched leg the rates are damped. The exact inverse grows as 1/σ (σ the leg
+Jacobian's smallest singular value) and J̇ v with it as 1/σ². A leg whose σ is below
+``RATE_DAMPING_SIGMA`` maps its foot's rates by damped least squares (Wampler 1986, Nakamura and
+Hanafusa 1986), with the variable damping λ² = (1 − (σ/σ₀)²) λ_max² (Chiaverini 1997):
+
+    q̇_leg = J_fᵀ (J_f J_fᵀ + λ² I)⁻¹ ẋ,   the q̇ minimising |J_f q̇ − ẋ|² + λ² |q̇|².
+
+It then tracks the foot's motion only as far as the leg can follow, instead of asking its joints for
+rates and accelerations without bound. A leg above σ₀ keeps the exact solve. The paper does not say how
+its desired joint trajectories are derived.
 """
 
 from __future__ import annotations
@@ -50,6 +61,14 @@ IK_DAMPING = 1e-6
 """Levenberg damping (m) of the Newton step, so a near-singular leg stays finite."""
 MIN_LEG_DET = 1e-9
 """|det J_f| (m³) below which a leg counts as singular when mapping rates (legs ~1e-4)."""
+RATE_DAMPING_SIGMA = 0.01
+"""σ₀ (m/rad): a leg whose foot Jacobian's smallest singular value is below this has its rates damped.
+The legs of the rough-course walks keep σ above 0.02 in 99 % of their ticks (median 0.039). In a
+``round_rocks`` fall (seed 14, with ``leg_check_footholds``) a stance hind foot stood 1.2 cm beyond
+its foothold. Its knee straightened within 0.1 s (σ from 0.015 to 0.0003), the exact inverse asked
+for 6·10⁴ rad/s² at that knee, and the ID predicted foot forces of ±1500 N."""
+RATE_DAMPING_MAX = 0.01
+"""λ_max (m): the damping at σ = 0. A damped leg's joint rates are at most |ẋ| / (2 λ)."""
 DIM_FOOT = 3
 NUM_FOOT_ROWS = DIM_FOOT * len(contract.LEGS)
 NB_V = contract.NV - contract.NUM_JOINTS
@@ -162,11 +181,42 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
         if det < MIN_LEG_DET:
             raise UnreachableTargetError(f"leg {leg} is singular (stretched) at its target")
     J_base = J[:, :NB_V]
+    damped = damped_leg_inverses(J[:, NB_V:], dets)
     v_base = np.array(v_base)
-    v_d = np.concatenate((v_base, lu.solve(target.v_W_feet.reshape(-1) - J_base @ v_base)))
+    v_d = np.concatenate((v_base, _solve_legs(lu, damped, target.v_W_feet.reshape(-1) - J_base @ v_base)))
     pin.forwardKinematics(model, data, q_d, v_d, _ZERO_ACCELERATION)
     drift = np.array([pin.getFrameClassicalAcceleration(model, data, f, pin.LOCAL_WORLD_ALIGNED).linear
                       for f in robot.foot_frames]).reshape(-1)
     a_base = np.array(a_base)
-    a_d = np.concatenate((a_base, lu.solve(target.a_W_feet.reshape(-1) - drift - J_base @ a_base)))
+    a_d = np.concatenate((a_base, _solve_legs(lu, damped, target.a_W_feet.reshape(-1) - drift - J_base @ a_base)))
     return q_d, v_d, a_d
+
+
+def damped_leg_inverses(J_legs: np.ndarray, dets: list[float], sigma_0: float = RATE_DAMPING_SIGMA,
+                        lambda_max: float = RATE_DAMPING_MAX) -> dict[int, np.ndarray]:
+    """The damped inverses J_fᵀ (J_f J_fᵀ + λ² I)⁻¹ (3, 3), by leg index (contract order), of the legs of
+    the feet's block-diagonal (12, 12) joint Jacobian whose smallest singular value σ is below ``sigma_0``
+    (module docstring); the others are left to the exact solve. ``dets`` are the legs' |det J_f|
+    (``leg_jacobian_lu``): since |det J_f| = σ₁ σ₂ σ ≤ σ ‖J_f‖²_F / 2, a leg whose |det J_f| is at least
+    σ₀ ‖J_f‖²_F / 2 is above σ₀ and needs no SVD."""
+    row_norms = np.einsum("ij,ij->i", J_legs, J_legs).tolist()  # block diagonal: each row is its leg's
+    out = {}
+    for i, det in enumerate(dets):
+        rows = slice(DIM_FOOT * i, DIM_FOOT * (i + 1))
+        if det >= 0.5 * sigma_0 * sum(row_norms[rows]):
+            continue
+        Jf = J_legs[rows, rows]
+        sigma = float(np.linalg.svd(Jf, compute_uv=False)[-1])
+        if sigma < sigma_0:
+            lam2 = (1.0 - (sigma / sigma_0) ** 2) * lambda_max**2
+            out[i] = Jf.T @ np.linalg.inv(Jf @ Jf.T + lam2 * np.eye(DIM_FOOT))
+    return out
+
+
+def _solve_legs(lu: eigenpy.PartialPivLU, damped: dict[int, np.ndarray], rhs: np.ndarray) -> np.ndarray:
+    """The legs' joint rates (12,) for foot rates ``rhs`` (12,): the exact LU solve, a damped leg's own."""
+    x = lu.solve(rhs)
+    for i, inverse in damped.items():
+        rows = slice(DIM_FOOT * i, DIM_FOOT * (i + 1))
+        x[rows] = inverse @ rhs[rows]
+    return x

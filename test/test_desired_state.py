@@ -7,7 +7,13 @@ import pinocchio as pin
 import pytest
 
 from ldog_common.task_space import TaskTarget
-from ldog_control.desired_state import UnreachableTargetError, whole_body_desired
+from ldog_control.desired_state import (
+    RATE_DAMPING_MAX,
+    RATE_DAMPING_SIGMA,
+    UnreachableTargetError,
+    damped_leg_inverses,
+    whole_body_desired,
+)
 from msg_defs.errors import MessageError
 
 IK_MATCH_TOL = 1e-6
@@ -139,3 +145,67 @@ def test_unreachable_target_raises(robot):
     with pytest.raises(UnreachableTargetError, match="lf_foot") as info:
         whole_body_desired(robot, robot.data(), target)
     assert isinstance(info.value, MessageError) and isinstance(info.value, ValueError)
+
+
+def _leg_sigma(robot, q_d, leg: int) -> float:
+    """Smallest singular value of ``leg``'s foot Jacobian (3 x 3 joint block) at q_d, by pinocchio."""
+    data = robot.data()
+    pin.computeJointJacobians(robot.model, data, q_d)
+    J = pin.getFrameJacobian(robot.model, data, robot.foot_frames[leg], pin.LOCAL_WORLD_ALIGNED)[:3]
+    return float(np.linalg.svd(J[:, robot.leg_v_slices[leg]], compute_uv=False)[-1])
+
+
+def test_damped_leg_inverse_is_the_regularised_pseudo_inverse(rng):
+    """Against the SVD form V diag(σ / (σ² + λ²)) Uᵀ: a leg below σ₀ gets it with λ² = (1 − (σ/σ₀)²) λ_max²,
+    a leg above σ₀ none (the exact solve)."""
+    blocks = [rng.normal(size=(3, 3)) * 0.05 for _ in range(4)]
+    U, s, Vt = np.linalg.svd(blocks[1])
+    blocks[1] = U @ np.diag([s[0], s[1], 0.3 * RATE_DAMPING_SIGMA]) @ Vt  # leg 1 nearly singular
+    for i in (0, 2, 3):
+        U, s, Vt = np.linalg.svd(blocks[i])
+        blocks[i] = U @ np.diag(np.maximum(s, 3 * RATE_DAMPING_SIGMA)) @ Vt
+    J = np.zeros((12, 12))
+    for i, b in enumerate(blocks):
+        J[3 * i:3 * i + 3, 3 * i:3 * i + 3] = b
+    dets = [abs(float(np.linalg.det(b))) for b in blocks]
+    damped = damped_leg_inverses(J, dets)
+    assert set(damped) == {1}
+    assert set(damped_leg_inverses(J, [np.inf] * 4)) == set()  # |det J_f| past the screen: no SVD, exact
+    U, s, Vt = np.linalg.svd(blocks[1])
+    lam2 = (1.0 - (s[-1] / RATE_DAMPING_SIGMA) ** 2) * RATE_DAMPING_MAX**2
+    np.testing.assert_allclose(damped[1], Vt.T @ np.diag(s / (s**2 + lam2)) @ U.T, rtol=1e-10, atol=1e-12)
+
+
+def test_a_nearly_stretched_leg_gets_bounded_damped_rates(robot):
+    """A stance body moving (forwards and up) over a foot held where its leg is almost straight: that leg's
+    joint rates are the damped least-squares solution of its foot's rate (lstsq of [J_f; λ I] q̇ = [ẋ; 0] at
+    q_d), within |ẋ| / (2 λ) and a tenth of the exact solve's; the other legs keep the exact rates."""
+    feet0, body0 = _feet_nominal(robot)
+    v_body = np.array([0.05, 0.0, 0.02])  # also along the straightening leg, its singular direction
+    data = robot.data()
+    for drop in np.arange(0.0, 0.1, 0.0005):  # lower lf's foot until its leg is nearly straight
+        feet = feet0.copy()
+        feet[0, 2] -= drop
+        target = TaskTarget(0.0, body0, v_body, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
+                            np.zeros(3), feet, np.zeros((4, 3)), np.zeros((4, 3)), np.ones(4, dtype=bool))
+        q_d, v_d, _ = whole_body_desired(robot, data, target)
+        sigma = _leg_sigma(robot, q_d, 0)
+        if sigma < 0.5 * RATE_DAMPING_SIGMA:
+            break
+    else:
+        pytest.fail("no foot height of lf's reach found that puts its leg below the damping threshold")
+    check = robot.data()
+    pin.computeJointJacobians(robot.model, check, q_d)
+    lam = np.sqrt(1.0 - (sigma / RATE_DAMPING_SIGMA) ** 2) * RATE_DAMPING_MAX
+    for leg, s in enumerate(robot.leg_v_slices):
+        J = pin.getFrameJacobian(robot.model, check, robot.foot_frames[leg], pin.LOCAL_WORLD_ALIGNED)[:3]
+        x_dot = -J[:, :6] @ v_d[:6]  # the foot held still: the leg's joints undo the base's motion
+        if leg == 0:
+            A = np.vstack([J[:, s], lam * np.eye(3)])
+            expect = np.linalg.lstsq(A, np.r_[x_dot, np.zeros(3)], rcond=None)[0]
+            np.testing.assert_allclose(v_d[s], expect, rtol=1e-8, atol=1e-10)
+            assert np.linalg.norm(v_d[s]) <= np.linalg.norm(x_dot) / (2 * lam) + 1e-12
+            exact = np.linalg.solve(J[:, s], x_dot)
+            assert np.linalg.norm(exact) > 10 * np.linalg.norm(v_d[s])  # what the damping took away
+        else:
+            np.testing.assert_allclose(J[:, s] @ v_d[s], x_dot, atol=STANCE_ACC_TOL)
