@@ -91,6 +91,10 @@ ldog_controller:
     # (on a box's edge): its target stops descending there, as for a foot that touched down early
     # (ldog_control/foot_targets.py). false: the swing goes on down to the planned foothold.
     blocked_touchdown: true
+    # A leg whose foot Jacobian's smallest singular value is below 0.01 m/rad (nearly stretched) maps its
+    # foot's rates to joint rates and accelerations by damped least squares, bounded, instead of the exact
+    # inverse, which grows without bound (ldog_control/desired_state.py). false: the exact inverse always.
+    damped_rates: true
     # Late touch-down (ldog_control/touchdown.py, docs/method.md): a planned stance foot still
     # unloaded touchdown_grace_time (s) after its planned touch-down is left out of the contact
     # set and searches down at touchdown_search_speed (m/s, at most touchdown_max_depth m below

@@ -78,8 +78,9 @@ PARAM_KD_PREFIX = "kd_"
 DEFAULT_TOUCHDOWN = TouchdownParams()
 TOUCHDOWN_KEYS = ("touchdown_wait", "touchdown_grace_time", "touchdown_search_speed", "touchdown_max_depth",
                   "touchdown_max_wait", "touchdown_ramp_time", "stumble_reflex", "follow_foot_down",
-                  "anchor_follow_down", "anchor_rate_limit", "blocked_touchdown")
-"""ControllerConfig keys of the late touch-down wait and the stumble reflex (``touchdown``, ``foot_targets``)."""
+                  "anchor_follow_down", "anchor_rate_limit", "blocked_touchdown", "damped_rates")
+"""ControllerConfig keys of the robustness switches and the late touch-down wait's parameters (``touchdown``,
+``foot_targets``, ``desired_state``)."""
 DEFAULT_SERVO = "onboard"
 DEFAULT_CONTROL_PERIOD = 0.01
 """s: the host controller's tick (paper Sec. III.A: 100 Hz)."""
@@ -196,10 +197,11 @@ class ControllerConfig:
     anchor_follow_down: bool = True
     anchor_rate_limit: bool = True
     blocked_touchdown: bool = True
+    damped_rates: bool = True
 
     def __post_init__(self) -> None:
         for name in ("touchdown_wait", "stumble_reflex", "follow_foot_down", "anchor_follow_down",
-                     "anchor_rate_limit", "blocked_touchdown"):
+                     "anchor_rate_limit", "blocked_touchdown", "damped_rates"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}={getattr(self, name)!r} must be true or false")
         _ = self.touchdown  # validates the touch-down parameters

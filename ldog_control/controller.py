@@ -180,7 +180,8 @@ class WholeBodyController:
                                  plan_time if self.plan is not None else t)
         target, contact_set = self.wait_for_touchdowns(target, t, plan_time)
         try:
-            q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess)
+            q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess,
+                                               self.config.damped_rates)
             self._bad_targets = 0
         except LdogError as exc:
             self._bad_targets += 1

@@ -147,10 +147,13 @@ def leg_jacobian_lu(J_legs: np.ndarray) -> tuple[eigenpy.PartialPivLU, list[floa
 
 
 def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
-                       q_guess: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       q_guess: np.ndarray | None = None,
+                       damped: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q_d (19,), v_d (18,), a_d (18,)) realising ``target``; see the module docstring.
 
-    ``q_guess`` (12,) warm-starts the IK (default ``q_nominal``); ``data`` is the caller's.
+    ``q_guess`` (12,) warm-starts the IK (default ``q_nominal``); ``data`` is the caller's; ``damped``
+    damps a nearly stretched leg's rates (``damped_leg_inverses``; the controller's ``damped_rates``),
+    False gives every leg the exact solve.
     """
     model = robot.model
     # Floats for the base's 3-vectors, numpy for the stacked Jacobians: on a dozen numbers
@@ -181,7 +184,7 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
         if det < MIN_LEG_DET:
             raise UnreachableTargetError(f"leg {leg} is singular (stretched) at its target")
     J_base = J[:, :NB_V]
-    damped = damped_leg_inverses(J[:, NB_V:], dets)
+    damped = damped_leg_inverses(J[:, NB_V:], dets) if damped else {}
     v_base = np.array(v_base)
     v_d = np.concatenate((v_base, _solve_legs(lu, damped, target.v_W_feet.reshape(-1) - J_base @ v_base)))
     pin.forwardKinematics(model, data, q_d, v_d, _ZERO_ACCELERATION)

@@ -7,6 +7,7 @@ import pinocchio as pin
 import pytest
 
 from ldog_common.task_space import TaskTarget
+from ldog_control.control_law import ControllerConfig
 from ldog_control.desired_state import (
     RATE_DAMPING_MAX,
     RATE_DAMPING_SIGMA,
@@ -14,7 +15,7 @@ from ldog_control.desired_state import (
     damped_leg_inverses,
     whole_body_desired,
 )
-from msg_defs.errors import MessageError
+from msg_defs.errors import ConfigError, MessageError
 
 IK_MATCH_TOL = 1e-6
 STANCE_ACC_TOL = 1e-8
@@ -176,24 +177,29 @@ def test_damped_leg_inverse_is_the_regularised_pseudo_inverse(rng):
     np.testing.assert_allclose(damped[1], Vt.T @ np.diag(s / (s**2 + lam2)) @ U.T, rtol=1e-10, atol=1e-12)
 
 
-def test_a_nearly_stretched_leg_gets_bounded_damped_rates(robot):
-    """A stance body moving (forwards and up) over a foot held where its leg is almost straight: that leg's
-    joint rates are the damped least-squares solution of its foot's rate (lstsq of [J_f; λ I] q̇ = [ẋ; 0] at
-    q_d), within |ẋ| / (2 λ) and a tenth of the exact solve's; the other legs keep the exact rates."""
+def _stretched_lf(robot) -> tuple[TaskTarget, float]:
+    """A standing target whose body moves forwards and up (also along lf's straightening leg, its singular
+    direction) over lf's foot, lowered until lf's leg is below half the damping threshold; and that σ."""
     feet0, body0 = _feet_nominal(robot)
-    v_body = np.array([0.05, 0.0, 0.02])  # also along the straightening leg, its singular direction
+    v_body = np.array([0.05, 0.0, 0.02])
     data = robot.data()
-    for drop in np.arange(0.0, 0.1, 0.0005):  # lower lf's foot until its leg is nearly straight
+    for drop in np.arange(0.0, 0.1, 0.0005):
         feet = feet0.copy()
         feet[0, 2] -= drop
         target = TaskTarget(0.0, body0, v_body, np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3),
                             np.zeros(3), feet, np.zeros((4, 3)), np.zeros((4, 3)), np.ones(4, dtype=bool))
-        q_d, v_d, _ = whole_body_desired(robot, data, target)
-        sigma = _leg_sigma(robot, q_d, 0)
+        sigma = _leg_sigma(robot, whole_body_desired(robot, data, target)[0], 0)
         if sigma < 0.5 * RATE_DAMPING_SIGMA:
-            break
-    else:
-        pytest.fail("no foot height of lf's reach found that puts its leg below the damping threshold")
+            return target, sigma
+    pytest.fail("no foot height within lf's reach puts its leg below the damping threshold")
+
+
+def test_a_nearly_stretched_leg_gets_bounded_damped_rates(robot):
+    """A stance body moving (forwards and up) over a foot held where its leg is almost straight: that leg's
+    joint rates are the damped least-squares solution of its foot's rate (lstsq of [J_f; λ I] q̇ = [ẋ; 0] at
+    q_d), within |ẋ| / (2 λ) and a tenth of the exact solve's; the other legs keep the exact rates."""
+    target, sigma = _stretched_lf(robot)
+    q_d, v_d, _ = whole_body_desired(robot, robot.data(), target)
     check = robot.data()
     pin.computeJointJacobians(robot.model, check, q_d)
     lam = np.sqrt(1.0 - (sigma / RATE_DAMPING_SIGMA) ** 2) * RATE_DAMPING_MAX
@@ -209,3 +215,18 @@ def test_a_nearly_stretched_leg_gets_bounded_damped_rates(robot):
             assert np.linalg.norm(exact) > 10 * np.linalg.norm(v_d[s])  # what the damping took away
         else:
             np.testing.assert_allclose(J[:, s] @ v_d[s], x_dot, atol=STANCE_ACC_TOL)
+
+
+def test_the_damping_switched_off_gives_the_exact_rates(robot):
+    """``damped=False`` (the controller's ``damped_rates: false``): the stretched leg's rates realise its foot's
+    rate exactly, and the setting is a validated bool of the controller's parameters."""
+    target, _ = _stretched_lf(robot)
+    q_d, v_d, _ = whole_body_desired(robot, robot.data(), target, damped=False)
+    check = robot.data()
+    pin.computeJointJacobians(robot.model, check, q_d)
+    J = pin.getFrameJacobian(robot.model, check, robot.foot_frames[0], pin.LOCAL_WORLD_ALIGNED)[:3]
+    np.testing.assert_allclose(J @ v_d, np.zeros(3), atol=STANCE_ACC_TOL)
+    assert ControllerConfig.from_params({"damped_rates": False}).damped_rates is False
+    assert ControllerConfig().damped_rates is True
+    with pytest.raises(ConfigError, match="damped_rates"):
+        ControllerConfig.from_params({"damped_rates": "yes"})
