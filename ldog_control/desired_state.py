@@ -63,7 +63,10 @@ MIN_LEG_DET = 1e-9
 """|det J_f| (m³) below which a leg counts as singular when mapping rates (legs ~1e-4)."""
 RATE_DAMPING_SIGMA = 0.01
 """σ₀ (m/rad): a leg whose foot Jacobian's smallest singular value is below this has its rates damped.
-The legs of the rough-course walks keep σ above 0.02 in 99 % of their ticks (median 0.039). In a
+σ is 0.01 with the knee bent by 30° (0.52 rad; singular at 0.25 rad), about where the leg reaches
+the planner's ``height_reach_fraction`` of 0.97 (a knee bent by at least 28°), so only a leg stretched
+beyond what the body pose plans is damped. Table I walks keep σ at or above 0.027 on flat ground and
+0.012 at 5 cm, rough-course walks above 0.02 in 99 % of their ticks (median 0.039). In a
 ``round_rocks`` fall (seed 14, with ``leg_check_footholds``) a stance hind foot stood 1.2 cm beyond
 its foothold. Its knee straightened within 0.1 s (σ from 0.015 to 0.0003), the exact inverse asked
 for 6·10⁴ rad/s² at that knee, and the ID predicted foot forces of ±1500 N."""
