@@ -27,6 +27,10 @@ WALKING_PLAN_TIME = 1.0
 """The planner is killed once the controller is this far into its plan (s of plan time)."""
 HELD_PLAN_TIME = 1.0
 """Plan time the controller must track on its own while the planner is dead (s)."""
+REPLAN_GOAL_X = 1.5
+"""The restarted planner's goal (m), beyond where the first plan ends (``GOAL_X``): however far the
+lockstep walk got while the new planner process started (at 6x real time, the first plan's 25 s of walk
+take about 4 s of wall time), there is a walk left to re-plan from the feet where they are."""
 AFTER_REPLAN_TICKS = 250
 """Ticks of the new plan watched after the switch."""
 CONTROL_PERIOD = node_parameters("sim", "ldog_sim")["control_period"]
@@ -59,8 +63,8 @@ def _udp_counters() -> dict[str, int]:
     return {k: int(v) for k, v in zip(rows[0][1:], rows[1][1:], strict=False)} if len(rows) >= 2 else {}
 
 
-def _planner(domain: int, log_dir, name: str) -> ros_util.NodeProcess:
-    return ros_util.start(["ldog_planner", "--ros-args", "-p", f"goal_x:={GOAL_X}"], domain, log_dir, name)
+def _planner(domain: int, log_dir, name: str, goal_x: float = GOAL_X) -> ros_util.NodeProcess:
+    return ros_util.start(["ldog_planner", "--ros-args", "-p", f"goal_x:={goal_x}"], domain, log_dir, name)
 
 
 def test_udp_localhost_profile_carries_the_data_over_udp(tmp_path, monkeypatch):
@@ -126,7 +130,7 @@ def test_planner_restart_keeps_the_plan_and_a_replan_is_picked_up(tmp_path, monk
             return any(on_new_plan(d) for d in diag[n_before:])
 
         udp_before = _udp_counters()
-        planner2 = _planner(domain, tmp_path, "planner2")
+        planner2 = _planner(domain, tmp_path, "planner2", REPLAN_GOAL_X)
         try:
             ros_util.wait_for(switched_plan, TIMEOUT, "the controller switching to the restarted planner's plan",
                               poll=probe.spin, procs=(sim, ctrl, planner2))
