@@ -187,14 +187,14 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
         if det < MIN_LEG_DET:
             raise UnreachableTargetError(f"leg {leg} is singular (stretched) at its target")
     J_base = J[:, :NB_V]
-    damped = damped_leg_inverses(J[:, NB_V:], dets) if damped else {}
+    inverses = damped_leg_inverses(J[:, NB_V:], dets) if damped else {}
     v_base = np.array(v_base)
-    v_d = np.concatenate((v_base, _solve_legs(lu, damped, target.v_W_feet.reshape(-1) - J_base @ v_base)))
+    v_d = np.concatenate((v_base, _solve_legs(lu, inverses, target.v_W_feet.reshape(-1) - J_base @ v_base)))
     pin.forwardKinematics(model, data, q_d, v_d, _ZERO_ACCELERATION)
     drift = np.array([pin.getFrameClassicalAcceleration(model, data, f, pin.LOCAL_WORLD_ALIGNED).linear
                       for f in robot.foot_frames]).reshape(-1)
     a_base = np.array(a_base)
-    a_d = np.concatenate((a_base, _solve_legs(lu, damped, target.a_W_feet.reshape(-1) - drift - J_base @ a_base)))
+    a_d = np.concatenate((a_base, _solve_legs(lu, inverses, target.a_W_feet.reshape(-1) - drift - J_base @ a_base)))
     return q_d, v_d, a_d
 
 
