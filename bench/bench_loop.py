@@ -1,7 +1,9 @@
 """Loop speed of both servo settings: separate processes vs the bare ping-pong and the bare in-process loop.
 
 All figures are measured side by side in this one run (medians of REPEATS); nothing is
-asserted. The walk figures come from ``ldog_walk`` runs on ``flat`` (sim + planner +
+asserted. The loops run in rounds, one run of each per round, and the share of the in-process
+loop is also given per round: on a host whose speed drifts over minutes, a round's figures
+drift together. The walk figures come from ``ldog_walk`` runs on ``flat`` (sim + planner +
 controller [+ recorder], each its own process): simulated seconds per wall second while
 walking (``real_time_factor`` in ``result.json``). The bare in-process loop steps the sim and
 controller cores of the same setting in one Python loop, without ROS. The ping-pong is the
@@ -22,7 +24,7 @@ from pathlib import Path
 from ldog_tools.bringup.processes import NodeProcess, private_domain_id, ros_env
 
 HERE = Path(__file__).parent
-REPEATS = 3
+REPEATS = 5
 PING_ROUND_TRIPS = 3000
 WALK_SECONDS = 4.0
 INPROCESS_SECONDS = 4.0
@@ -89,14 +91,21 @@ def inprocess(servo: str, follow_plan: bool = False) -> float:
         sim.close()
 
 
+def measure_round(servo: str) -> dict[str, float]:
+    """One run of each loop of a setting, back to back, so that they see the same host."""
+    return {f"{servo}: walk, separate processes, recorder on": walk(servo),
+            f"{servo}: walk, separate processes, no recorder": walk(servo, "--no-record"),
+            f"{servo}: bare in-process loop (cores, no ROS)": inprocess(servo),
+            f"{servo}: bare in-process loop, walking the plan": inprocess(servo, True)}
+
+
 def main() -> None:
     rows: dict[str, list[float]] = {}
     ping = [pingpong() for _ in range(REPEATS)]
-    for servo in SERVO_SETTINGS:
-        rows[f"{servo}: walk, separate processes, recorder on"] = [walk(servo) for _ in range(REPEATS)]
-        rows[f"{servo}: walk, separate processes, no recorder"] = [walk(servo, "--no-record") for _ in range(REPEATS)]
-        rows[f"{servo}: bare in-process loop (cores, no ROS)"] = [inprocess(servo) for _ in range(REPEATS)]
-        rows[f"{servo}: bare in-process loop, walking the plan"] = [inprocess(servo, True) for _ in range(REPEATS)]
+    for _ in range(REPEATS):  # rounds: a host whose speed drifts shifts a round's figures together
+        for servo in SERVO_SETTINGS:
+            for k, x in measure_round(servo).items():
+                rows.setdefault(k, []).append(x)
     med = {k: statistics.median(v) for k, v in rows.items()}
     print(f"bare ping-pong, 2 processes: {statistics.median(ping):.0f} round trips/s "
           f"({', '.join(f'{x:.0f}' for x in ping)})")
@@ -104,12 +113,15 @@ def main() -> None:
     for k, v in rows.items():
         print(f"{k:55s} {med[k]:7.2f}   {', '.join(f'{x:.2f}' for x in v)}")
     for servo in SERVO_SETTINGS:
-        rec, bare = med[f"{servo}: walk, separate processes, recorder on"], \
-            med[f"{servo}: bare in-process loop (cores, no ROS)"]
-        walking = med[f"{servo}: bare in-process loop, walking the plan"]
-        print(f"{servo}: processes+recorder {rec:.2f}x real time (goal >= {GOAL_REAL_TIME:g} for onboard), "
-              f"{rec / bare:.2f} of the bare in-process loop (goal >= {GOAL_SHARE_OF_INPROCESS:g}), "
-              f"{rec / walking:.2f} of it walking the plan")
+        rec, bare, walking = (rows[f"{servo}: {name}"] for name in (
+            "walk, separate processes, recorder on", "bare in-process loop (cores, no ROS)",
+            "bare in-process loop, walking the plan"))
+        shares = [r / b for r, b in zip(rec, bare, strict=True)]
+        print(f"{servo}: processes+recorder {statistics.median(rec):.2f}x real time (goal >= {GOAL_REAL_TIME:g} "
+              f"for onboard), {statistics.median(rec) / statistics.median(bare):.2f} of the bare in-process loop "
+              f"(goal >= {GOAL_SHARE_OF_INPROCESS:g}; per round {', '.join(f'{x:.2f}' for x in shares)}, median "
+              f"{statistics.median(shares):.2f}), {statistics.median(rec) / statistics.median(walking):.2f} of it "
+              f"walking the plan")
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ from msg_defs import contract, convert
 from msg_defs.errors import MessageError, check_range
 from msg_defs.node_params import declare_from_config
 from msg_defs.runner import log_final, run_node
+from msg_defs.wire import RobotStateWire, TorqueCommandWire
 
 DESCRIPTION = "The host controller: plan sampling, floating-base inverse dynamics, servo commands."
 NODE_NAME = "ldog_controller"
@@ -75,9 +76,10 @@ class ControllerNode(Node):
         t, qos = contract.TOPICS, contract.sensor_qos()
         out = contract.stream_publisher_qos()
         self.pub_cmd = self.create_publisher(TorqueCommand, t.torque_command, out)
+        self._command_wire = TorqueCommandWire()
         self.pub_diag = self.create_publisher(ControllerDiagnostics, t.controller_diagnostics, out)
         self.pub_status = self.create_publisher(DiagnosticArray, t.diagnostics, out)
-        self.create_subscription(RobotState, t.robot_state, self._on_state, qos)
+        self.create_subscription(RobotState, t.robot_state, self._on_state, qos, raw=True)
         self.create_subscription(WalkPlanMsg, t.plan, self._on_plan, contract.latched_qos())
         self.create_timer(SAFETY_CHECK_PERIOD, self._check_staleness)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_status)
@@ -122,15 +124,15 @@ class ControllerNode(Node):
             self._set_safety("no_state", f"no robot state for {age:.2f} s (timeout {self.config.state_timeout} s)")
             tau = self.core.damping(self._last_v)
             command = self.core.damping_command(0.0, self._last_v)
-            self.pub_cmd.publish(convert.torque_command_msg(self._last_tick or 0, command))
+            self.pub_cmd.publish(self._command_wire.encode(self._last_tick or 0, command))
             d = ControllerDiagnostics(tick=self._last_tick or 0, variant=self.config.variant.name,
                                       safety_state=self.safety_state, safety_reason=self.core.safety_reason,
                                       joint_names=list(contract.JOINT_NAMES), tau_total=convert.f64(tau))
             self.pub_diag.publish(d)
 
-    def _on_state(self, msg: RobotState) -> None:
+    def _on_state(self, data: bytes) -> None:
         try:
-            s = convert.state_from_msg(msg)
+            s = RobotStateWire.decode(data)
         except MessageError as exc:
             self.bad_states += 1
             self.get_logger().error(f"refused robot state ({self.bad_states} so far): {exc}",
@@ -158,7 +160,7 @@ class ControllerNode(Node):
         out = self.core.step(s.t, s.q, s.v, s.foot_forces)
         if out.safety_state != before:
             self.get_logger().warning(f"safety state {out.safety_state}: {out.safety_reason}")
-        self.pub_cmd.publish(convert.torque_command_msg(s.tick, out.command))
+        self.pub_cmd.publish(self._command_wire.encode(s.tick, out.command))
         self.ticks += 1
         self._publish_diag(s, out)
 

@@ -18,7 +18,6 @@ from geometry_msgs.msg import PoseStamped
 from ldog_msgs.msg import HeightMap, RobotState
 from ldog_msgs.msg import WalkPlan as WalkPlanMsg
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -34,6 +33,7 @@ from msg_defs.height_map import HeightMap as CoreHeightMap
 from msg_defs.latched import LatchedPublisher
 from msg_defs.node_params import declare_from_config
 from msg_defs.runner import run_node
+from msg_defs.wire import RobotStateWire
 
 DESCRIPTION = "The walk planner: footholds, COG path and swings from the height map; publishes the plan."
 NODE_NAME = "ldog_planner"
@@ -127,7 +127,7 @@ class PlannerNode(Node):
         if self._state_raw is not None:
             data, self._state_raw = self._state_raw, None
             try:
-                self.state = convert.state_from_msg(deserialize_message(data, RobotState))
+                self.state = RobotStateWire.decode(data)
             except MessageError as exc:
                 self.get_logger().error(f"refused robot state: {exc}", throttle_duration_sec=1.0)
         return self.state is not None

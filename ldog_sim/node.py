@@ -62,6 +62,7 @@ from msg_defs.node_params import declare_from_config
 from msg_defs.resources import urdf_path
 from msg_defs.runner import log_final, run_node
 from msg_defs.servo_command import ServoCommand
+from msg_defs.wire import RobotStateWire, SimStreamWire, TorqueCommandWire
 
 DESCRIPTION = "The simulated LittleDog: PyBullet physics, the on-board servo, sensors and the safe stop."
 NODE_NAME = "ldog_sim"
@@ -71,7 +72,6 @@ WATCHDOG_DIVISIONS = 10
 """The watchdog checks this many times per command timeout (a loss is seen within 1.1 timeouts)."""
 DIAGNOSTICS_PERIOD = 1.0
 LOG_THROTTLE = 1.0
-BODY_FRAME = contract.BASE_LINK
 RESUME_TICK_WINDOW = 100
 """A free-running sim takes an answer to one of this many latest ticks (1 s at 100 Hz) as the controller's
 return (the answer lags the sim by the round trip; it is not applied, the sim waits for the current tick's)."""
@@ -129,7 +129,8 @@ class SimNode(Node):
         self.pub_contacts = self.create_publisher(ObstacleContacts, t.obstacle_contacts, out)
         self.pub_diag = self.create_publisher(DiagnosticArray, t.diagnostics, out)
         self.pub_map = LatchedPublisher(self, HeightMap, t.height_map)  # sent again to each new subscriber
-        self.create_subscription(TorqueCommand, t.torque_command, self._on_command, qos)
+        self._state_wire, self._stream_wire = RobotStateWire(), SimStreamWire()
+        self.create_subscription(TorqueCommand, t.torque_command, self._on_command, qos, raw=True)
         height_map = self.sim.perceived_height_map()
         self.pub_map.publish(convert.height_map_msg(height_map))
         self._publish_scene(height_map)
@@ -185,32 +186,32 @@ class SimNode(Node):
         return response
 
     # -- commands ------------------------------------------------------------------------
-    def _on_command(self, msg: TorqueCommand) -> None:
+    def _on_command(self, data: bytes) -> None:
         try:
-            command = convert.servo_command_from_msg(msg)
+            tick, command = TorqueCommandWire.decode(data)
         except MessageError as exc:
             self.rejected += 1
-            self.last_rejection = f"tick {msg.tick}: {exc}"
+            self.last_rejection = str(exc)
             self.get_logger().error(f"rejected torque command ({self.rejected} so far): {exc}",
                                     throttle_duration_sec=LOG_THROTTLE)
             return
         self.commands_received += 1
         self._last_command_wall = time.monotonic()
         if self.config.mode == "realtime":
-            self._end_safe_stop(msg.tick)
+            self._end_safe_stop(tick)
             self._command, self._fade, self._fresh_command, self._running = command, None, True, True
             return
         if self.done:
             return
-        if self.free_running and self.state.tick - RESUME_TICK_WINDOW <= msg.tick < self.state.tick:
+        if self.free_running and self.state.tick - RESUME_TICK_WINDOW <= tick < self.state.tick:
             # a late answer: the controller is back, but its torque belongs to an older state;
             # pause here (lockstep) until it answers the current one
-            self._end_safe_stop(msg.tick)
+            self._end_safe_stop(tick)
             self._published_at = time.monotonic()
             return
-        if msg.tick != self.state.tick:
+        if tick != self.state.tick:
             return  # an answer to an older tick (or a repeat of tick 0 while waiting)
-        self._end_safe_stop(msg.tick)
+        self._end_safe_stop(tick)
         self._command, self._fade = command, None
         self._running = True
         self._advance()
@@ -330,28 +331,18 @@ class SimNode(Node):
 
     # -- publishing ----------------------------------------------------------------------
     def _publish(self, s: SimState) -> None:
-        stamp = convert.stamp(s.t)
-        imu = Imu()
-        imu.header.stamp, imu.header.frame_id = stamp, BODY_FRAME
-        imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = (float(c) for c in s.imu_quat)
-        imu.angular_velocity = convert.vec3(s.imu_gyro)
-        imu.linear_acceleration = convert.vec3(s.imu_accel)
-        mocap = convert.pose(s.mocap_position, s.mocap_quat)
+        """This tick's topics, the controller's ``RobotState`` first (the loop waits on its answer)."""
         self.states_published += 1
-        self.pub_state.publish(convert.robot_state_msg(s.tick, s.t, s.q, s.v, s.tau_measured, s.foot_forces,
+        self.pub_state.publish(self._state_wire.encode(s.tick, s.t, s.q, s.v, s.tau_measured, s.foot_forces,
                                                        s.contact, s.imu_quat, s.imu_gyro, s.imu_accel,
                                                        s.mocap_position, s.mocap_quat))
-        self.pub_clock.publish(Clock(clock=stamp))
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = list(contract.JOINT_NAMES)
-        js.position, js.velocity, js.effort = convert.f64(s.q[7:]), convert.f64(s.v[6:]), convert.f64(s.tau_measured)
-        self.pub_joints.publish(js)
-        self.pub_forces.publish(convert.foot_forces_msg(s.t, s.foot_forces, s.contact))
-        self.pub_imu.publish(imu)
-        ps = PoseStamped()
-        ps.header.stamp, ps.header.frame_id, ps.pose = stamp, contract.WORLD_FRAME, mocap
-        self.pub_pose.publish(ps)
+        stream = self._stream_wire
+        self.pub_clock.publish(stream.clock(s.t))
+        self.pub_joints.publish(stream.joint_state(s.t, s.q[7:], s.v[6:], s.tau_measured))
+        self.pub_forces.publish(stream.foot_forces(s.t, s.foot_forces, s.contact))
+        self.pub_imu.publish(stream.imu(s.t, s.imu_quat, s.imu_gyro, s.imu_accel))
+        self.pub_pose.publish(stream.pose(s.t, s.mocap_position, s.mocap_quat))
+        stamp = convert.stamp(s.t)
         status = SimStatus()
         status.header.stamp = stamp
         status.tick, status.missed_commands, status.rejected_commands = s.tick, self.missed, self.rejected

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, Vector3
-from ldog_msgs.msg import FootForces, RobotState, SimStatus, TorqueCommand
 from ldog_msgs.msg import HeightMap as HeightMapMsg
+from ldog_msgs.msg import RobotState, SimStatus, TorqueCommand
 
 from msg_defs import contract
 from msg_defs.errors import ConfigError, MessageError
@@ -129,7 +129,7 @@ SERVO_JOINT_FIELDS = ("position", "velocity", "kp", "kd")
 """TorqueCommand arrays per joint besides ``effort``: q_ref, v_ref, kp, kd of ServoCommand."""
 SERVO_FOOT_FIELDS = ("contact_forces_predicted", "kf")
 GAIN_FIELDS = ("kp", "kd", "kf")
-_SERVO_SIZES = (("effort", contract.NUM_JOINTS), *((f, contract.NUM_JOINTS) for f in SERVO_JOINT_FIELDS),
+SERVO_SIZES = (("effort", contract.NUM_JOINTS), *((f, contract.NUM_JOINTS) for f in SERVO_JOINT_FIELDS),
                 ("contact_forces_predicted", NUM_FEET * FOOT_DIM), ("kf", NUM_FEET))
 """Every array of a servo command and its size, in ServoCommand's field order."""
 
@@ -156,12 +156,26 @@ def servo_command_from_msg(msg: TorqueCommand) -> ServoCommand:
     order = joint_order(msg.joint_names)
     t = seconds(msg.header.stamp)
     if _is_pure_torque_layout(msg):
-        tau = _sized("effort", msg.effort, contract.NUM_JOINTS)
-        return ServoCommand(t, tau if order is None else tau[order])
-    arrays = [_shaped(name, getattr(msg, name), size) for name, size in _SERVO_SIZES]
+        return checked_torque_command(t, msg.effort, order)
+    arrays = [_shaped(name, getattr(msg, name), size) for name, size in SERVO_SIZES]
     feet = joint_order(msg.foot_names, contract.FOOT_FRAMES, "foot")
+    return checked_servo_command(t, arrays, order, feet)
+
+
+def checked_torque_command(t: float, effort, order: np.ndarray | None = None) -> ServoCommand:
+    """A pure torque command from its ``effort`` in the order ``order`` puts back (None: contract
+    order); MessageError if it is not 12 finite values."""
+    tau = _sized("effort", effort, contract.NUM_JOINTS)
+    return ServoCommand(t, tau if order is None else tau[order])
+
+
+def checked_servo_command(t: float, arrays: list[np.ndarray], order: np.ndarray | None = None,
+                          feet: np.ndarray | None = None) -> ServoCommand:
+    """A servo command from its arrays of the right sizes, in ``SERVO_SIZES``' order, with the
+    joint and foot permutations ``order`` and ``feet`` put back (None: contract order);
+    MessageError for NaN/inf or negative gains."""
     if not np.isfinite(np.concatenate(arrays)).all():  # one check for all; the slow path names the field
-        for (name, _), arr in zip(_SERVO_SIZES, arrays, strict=True):
+        for (name, _), arr in zip(SERVO_SIZES, arrays, strict=True):
             _finite(name, arr)
     tau, q_ref, v_ref, kp, kd, f_hat, kf = arrays
     if min(kp.min(), kd.min(), kf.min()) < 0.0:
@@ -235,16 +249,6 @@ class MeasuredState:
     contact: np.ndarray
 
 
-def foot_forces_msg(t: float, forces: np.ndarray, contact: np.ndarray) -> FootForces:
-    msg = FootForces()
-    msg.header.stamp = stamp(t)
-    msg.header.frame_id = contract.WORLD_FRAME
-    msg.foot_names = list(contract.FOOT_FRAMES)
-    msg.forces = [vec3(f) for f in forces]
-    msg.contact = [bool(c) for c in contact]
-    return msg
-
-
 def robot_state_msg(tick: int, t: float, q, v, tau, forces, contact, imu_quat, imu_gyro, imu_accel,
                     mocap_position, mocap_quat) -> RobotState:
     msg = RobotState()
@@ -268,9 +272,24 @@ def robot_state_msg(tick: int, t: float, q, v, tau, forces, contact, imu_quat, i
 def state_from_msg(msg: RobotState) -> MeasuredState:
     """Validate and convert a RobotState; MessageError names what is wrong."""
     order = joint_order(msg.joint_names)
-    q = _sized("q", msg.q, contract.NQ)
-    v = _sized("v", msg.v, contract.NV)
-    tau = _sized("tau_measured", msg.tau_measured, contract.NUM_JOINTS)
+    contact = msg.contact if len(msg.contact) == len(contract.LEGS) else None
+    return checked_state(int(msg.tick), seconds(msg.header.stamp), msg.q, msg.v, msg.tau_measured,
+                         msg.foot_forces, contact, order, tuple(msg.foot_names))
+
+
+def checked_state(tick: int, t: float, q, v, tau, foot_forces, contact, order: np.ndarray | None = None,
+                  foot_names: tuple[str, ...] = contract.FOOT_FRAMES) -> MeasuredState:
+    """A MeasuredState from a RobotState's arrays, with its joint permutation ``order`` put back
+    (None: contract order); ``contact`` None reads it from the normal forces. MessageError for a
+    wrong size, NaN/inf, a base quaternion off unit norm or other foot names."""
+    q = _shaped("q", q, contract.NQ)
+    v = _shaped("v", v, contract.NV)
+    tau = _shaped("tau_measured", tau, contract.NUM_JOINTS)
+    forces = _shaped("foot_forces", foot_forces, 3 * len(contract.LEGS))
+    arrays = (("q", q), ("v", v), ("tau_measured", tau), ("foot_forces", forces))
+    if not np.isfinite(np.concatenate([a for _, a in arrays])).all():  # one check; the slow path names the field
+        for name, arr in arrays:
+            _finite(name, arr)
     norm = float(np.linalg.norm(q[3:7]))
     if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
         raise MessageError(f"base quaternion {q[3:7].tolist()} has norm {norm:.4f}, expected 1")
@@ -278,11 +297,11 @@ def state_from_msg(msg: RobotState) -> MeasuredState:
     q[3:7] /= norm
     if order is not None:
         q[7:], v[6:], tau = q[7:][order], v[6:][order], tau[order]
-    if tuple(msg.foot_names) != contract.FOOT_FRAMES:
-        raise MessageError(f"foot_names must be {contract.FOOT_FRAMES}, got {tuple(msg.foot_names)}")
-    forces = _sized("foot_forces", msg.foot_forces, 3 * len(contract.LEGS)).reshape(len(contract.LEGS), 3)
-    contact = np.array(msg.contact, dtype=bool) if len(msg.contact) == len(contract.LEGS) else forces[:, 2] > 0
-    return MeasuredState(int(msg.tick), seconds(msg.header.stamp), q, v, tau, forces, contact)
+    if foot_names != contract.FOOT_FRAMES:
+        raise MessageError(f"foot_names must be {contract.FOOT_FRAMES}, got {foot_names}")
+    forces = forces.reshape(len(contract.LEGS), 3)
+    contact = np.array(contact, dtype=bool) if contact is not None else forces[:, 2] > 0
+    return MeasuredState(tick, t, q, v, tau, forces, contact)
 
 
 def height_map_msg(hmap: HeightMap, t: float = 0.0) -> HeightMapMsg:

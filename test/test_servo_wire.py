@@ -19,6 +19,7 @@ from msg_defs import contract, convert
 from msg_defs.errors import MessageError
 from msg_defs.resources import node_parameters
 from msg_defs.servo_command import ServoCommand
+from msg_defs.wire import TorqueCommandWire
 
 T = contract.TOPICS
 N = contract.NUM_JOINTS
@@ -392,7 +393,7 @@ def test_sim_node_safe_stop_fades_a_servo_command_in_the_servo_and_a_torque_as_b
         steps, statuses = _spy(node.sim, "step"), _spy(node.pub_status, "publish")
         q_nominal = load_robot().q_nominal[7:]
         hold = ServoCommand(0.0, np.zeros(N), q_nominal, np.zeros(N), np.full(N, 8.0), np.full(N, 0.05))
-        node._on_command(convert.torque_command_msg(0, hold))  # lockstep: tick 0 answered, stepped
+        node._on_command(serialize_message(convert.torque_command_msg(0, hold)))  # lockstep: tick 0 answered, stepped
         (command,), kwargs = steps[-1]
         _fields_equal(command, hold)
         assert kwargs == {} and node.state.tick == 1
@@ -412,7 +413,7 @@ def test_sim_node_safe_stop_fades_a_servo_command_in_the_servo_and_a_torque_as_b
         # a pure torque command for the current tick ends it; a loss then fades that torque per tick as before
         tau = np.linspace(-4.0, 4.0, N)  # beyond the effort limit at both ends: the held torque is the clamped one
         first = len(steps)  # the sim's step may call itself for a pure torque command: look at the outer call
-        node._on_command(convert.torque_command(node.state.tick, node.state.t, tau))
+        node._on_command(serialize_message(convert.torque_command(node.state.tick, node.state.t, tau)))
         (command,), kwargs = steps[first]
         assert kwargs == {} and command.pure_torque
         node._begin_safe_stop(1.0)
@@ -448,11 +449,11 @@ def test_controller_node_sends_the_core_command_and_its_damping_command(context,
         sent = _spy(node.pub_cmd, "publish")
         with LittleDogSim(SimConfig(control_period=node.config.control_period)) as sim:
             s = sim.reset()
-        node._on_state(convert.robot_state_msg(0, s.t, s.q, s.v, s.tau_measured, s.foot_forces, s.contact,
-                                               s.imu_quat, s.imu_gyro, s.imu_accel, s.mocap_position,
-                                               s.mocap_quat))
+        node._on_state(serialize_message(convert.robot_state_msg(
+            0, s.t, s.q, s.v, s.tau_measured, s.foot_forces, s.contact, s.imu_quat, s.imu_gyro, s.imu_accel,
+            s.mocap_position, s.mocap_quat)))
         reference = WholeBodyController(load_robot(), node.config).step(s.t, s.q, s.v, s.foot_forces).command
-        got = convert.servo_command_from_msg(sent[-1][0][0])
+        got = TorqueCommandWire.decode(sent[-1][0][0])[1]
         assert got.pure_torque == (servo == "host")
         _fields_equal(got, convert.servo_command_from_msg(convert.torque_command_msg(0, reference)))
         # the state stream stops: the damping command for this setting
@@ -460,7 +461,7 @@ def test_controller_node_sends_the_core_command_and_its_damping_command(context,
         node._last_v = v
         node._last_state_wall = time.monotonic() - 2 * node.config.state_timeout
         node._check_staleness()
-        damping = convert.servo_command_from_msg(sent[-1][0][0])
+        damping = TorqueCommandWire.decode(sent[-1][0][0])[1]
         if servo == "onboard":  # the servo damps at its own rate: kd only, no reference rate, no torque
             np.testing.assert_array_equal(damping.kd, np.full(N, damping_kd))
             for name in ("tau_ff", "kp", "v_ref", "kf"):
