@@ -218,7 +218,7 @@ def test_recorded_tf_puts_the_feet_where_forward_kinematics_of_the_recorded_stat
     assert np.all(np.abs(gaps - round(TF_PERIOD * 1e9)) <= STAMP_TOLERANCE_NS), f"one /tf every {TF_PERIOD} s"
     t_last = max(states) / 1e9
     assert len(stamps) >= int(t_last / TF_PERIOD), (len(stamps), t_last)
-    assert t_last >= TF_FRAMES_WANTED * TF_PERIOD
+    assert t_last >= (TF_FRAMES_WANTED - 1) * TF_PERIOD - 1e-9  # the frames seen live: stamps 0 .. (N-1) periods
     assert len(msgs[T.tf]) == len(stamps), "each stamp once"
     checked = 0
     for m in msgs[T.tf]:
