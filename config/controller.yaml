@@ -95,6 +95,10 @@ ldog_controller:
     # foot's rates to joint rates and accelerations by damped least squares, bounded, instead of the exact
     # inverse, which grows without bound (ldog_control/desired_state.py). false: the exact inverse always.
     damped_rates: true
+    # A foot target out of the leg's reach gives the nearest posture, the leg stretched towards it
+    # (with damped_rates; ldog_control/desired_state.py). false: a miss beyond 5 mm is an error, and
+    # 0.1 s of them stop the controller (safety state bad_plan).
+    nearest_reach: true
     # Late touch-down (ldog_control/touchdown.py, docs/method.md): a planned stance foot still
     # unloaded touchdown_grace_time (s) after its planned touch-down is left out of the contact
     # set and searches down at touchdown_search_speed (m/s, at most touchdown_max_depth m below

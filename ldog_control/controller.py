@@ -181,7 +181,7 @@ class WholeBodyController:
         target, contact_set = self.wait_for_touchdowns(target, t, plan_time)
         try:
             q_d, v_d, a_d = whole_body_desired(self.robot, self.data, target, self._q_guess,
-                                               self.config.damped_rates)
+                                               self.config.damped_rates, self.config.nearest_reach)
             self._bad_targets = 0
         except LdogError as exc:
             self._bad_targets += 1

@@ -9,7 +9,8 @@ v_B = R_WBᵀ ṗ_W, ω_B = R_WBᵀ ω_W, and the acceleration is its time deriv
 Legs: the foot targets in B, p_B = R_WBᵀ (p_W_foot − p_W_body), are solved by damped
 Newton iterations on the pinocchio model (base at identity, so world axes are B), started
 from ``q_nominal`` (or a given guess) and kept inside the joint limits. A target that the
-leg cannot reach within its limits raises ``UnreachableTargetError``. Joint rates follow
+leg cannot reach within its limits gives the nearest configuration Newton finds ([choice] below),
+or with that off raises ``UnreachableTargetError`` beyond ``IK_ACCEPT_ERROR``. Joint rates follow
 from v_W_foot = J v (J the LOCAL_WORLD_ALIGNED foot Jacobian), and joint accelerations from
 a_W_foot = J a + J̇ v, where J̇ v is pinocchio's classical foot acceleration computed with
 (q_d, v_d, a = 0). Only the leg's own 3×3 block is inverted, so a stretched (singular)
@@ -25,6 +26,15 @@ Hanafusa 1986), with the variable damping λ² = (1 − (σ/σ₀)²) λ_max² (
 It then tracks the foot's motion only as far as the leg can follow, instead of asking its joints for
 rates and accelerations without bound. A leg above σ₀ keeps the exact solve. The paper does not say how
 its desired joint trajectories are derived.
+
+[choice] A foot target out of reach gives the nearest posture (``nearest``, the controller's
+``nearest_reach``): the leg stretched towards the target as far as its joint limits let it, whatever
+the miss, and a stretched leg's rates from the damped inverse above. The alternative, an error for a
+miss beyond ``IK_ACCEPT_ERROR``, makes the controller hold its last posture and, after 0.1 s, give
+up (``bad_plan``): traced on ``rocks`` (seeds 11, 12 and 18, LG-F/ID), a stance hind or front
+foot's target 6-9 mm out of reach at 22.2-22.4 s stopped the walk, and the robot sank onto the
+rocks (in seed 11 it tipped over to 47°) and lay there until the time limit. A leg that cannot
+reach its target is what a walking robot's leg does anyway; the controller goes on with the plan.
 """
 
 from __future__ import annotations
@@ -46,9 +56,10 @@ IK_TOL = 1e-10
 """Newton stops when every foot is this close (m) to its target."""
 IK_MAX_ITER = 50
 IK_ACCEPT_ERROR = 0.005
-"""A target at most this far (m) out of reach gives the nearest configuration within the
-joint limits instead of an error: a foot that landed a little long (and is anchored where
-it landed) must not stop the controller."""
+"""With ``nearest`` off, a target at most this far (m) out of reach gives the nearest configuration
+within the joint limits instead of an error: a foot that landed a little long (and is anchored where
+it landed) must not stop the controller. With ``nearest`` on (the controller's ``nearest_reach``),
+any target out of reach does."""
 IK_STALL_ITERATIONS = 5
 """Newton stops after this many iterations without getting the worst foot closer by
 ``IK_STALL_GAIN`` and returns the best iterate: a target out of reach (a stretched leg)
@@ -85,8 +96,10 @@ class UnreachableTargetError(MessageError):
 
 
 def leg_inverse_kinematics(robot: RobotModel, data: pin.Data, p_B_feet: np.ndarray,
-                           q_guess: np.ndarray | None = None) -> np.ndarray:
-    """Joint angles (12,) placing the feet at ``p_B_feet`` (4, 3), expressed in B."""
+                           q_guess: np.ndarray | None = None, nearest: bool = False) -> np.ndarray:
+    """Joint angles (12,) placing the feet at ``p_B_feet`` (4, 3), expressed in B; for a target out of
+    reach the nearest configuration Newton finds within the joint limits, if it misses by at most
+    ``IK_ACCEPT_ERROR`` or ``nearest`` is set, else ``UnreachableTargetError``."""
     model = robot.model
     lower, upper = robot.lower_limit, robot.upper_limit
     q = pin.neutral(model)
@@ -119,7 +132,7 @@ def leg_inverse_kinematics(robot: RobotModel, data: pin.Data, p_B_feet: np.ndarr
         scale = min(1.0, IK_MAX_STEP / max(np.abs(step).max(), IK_MAX_STEP * 1e-12))
         q[NB_Q:] = np.clip(q[NB_Q:] + scale * step.reshape(-1), lower, upper)
     worst = int(np.argmax(np.linalg.norm(best_err, axis=1)))
-    if best_dist <= IK_ACCEPT_ERROR:
+    if best_dist <= IK_ACCEPT_ERROR or nearest:
         return best_q  # the nearest configuration within the limits that Newton found: close enough
     raise UnreachableTargetError(
         f"foot {contract.FOOT_FRAMES[worst]} target {target[worst]} (in B) is out of reach within the joint "
@@ -150,13 +163,14 @@ def leg_jacobian_lu(J_legs: np.ndarray) -> tuple[eigenpy.PartialPivLU, list[floa
 
 
 def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
-                       q_guess: np.ndarray | None = None,
-                       damped: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       q_guess: np.ndarray | None = None, damped: bool = True,
+                       nearest: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q_d (19,), v_d (18,), a_d (18,)) realising ``target``; see the module docstring.
 
     ``q_guess`` (12,) warm-starts the IK (default ``q_nominal``); ``data`` is the caller's; ``damped``
     damps a nearly stretched leg's rates (``damped_leg_inverses``; the controller's ``damped_rates``),
-    False gives every leg the exact solve.
+    False gives every leg the exact solve; ``nearest`` with ``damped`` takes the nearest posture for a
+    foot target out of reach (the controller's ``nearest_reach``), a stretched leg included.
     """
     model = robot.model
     # Floats for the base's 3-vectors, numpy for the stacked Jacobians: on a dozen numbers
@@ -169,7 +183,7 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
         raise UnreachableTargetError(f"foot targets {p_B_feet} (in B) are not finite")
     q_legs, _ = _closed_form_ik(robot).solve(p_B_feet, q_guess)
     if q_legs is None:
-        q_legs = leg_inverse_kinematics(robot, data, np.array(p_B_feet), q_guess)
+        q_legs = leg_inverse_kinematics(robot, data, np.array(p_B_feet), q_guess, nearest and damped)
     q_d = np.concatenate((target.p_W_body, target.quat_WB, q_legs))
 
     v_B = transpose_times(R, target.v_W_body.tolist())
@@ -183,9 +197,10 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
     J = np.array([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3]
                   for f in robot.foot_frames]).reshape(NUM_FOOT_ROWS, contract.NV)
     lu, dets = leg_jacobian_lu(J[:, NB_V:])
-    for leg, det in zip(contract.LEGS, dets, strict=True):
-        if det < MIN_LEG_DET:
-            raise UnreachableTargetError(f"leg {leg} is singular (stretched) at its target")
+    if not (nearest and damped):  # else a stretched leg's rates are the damped inverse's, bounded
+        for leg, det in zip(contract.LEGS, dets, strict=True):
+            if det < MIN_LEG_DET:
+                raise UnreachableTargetError(f"leg {leg} is singular (stretched) at its target")
     J_base = J[:, :NB_V]
     inverses = damped_leg_inverses(J[:, NB_V:], dets) if damped else {}
     v_base = np.array(v_base)

@@ -138,14 +138,56 @@ def test_base_velocity_is_expressed_in_the_body_frame(robot):
     np.testing.assert_allclose(a_d[:3], -np.cross(v_d[3:6], v_d[:3]), atol=1e-12)
 
 
-def test_unreachable_target_raises(robot):
+REACH_SAMPLES = 20000
+"""Random joint configurations of one leg, within its limits, that the nearest posture is compared with."""
+REACH_TOLERANCE = 1e-3
+
+
+def test_unreachable_target_raises_without_nearest_reach(robot):
     feet0, body0 = _feet_nominal(robot)
     feet = feet0.copy()
     feet[0, 2] -= 0.3  # far below the reach of a 0.17 m leg
     target = TaskTarget.standing(body0, feet)
     with pytest.raises(UnreachableTargetError, match="lf_foot") as info:
-        whole_body_desired(robot, robot.data(), target)
+        whole_body_desired(robot, robot.data(), target, nearest=False)
     assert isinstance(info.value, MessageError) and isinstance(info.value, ValueError)
+
+
+@pytest.mark.parametrize("drop", [0.06, 0.3])
+def test_a_target_out_of_reach_gives_the_nearest_posture(robot, rng, drop):
+    """With ``nearest`` (the controller's ``nearest_reach``) the leg reaches as close to a target out of
+    reach as any of many random configurations within its joint limits does (forward kinematics by
+    pinocchio), and the other legs reach theirs exactly."""
+    feet0, body0 = _feet_nominal(robot)
+    feet = feet0.copy()
+    feet[0, 2] -= drop  # below lf's reach
+    target = TaskTarget.standing(body0, feet)
+    q_d, v_d, a_d = whole_body_desired(robot, robot.data(), target)
+    assert np.isfinite(v_d).all() and np.isfinite(a_d).all()
+    data, model = robot.data(), robot.model
+    p_B_target = feet - body0  # body at identity orientation
+    pin.framesForwardKinematics(model, data, np.concatenate((np.zeros(6), [1.0], q_d[7:])))
+    got = [data.oMf[f].translation.copy() for f in robot.foot_frames]
+    miss = float(np.linalg.norm(got[0] - p_B_target[0]))
+    for leg in range(1, 4):
+        np.testing.assert_allclose(got[leg], p_B_target[leg], atol=1e-8)
+    lf = robot.leg_v_slices[0]
+    lo, hi = robot.lower_limit[lf.start - 6:lf.stop - 6], robot.upper_limit[lf.start - 6:lf.stop - 6]
+    q = np.concatenate((np.zeros(6), [1.0], robot.q_nominal[7:]))
+    best = np.inf
+    for sample in rng.uniform(lo, hi, size=(REACH_SAMPLES, 3)):
+        q[7 + lf.start - 6:7 + lf.stop - 6] = sample
+        pin.framesForwardKinematics(model, data, q)
+        best = min(best, float(np.linalg.norm(data.oMf[robot.foot_frames[0]].translation - p_B_target[0])))
+    assert miss > 0.005  # out of reach: no configuration gets there
+    assert miss <= best + REACH_TOLERANCE, (miss, best)
+
+
+def test_nearest_reach_is_a_validated_switch():
+    assert ControllerConfig().nearest_reach is True
+    assert ControllerConfig.from_params({"nearest_reach": False}).nearest_reach is False
+    with pytest.raises(ConfigError, match="nearest_reach"):
+        ControllerConfig.from_params({"nearest_reach": 1})
 
 
 def _leg_sigma(robot, q_d, leg: int) -> float:

@@ -195,7 +195,7 @@ def _friction_as_then(spec_of):
 
 ROBUSTNESS_OFF = {"follow_foot_down": False, "anchor_follow_down": False, "touchdown_wait": False,
                   "stumble_reflex": False, "anchor_rate_limit": False, "blocked_touchdown": False,
-                  "damped_rates": False}
+                  "damped_rates": False, "nearest_reach": False}
 """The controller features added after that commit, switched off (config/controller.yaml)."""
 
 
