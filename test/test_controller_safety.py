@@ -36,7 +36,8 @@ def test_tilt_latches_a_damping_command(robot):
 
 
 def test_brief_untrackable_targets_hold_the_last_posture_then_stop(robot):
-    ctrl = WholeBodyController(robot, ControllerConfig(), anchor_stance=False)
+    """With ``nearest_reach`` off a target out of reach is untrackable (with it on, see below)."""
+    ctrl = WholeBodyController(robot, ControllerConfig(nearest_reach=False), anchor_stance=False)
     q, v, f = _state(robot)
     good = ctrl.step(0.0, q, v, f)
     far = TaskTarget.standing(q[:3], foot_positions(robot, robot.data(), q) + [0.5, 0.0, 0.0])
@@ -47,6 +48,19 @@ def test_brief_untrackable_targets_hold_the_last_posture_then_stop(robot):
         np.testing.assert_array_equal(out.q_d, good.q_d)
     assert ctrl.step(1.0, q, v, f).safety_state == "bad_plan"
     assert ctrl.bad_target_ticks == ctrl.max_bad_target_ticks
+
+
+def test_a_target_out_of_reach_is_tracked_as_the_nearest_posture_by_default(robot):
+    ctrl = WholeBodyController(robot, ControllerConfig(), anchor_stance=False)
+    q, v, f = _state(robot)
+    feet = foot_positions(robot, robot.data(), q)
+    far = TaskTarget.standing(q[:3], feet + [0.5, 0.0, 0.0])
+    ctrl.target = lambda t, q, plan_time=None: far
+    outs = [ctrl.step(0.01 * (k + 1), q, v, f) for k in range(ctrl.max_bad_target_ticks + 2)]
+    assert all(out.safety_state == "ok" for out in outs) and ctrl.bad_target_ticks == 0
+    reached = foot_positions(robot, robot.data(), outs[-1].q_d)
+    # every leg stretched forwards, towards its target: each foot ahead of where it stood
+    assert np.all(reached[:, 0] > feet[:, 0] + 0.02), reached[:, 0] - feet[:, 0]
 
 
 @pytest.mark.ros
