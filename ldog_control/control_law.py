@@ -76,10 +76,11 @@ MAX_TILT = math.pi
 PARAM_KP_PREFIX = "kp_"
 PARAM_KD_PREFIX = "kd_"
 DEFAULT_TOUCHDOWN = TouchdownParams()
-TOUCHDOWN_KEYS = ("touchdown_wait", "touchdown_grace_time", "touchdown_search_speed", "touchdown_max_depth",
-                  "touchdown_max_wait", "touchdown_ramp_time", "stumble_reflex", "follow_foot_down",
-                  "anchor_follow_down", "anchor_rate_limit", "blocked_touchdown", "damped_rates",
-                  "nearest_reach")
+SWITCH_KEYS = ("touchdown_wait", "stumble_reflex", "follow_foot_down", "anchor_follow_down", "anchor_rate_limit",
+               "blocked_touchdown", "damped_rates", "nearest_reach")
+"""ControllerConfig's robustness switches (each true or false)."""
+TOUCHDOWN_KEYS = (*SWITCH_KEYS, "touchdown_grace_time", "touchdown_search_speed", "touchdown_max_depth",
+                  "touchdown_max_wait", "touchdown_ramp_time")
 """ControllerConfig keys of the robustness switches and the late touch-down wait's parameters (``touchdown``,
 ``foot_targets``, ``desired_state``)."""
 DEFAULT_SERVO = "onboard"
@@ -202,8 +203,7 @@ class ControllerConfig:
     nearest_reach: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("touchdown_wait", "stumble_reflex", "follow_foot_down", "anchor_follow_down",
-                     "anchor_rate_limit", "blocked_touchdown", "damped_rates", "nearest_reach"):
+        for name in SWITCH_KEYS:
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}={getattr(self, name)!r} must be true or false")
         _ = self.touchdown  # validates the touch-down parameters

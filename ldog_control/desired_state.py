@@ -181,9 +181,10 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
                 for p in target.p_W_feet.tolist()]  # Rᵀ (p_W_foot − p_W_body)
     if not all(map(math.isfinite, (c for p in p_B_feet for c in p))):
         raise UnreachableTargetError(f"foot targets {p_B_feet} (in B) are not finite")
+    nearest = nearest and damped  # the nearest posture needs the damped rates of a stretched leg
     q_legs, _ = _closed_form_ik(robot).solve(p_B_feet, q_guess)
     if q_legs is None:
-        q_legs = leg_inverse_kinematics(robot, data, np.array(p_B_feet), q_guess, nearest and damped)
+        q_legs = leg_inverse_kinematics(robot, data, np.array(p_B_feet), q_guess, nearest)
     q_d = np.concatenate((target.p_W_body, target.quat_WB, q_legs))
 
     v_B = transpose_times(R, target.v_W_body.tolist())
@@ -197,7 +198,7 @@ def whole_body_desired(robot: RobotModel, data: pin.Data, target: TaskTarget,
     J = np.array([pin.getFrameJacobian(model, data, f, pin.LOCAL_WORLD_ALIGNED)[:3]
                   for f in robot.foot_frames]).reshape(NUM_FOOT_ROWS, contract.NV)
     lu, dets = leg_jacobian_lu(J[:, NB_V:])
-    if not (nearest and damped):  # else a stretched leg's rates are the damped inverse's, bounded
+    if not nearest:  # else a stretched leg's rates are the damped inverse's, bounded
         for leg, det in zip(contract.LEGS, dets, strict=True):
             if det < MIN_LEG_DET:
                 raise UnreachableTargetError(f"leg {leg} is singular (stretched) at its target")

@@ -35,9 +35,14 @@ def f64(values) -> array.array:
     return out
 
 
+def stamp_parts(t: float) -> tuple[int, int]:
+    """(sec, nanosec) of the time ``t`` (s), rounded to the nanosecond."""
+    return divmod(round(t * NS_PER_S), NS_PER_S)
+
+
 def stamp(t: float) -> Time:
-    ns = round(t * NS_PER_S)
-    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+    sec, nanosec = stamp_parts(t)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def seconds(stamp_msg: Time) -> float:

@@ -1,17 +1,18 @@
-"""Fixed-layout wire codecs for the lockstep loop's two messages: RobotState and TorqueCommand.
+"""Fixed-layout wire codecs for the messages of every host tick: RobotState, TorqueCommand and the
+sim's stream topics (``SimStreamWire``).
 
 Problem. Every host tick the sim publishes one ``RobotState`` and waits for the controller's
-``TorqueCommand``; both lie on the loop's critical path. rclpy's generic path builds a Python
-message object, converts it to C and serializes it inside ``publish``, and on the receiving side
-deserializes into a Python object that ``msg_defs.convert`` then turns into arrays. With the
-contract's joint and foot names and the arrays' sizes fixed, every such message has the same byte
-layout; only the numbers differ. A ``FixedLayout`` computes that layout once from the CDR rules
-that rmw_fastrtps writes (XCDR1, little endian: a 4-byte encapsulation header, then every
-primitive aligned to its own size, at most 8, counted from the end of the header; a sequence is
-its uint32 length, then its elements), encodes by writing the numbers into a copy of the
-template, and decodes received bytes with numpy after checking that every constant byte (names,
-sequence lengths) is the template's. The padding bytes are neither written nor compared: a
-serializer may leave anything there.
+``TorqueCommand``; both lie on the loop's critical path, and the sim's other topics share its
+process. rclpy's generic path builds a Python message object, converts it to C and serializes it
+inside ``publish``, and on the receiving side deserializes into a Python object that
+``msg_defs.convert`` then turns into arrays. With the contract's joint and foot names and the
+arrays' sizes fixed, every such message has the same byte layout; only the numbers differ. A
+``FixedLayout`` computes that layout once from the CDR rules that rmw_fastrtps writes (XCDR1,
+little endian: a 4-byte encapsulation header, then every primitive aligned to its own size, at
+most 8, counted from the end of the header; a sequence is its uint32 length, then its elements),
+encodes by writing the numbers into a copy of the template, and decodes received bytes with numpy
+after checking that every constant byte (names, sequence lengths) is the template's. The padding
+bytes are neither written nor compared: a serializer may leave anything there.
 
 Received bytes that do not have the layout (a permuted joint order, other sizes, another
 serializer's choice of alignment) go through rclpy's ``deserialize_message`` and
@@ -35,7 +36,6 @@ from msg_defs.servo_command import FOOT_DIM, NUM_FEET, ServoCommand
 ENCAPSULATION_CDR_LE = b"\x00\x01\x00\x00"
 """The header of a serialized ROS 2 message: plain CDR, little endian, no options."""
 MAX_ALIGNMENT = 8
-F64 = np.dtype("<f8")
 
 
 class FixedLayout:
@@ -146,8 +146,8 @@ class FixedLayout:
 class LayoutWriter:
     """A buffer holding a ``FixedLayout``'s template, with a writable view per slot.
 
-    One writer per publisher: ``set`` the slots, then ``bytes()`` is the message. Slots keep their
-    values until set again.
+    One writer per publisher: ``fill`` sets the stamps and the named slots and gives the message's
+    bytes. Slots keep their values until set again.
     """
 
     def __init__(self, layout: FixedLayout) -> None:
@@ -161,12 +161,9 @@ class LayoutWriter:
 
     def set_stamp(self, t: float) -> None:
         """Every stamp of the message to ``t`` (s), rounded to the nanosecond like ``convert.stamp``."""
-        sec, nanosec = divmod(round(t * convert.NS_PER_S), convert.NS_PER_S)
+        sec, nanosec = convert.stamp_parts(t)
         for sec_view, nanosec_view in self._stamps:
             sec_view[0], nanosec_view[0] = sec, nanosec
-
-    def bytes(self) -> bytes:
-        return bytes(self._buf)
 
     def fill(self, t: float, **values) -> bytes:
         """The message stamped ``t`` with the named slots set: its bytes."""
@@ -225,8 +222,7 @@ class RobotStateWire:
     def encode(self, tick: int, t: float, q, v, tau, forces, contact, imu_quat, imu_gyro, imu_accel,
                mocap_position, mocap_quat) -> bytes:
         """The bytes of ``convert.robot_state_msg`` with the same arguments."""
-        self._writer.views["tick"][0] = tick
-        return self._writer.fill(t, q=q, v=v, tau_measured=tau, foot_forces=forces,
+        return self._writer.fill(t, tick=tick, q=q, v=v, tau_measured=tau, foot_forces=forces,
                                  contact=np.asarray(contact, dtype=bool), imu_orientation=imu_quat,
                                  imu_angular_velocity=imu_gyro, imu_linear_acceleration=imu_accel,
                                  mocap_pose=np.concatenate([mocap_position, mocap_quat]))
@@ -254,12 +250,10 @@ class TorqueCommandWire:
     def encode(self, tick: int, command: ServoCommand) -> bytes:
         """The bytes of ``convert.torque_command_msg(tick, command)``."""
         if command.pure_torque:
-            self._pure.views["tick"][0] = tick
-            return self._pure.fill(command.t, effort=command.tau_ff)
-        self._servo.views["tick"][0] = tick
-        return self._servo.fill(command.t, effort=command.tau_ff, position=command.q_ref, velocity=command.v_ref,
-                                kp=command.kp, kd=command.kd, contact_forces_predicted=command.f_hat,
-                                kf=command.kf)
+            return self._pure.fill(command.t, tick=tick, effort=command.tau_ff)
+        return self._servo.fill(command.t, tick=tick, effort=command.tau_ff, position=command.q_ref,
+                                velocity=command.v_ref, kp=command.kp, kd=command.kd,
+                                contact_forces_predicted=command.f_hat, kf=command.kf)
 
     @classmethod
     def decode(cls, data: bytes) -> tuple[int, ServoCommand]:
